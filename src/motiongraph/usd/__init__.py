@@ -1,0 +1,1 @@
+"""The only code that imports pxr: reading stages into plain data and writing layers."""
