@@ -1,0 +1,78 @@
+"""Motion analysis: a template's vertex groups and per-group motion graphs. No pxr here."""
+
+from __future__ import annotations
+
+import hashlib
+from functools import partial
+
+import numpy as np
+
+from motiongraph.analysis.graph import GroupGraph, MotionGraphLayer, build_graph, static_graph
+from motiongraph.analysis.segment import segment, vertex_adjacency
+from motiongraph.analysis.transitions import blend_lengths, find_candidates
+from motiongraph.analysis.velocity import windowed_speed_matrix
+from motiongraph.stage_data import Template
+
+# Bump when a change to the analysis makes earlier cached results wrong.
+ANALYSIS_VERSION = 1
+ANALYSIS_SEED = 0  # analysis is a property of the template, not of a scene's seed
+
+__all__ = ["ANALYSIS_VERSION", "GroupGraph", "MotionGraphLayer", "analyze", "data_hash"]
+
+
+def min_jump(window: int) -> int:
+    """Jumps shorter than this are dropped: they read as hitches, not as new motion."""
+    return max(2 * window + 1, 6)
+
+
+def data_hash(template: Template) -> str:
+    """A hash of everything the analysis of this template depends on."""
+    digest = hashlib.sha256()
+    digest.update(f"v{ANALYSIS_VERSION}:{template.window}:{template.vertex_groups}:".encode())
+    digest.update(f"{template.components}:".encode())
+    for array in (
+        template.times,
+        template.points,
+        template.face_vertex_counts,
+        template.face_vertex_indices,
+    ):
+        if array is not None:
+            data = np.ascontiguousarray(array)
+            digest.update(f"{data.dtype.str}{data.shape}".encode())
+            digest.update(data.tobytes())
+    return digest.hexdigest()
+
+
+def analyze(template: Template) -> MotionGraphLayer:
+    """The template's motion graph layer: vertex groups by ICA + k-means, then one pruned
+    motion graph per group."""
+    points = template.points
+    frames, vertex_count = points.shape[:2]
+    adjacency = vertex_adjacency(
+        vertex_count, template.face_vertex_counts, template.face_vertex_indices, points[0]
+    )
+    segmentation = segment(
+        windowed_speed_matrix(points, template.window),
+        adjacency,
+        vertex_groups=template.vertex_groups,
+        components=template.components,
+        seed=ANALYSIS_SEED,
+    )
+    groups = []
+    for label in range(int(segmentation.labels.max()) + 1):
+        vertices = np.flatnonzero(segmentation.labels == label)
+        group_points = points[:, vertices]
+        if np.ptp(group_points, axis=0).max() == 0:
+            groups.append(static_graph(vertices, frames))
+            continue
+        candidates = find_candidates(group_points, template.window, min_jump(template.window))
+        graph = build_graph(vertices, frames, candidates, partial(blend_lengths, group_points))
+        groups.append(graph)
+    return MotionGraphLayer(
+        template=template.path,
+        data_hash=data_hash(template),
+        times=template.times,
+        labels=segmentation.labels,
+        components=segmentation.components,
+        groups=tuple(groups),
+    )

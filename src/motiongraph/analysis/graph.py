@@ -1,0 +1,157 @@
+"""Per-group motion graphs, pruned so that no walk can dead-end, and the template's motion
+graph layer that holds them. Building a graph and walking it are separate steps."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import sparse
+from scipy.sparse import csgraph
+
+from motiongraph.analysis.transitions import Candidates
+
+RELATIVE_THRESHOLD = 3.0  # accept jumps up to 3x the cost of skipping one frame...
+MIN_KEPT_SHARE = 0.5  # ...or more, until the pruned graph keeps half of the clip
+
+
+@dataclass(frozen=True)
+class GroupGraph:
+    """One vertex group's motion graph over the template's frames (0-based indices)."""
+
+    vertices: np.ndarray  # (Vg,) int32 vertex indices of the group
+    kept: np.ndarray  # (F,) bool, frames in the strongly connected part
+    sources: np.ndarray  # (T,) int32, a jump happens after this frame...
+    targets: np.ndarray  # (T,) int32, ...and plays this frame next
+    costs: np.ndarray  # (T,) float32, relative cost (1 = skipping one frame)
+    blends: np.ndarray  # (T,) int32, frames crossfaded, odd, centred on the jump
+    threshold: float  # the largest relative cost accepted
+    static: bool = False  # the group does not move: any frame serves
+
+    @property
+    def frame_count(self) -> int:
+        return int(self.kept.size)
+
+    @property
+    def kept_share(self) -> float:
+        return float(self.kept.mean())
+
+    @property
+    def mean_out_degree(self) -> float:
+        """Edges (playing on, or jumping) per kept frame."""
+        kept = np.flatnonzero(self.kept)
+        if kept.size == 0:
+            return 0.0
+        natural = int(np.count_nonzero(self.kept[kept[kept + 1 < self.kept.size] + 1]))
+        return (natural + self.sources.size) / kept.size
+
+    def successors(self) -> sparse.csr_matrix:
+        """(F, F) adjacency of playable edges: natural ones and jumps."""
+        return _adjacency(self.frame_count, self.sources, self.targets, self.kept)
+
+
+@dataclass(frozen=True)
+class MotionGraphLayer:
+    """A template's analysis: its vertex groups and one motion graph per group."""
+
+    template: str  # prim path
+    data_hash: str  # of the template data and settings the analysis depends on
+    times: np.ndarray  # (F,) template time codes; graph frame f is times[f]
+    labels: np.ndarray  # (V,) int32 group of each vertex
+    components: int  # ICA components used
+    groups: tuple[GroupGraph, ...]
+
+    @property
+    def group_count(self) -> int:
+        return len(self.groups)
+
+
+def _adjacency(frames: int, sources, targets, kept=None) -> sparse.csr_matrix:
+    rows = np.concatenate([np.arange(frames - 1), sources])
+    cols = np.concatenate([np.arange(1, frames), targets])
+    if kept is not None:
+        ok = kept[rows] & kept[cols]
+        rows, cols = rows[ok], cols[ok]
+    return sparse.csr_matrix((np.ones(rows.size), (rows, cols)), shape=(frames, frames))
+
+
+def _largest_strong_part(frames: int, sources, targets) -> np.ndarray:
+    count, parts = csgraph.connected_components(
+        _adjacency(frames, sources, targets), directed=True, connection="strong"
+    )
+    sizes = np.bincount(parts, minlength=count)
+    if sizes.max() < 2:
+        return np.zeros(frames, dtype=bool)
+    return parts == np.argmax(sizes)
+
+
+def build_graph(
+    vertices: np.ndarray, frames: int, candidates: Candidates, blends_for
+) -> GroupGraph:
+    """Accept the cheapest candidates up to the threshold, more if the graph would keep too
+    little of the clip, and prune to the largest strongly connected part.
+
+    blends_for(sources, targets) gives the blend length of each accepted transition.
+    """
+    cheap = int(
+        np.searchsorted(
+            candidates.costs, RELATIVE_THRESHOLD * candidates.natural_cost, side="right"
+        )
+    )
+    count = _smallest_count(frames, candidates, cheap)
+    sources, targets = candidates.sources[:count], candidates.targets[:count]
+    kept = _largest_strong_part(frames, sources, targets)
+    inside = kept[sources] & kept[targets]
+    sources, targets = sources[inside], targets[inside]
+    costs = candidates.costs[:count][inside]
+    natural = candidates.natural_cost
+    threshold = RELATIVE_THRESHOLD
+    if count > cheap and natural > 0:  # raised to keep enough of the clip
+        threshold = float(candidates.costs[count - 1] / natural)
+    return GroupGraph(
+        vertices=vertices.astype(np.int32),
+        kept=kept,
+        sources=sources.astype(np.int32),
+        targets=targets.astype(np.int32),
+        costs=(costs / natural if natural > 0 else costs).astype(np.float32),
+        blends=blends_for(sources, targets),
+        threshold=threshold,
+    )
+
+
+def _smallest_count(frames: int, candidates: Candidates, cheap: int) -> int:
+    """The fewest cheapest candidates (at least `cheap`) whose graph keeps MIN_KEPT_SHARE.
+
+    Coverage only grows as edges are added, so a binary search finds it."""
+
+    def share(count: int) -> float:
+        kept = _largest_strong_part(frames, candidates.sources[:count], candidates.targets[:count])
+        return float(kept.mean())
+
+    total = candidates.costs.size
+    if share(cheap) >= MIN_KEPT_SHARE or cheap >= total:
+        return cheap
+    if share(total) < MIN_KEPT_SHARE:
+        return total
+    lo, hi = cheap, total  # share(lo) too small, share(hi) enough
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if share(mid) >= MIN_KEPT_SHARE:
+            hi = mid
+        else:
+            lo = mid
+    return hi
+
+
+def static_graph(vertices: np.ndarray, frames: int) -> GroupGraph:
+    """A group that does not move: play on, and loop from the last frame to the first."""
+    return GroupGraph(
+        vertices=vertices.astype(np.int32),
+        kept=np.ones(frames, dtype=bool),
+        sources=np.array([frames - 1], dtype=np.int32),
+        targets=np.array([0], dtype=np.int32),
+        costs=np.zeros(1, dtype=np.float32),
+        blends=np.ones(1, dtype=np.int32),
+        threshold=0.0,
+        static=True,
+    )

@@ -1,0 +1,192 @@
+"""Vertex groups: FastICA on the windowed velocity matrix, k-means on the mixing matrix,
+then clean-up on the mesh so that each group is one connected part of the object."""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import sparse
+from scipy.sparse import csgraph
+from scipy.spatial import cKDTree
+from sklearn.cluster import KMeans
+from sklearn.decomposition import PCA, FastICA
+from sklearn.exceptions import ConvergenceWarning
+from sklearn.metrics import silhouette_score
+
+# Automatic choices (the paper leaves them open):
+EXPLAINED_VARIANCE = 0.9  # components: fewest that explain this share of V^'s variance
+MAX_COMPONENTS = 10
+MAX_GROUPS = 8  # groups: the k in [2, MAX_GROUPS] with the best silhouette of A's rows
+MIN_SILHOUETTE = 0.25  # below this no split is convincing, and the template is one group
+SILHOUETTE_SAMPLE = 2000
+MIN_GROUP_SHARE = 0.02  # smaller groups merge into a neighbour: too small to move alone
+SMOOTHING_PASSES = 4
+
+
+@dataclass(frozen=True)
+class Segmentation:
+    labels: np.ndarray  # (V,) int32 group of each vertex, groups numbered 0..G-1
+    components: int  # ICA components used
+    silhouettes: dict[int, float]  # k -> silhouette, when the group count was chosen
+
+
+def segment(
+    speed_matrix: np.ndarray,
+    adjacency: sparse.csr_matrix,
+    vertex_groups: int = 0,
+    components: int = 0,
+    seed: int = 0,
+) -> Segmentation:
+    """Split the vertices into groups that move independently.
+
+    speed_matrix: (V, T) windowed velocity matrix. adjacency: (V, V) vertex neighbours.
+    vertex_groups, components: 0 chooses automatically.
+    """
+    vertices, samples = speed_matrix.shape
+    # ICA sees time as samples and vertices as mixed signals: V^.T = S A.T.
+    signals = speed_matrix.T
+    limit = max(1, min(MAX_COMPONENTS, samples - 1, vertices))
+    if components == 0:
+        components = _choose_components(signals, limit, seed)
+    components = min(components, samples - 1, vertices)
+    if signals.std() == 0 or components < 1:
+        labels = np.zeros(vertices, dtype=np.int32)
+        return Segmentation(labels, 0, {})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        ica = FastICA(
+            n_components=components,
+            whiten="unit-variance",
+            max_iter=400,
+            tol=1e-3,
+            random_state=seed,
+        )
+        ica.fit(signals)
+    mixing = ica.mixing_  # (V, components)
+
+    silhouettes: dict[int, float] = {}
+    if vertex_groups == 0:
+        vertex_groups, silhouettes = _choose_groups(mixing, seed)
+    vertex_groups = min(vertex_groups, vertices)
+    if vertex_groups > 1:
+        labels = KMeans(vertex_groups, n_init=4, random_state=seed).fit_predict(mixing)
+    else:
+        labels = np.zeros(vertices, dtype=np.int64)
+    labels = make_coherent(labels, adjacency)
+    return Segmentation(labels.astype(np.int32), components, silhouettes)
+
+
+def _choose_components(signals: np.ndarray, limit: int, seed: int) -> int:
+    if limit <= 1 or signals.std() == 0:
+        return 1
+    pca = PCA(n_components=limit, random_state=seed).fit(signals)
+    explained = np.cumsum(pca.explained_variance_ratio_)
+    return int(min(limit, max(2, np.searchsorted(explained, EXPLAINED_VARIANCE) + 1)))
+
+
+def _choose_groups(mixing: np.ndarray, seed: int) -> tuple[int, dict[int, float]]:
+    vertices = mixing.shape[0]
+    largest = min(MAX_GROUPS, int(1 / MIN_GROUP_SHARE), vertices - 1)
+    scores: dict[int, float] = {}
+    for k in range(2, largest + 1):
+        labels = KMeans(k, n_init=4, random_state=seed).fit_predict(mixing)
+        if len(np.unique(labels)) < 2:
+            break
+        scores[k] = float(
+            silhouette_score(
+                mixing,
+                labels,
+                sample_size=min(vertices, SILHOUETTE_SAMPLE),
+                random_state=seed,
+            )
+        )
+    if not scores:
+        return 1, scores
+    best = max(scores, key=scores.get)
+    return (best if scores[best] >= MIN_SILHOUETTE else 1), scores
+
+
+def make_coherent(labels: np.ndarray, adjacency: sparse.csr_matrix) -> np.ndarray:
+    """Majority-smooth labels over mesh neighbours, then grow the groups' large parts over
+    every island too small to move alone, so that a group is a part of the object."""
+    labels = np.asarray(labels, dtype=np.int64)
+    vertices = labels.size
+    adjacency = adjacency.tocsr()
+    for _ in range(SMOOTHING_PASSES):
+        smoothed = _majority(adjacency @ _one_hot(labels) + _one_hot(labels))
+        if np.array_equal(smoothed, labels):
+            break
+        labels = smoothed
+    minimum = max(4, int(np.ceil(MIN_GROUP_SHARE * vertices)))
+    rows, cols = adjacency.nonzero()
+    for _ in range(vertices):  # each pass moves an island's border; bounded by its size
+        same = labels[rows] == labels[cols]
+        graph = sparse.csr_matrix(
+            (np.ones(same.sum()), (rows[same], cols[same])), shape=(vertices, vertices)
+        )
+        count, parts = csgraph.connected_components(graph, directed=False)
+        doomed = (np.bincount(parts, minlength=count) < minimum)[parts]
+        if not doomed.any():
+            break
+        kept = sparse.diags((~doomed).astype(np.float64))
+        votes = adjacency @ kept @ _one_hot(labels)
+        reached = doomed & (votes.sum(axis=1).A1 > 0)
+        if not reached.any():  # what is left are separate pieces of the mesh
+            break
+        labels[reached] = _majority(votes)[reached]
+    return _renumber(labels)
+
+
+def _majority(votes: sparse.csr_matrix) -> np.ndarray:
+    return np.asarray(votes.argmax(axis=1)).ravel()
+
+
+def _one_hot(labels: np.ndarray) -> sparse.csr_matrix:
+    size = labels.size
+    return sparse.csr_matrix(
+        (np.ones(size), (np.arange(size), labels)), shape=(size, labels.max() + 1)
+    )
+
+
+def _renumber(labels: np.ndarray) -> np.ndarray:
+    """Groups numbered in the order of their first vertex, so numbering is stable."""
+    _, first = np.unique(labels, return_index=True)
+    order = labels[np.sort(first)]
+    mapping = np.empty(labels.max() + 1, dtype=np.int64)
+    mapping[order] = np.arange(order.size)
+    return mapping[labels]
+
+
+def vertex_adjacency(
+    vertex_count: int,
+    face_vertex_counts: np.ndarray | None,
+    face_vertex_indices: np.ndarray | None,
+    rest_points: np.ndarray,
+    neighbours: int = 6,
+) -> sparse.csr_matrix:
+    """Symmetric vertex adjacency: mesh edges, or nearest neighbours for point clouds."""
+    if (
+        face_vertex_counts is not None
+        and face_vertex_indices is not None
+        and len(face_vertex_indices)
+    ):
+        counts = np.asarray(face_vertex_counts, dtype=np.int64)
+        indices = np.asarray(face_vertex_indices, dtype=np.int64)
+        starts = np.repeat(np.cumsum(counts) - counts, counts)
+        position = np.arange(indices.size) - starts
+        following = starts + (position + 1) % np.repeat(counts, counts)
+        rows, cols = indices, indices[following]
+    else:
+        k = min(neighbours + 1, vertex_count)
+        _, nearest = cKDTree(rest_points).query(rest_points, k=k)
+        rows = np.repeat(np.arange(vertex_count), k - 1)
+        cols = nearest[:, 1:].ravel()
+    matrix = sparse.csr_matrix(
+        (np.ones(rows.size), (rows, cols)), shape=(vertex_count, vertex_count)
+    )
+    matrix = ((matrix + matrix.T) > 0).astype(np.float64)
+    matrix.setdiag(0)
+    matrix.eliminate_zeros()
+    return matrix.tocsr()

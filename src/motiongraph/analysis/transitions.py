@@ -1,0 +1,143 @@
+"""Candidate transitions of one vertex group: where the clip can jump without a visible pop.
+
+A transition (i -> t) means: after frame i, play frame t instead of i + 1. Its cost is
+D(i + 1, t), the windowed distance between the frame it replaces and the frame it plays:
+
+    D(p, q) = alpha * sum_{k=-n}^{n} |X[p+k] - X[q+k]|^2 / natural position cost
+            + beta  * sum_{k=-n}^{n-1} |X'[p+k] - X'[q+k]|^2 / natural velocity cost
+
+over the group's vertices, where the natural cost is the median cost of skipping one frame,
+D(f, f + 1). Both terms are relative, so a threshold is a multiple of the group's own
+frame-to-frame change and no user has to guess an absolute number.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+POSITION_WEIGHT = 1.0  # alpha
+VELOCITY_WEIGHT = 1.0  # beta
+MAX_HALF_BLEND = 8  # a blend spans at most 2 * 8 + 1 frames
+ACCELERATION_BUDGET = 0.5  # a blend may add this share of the group's largest acceleration
+
+
+@dataclass(frozen=True)
+class Candidates:
+    """Local minima of the cost matrix, sorted by cost (cheapest first)."""
+
+    sources: np.ndarray  # (C,) int, frame i after which the jump happens
+    targets: np.ndarray  # (C,) int, frame t played next
+    costs: np.ndarray  # (C,) relative cost D(i + 1, t)
+    natural_cost: float  # median D(f, f + 1): the cost of skipping one frame
+
+
+def squared_distances(rows: np.ndarray) -> np.ndarray:
+    """All pairwise squared distances between rows, from one BLAS product."""
+    norms = np.einsum("ij,ij->i", rows, rows)
+    gram = rows @ rows.T
+    return np.maximum(norms[:, None] + norms[None, :] - 2.0 * gram, 0.0)
+
+
+def _diagonal_window(matrix: np.ndarray, lo: int, hi: int, start: int, stop: int) -> np.ndarray:
+    """sum_{k=lo}^{hi} matrix[p + k, q + k] for p, q in [start, stop)."""
+    size = stop - start
+    out = np.zeros((size, size))
+    for k in range(lo, hi + 1):  # 2n + 1 shifted slices, each a whole-matrix add
+        out += matrix[start + k : start + k + size, start + k : start + k + size]
+    return out
+
+
+def cost_matrix(points: np.ndarray, window: int) -> tuple[np.ndarray, float]:
+    """The windowed cost D over frames [n, F - n - 1], divided by the natural costs.
+
+    points: (F, Vg, 3) the group's positions. Returns (D, natural cost) where D[a, b] is the
+    cost between frames a + n and b + n.
+    """
+    frames = points.shape[0]
+    flat = points.reshape(frames, -1).astype(np.float64)
+    position = _diagonal_window(squared_distances(flat), -window, window, window, frames - window)
+    velocity = _diagonal_window(
+        squared_distances(np.diff(flat, axis=0)), -window, window - 1, window, frames - window
+    )
+    terms = []
+    for matrix, weight in ((position, POSITION_WEIGHT), (velocity, VELOCITY_WEIGHT)):
+        natural = float(np.median(np.diagonal(matrix, 1)))
+        terms.append(weight * matrix / natural if natural > 0 else np.zeros_like(matrix))
+    cost = terms[0] + terms[1]
+    natural_cost = float(np.median(np.diagonal(cost, 1))) if cost.shape[0] > 1 else 0.0
+    return cost, natural_cost
+
+
+def find_candidates(points: np.ndarray, window: int, min_jump: int) -> Candidates:
+    """Every local minimum of D (in its 3 x 3 neighbourhood) that jumps at least min_jump
+    frames away from where the clip would have gone."""
+    cost, natural_cost = cost_matrix(points, window)
+    frames = points.shape[0]
+    is_minimum = cost == ndimage.minimum_filter(cost, size=3, mode="nearest")
+    # A flat neighbourhood is no minimum: it would admit every jump of a static group.
+    is_minimum &= cost < ndimage.maximum_filter(cost, size=3, mode="nearest")
+    a, b = np.nonzero(is_minimum)
+    keep = np.abs(b - a) >= min_jump
+    a, b = a[keep], b[keep]
+    costs = cost[a, b]
+    order = np.argsort(costs, kind="stable")
+    # D index a is frame a + n, the frame replaced: the jump happens after frame a + n - 1.
+    sources = a[order] + window - 1
+    targets = b[order] + window
+    valid = (sources >= 0) & (sources < frames - 1)
+    return Candidates(
+        sources=sources[valid],
+        targets=targets[valid],
+        costs=costs[order][valid],
+        natural_cost=natural_cost,
+    )
+
+
+def blend_lengths(points: np.ndarray, sources: np.ndarray, targets: np.ndarray) -> np.ndarray:
+    """Frames of crossfade (odd, centred on the jump) for each transition.
+
+    The blend mixes the old timeline (i + 1 + u) into the new one (t + u), u in [-h, h],
+    with a smoothstep weight over 2h + 2 steps. The acceleration it adds is about
+    6 |d| / L^2 + 3 |d'| / L, where d is the mismatch between the timelines before and after
+    the jump (the pre- and post-playing costs) and L = 2h + 2. h is the shortest half-width
+    that keeps this under ACCELERATION_BUDGET times the group's largest source acceleration,
+    so a close match blends briefly and a looser one over more frames.
+    """
+    frames = points.shape[0]
+    pts = points.astype(np.float32)
+    steps = np.diff(pts, axis=0)
+    accel = _largest_norm(steps[1:] - steps[:-1])
+    budget = ACCELERATION_BUDGET * max(float(accel.max()), 1e-12)
+    old = sources + 1
+    room = np.minimum.reduce([old, targets, frames - 1 - old, frames - 1 - targets])
+    room = np.clip(room - 1, 0, MAX_HALF_BLEND)  # leave a frame for the velocity mismatch
+
+    # Largest mismatch of position and of velocity at each offset u, over the vertices.
+    offsets = np.arange(-MAX_HALF_BLEND, MAX_HALF_BLEND + 1)
+    position = np.zeros((sources.size, offsets.size))
+    velocity = np.zeros((sources.size, offsets.size))
+    for column, u in enumerate(offsets):
+        o = np.clip(old + u, 0, frames - 2)
+        t = np.clip(targets + u, 0, frames - 2)
+        position[:, column] = _largest_norm(pts[t] - pts[o])
+        velocity[:, column] = _largest_norm(steps[t] - steps[o])
+
+    half = np.full(sources.size, -1)
+    for h in range(MAX_HALF_BLEND + 1):
+        span = slice(MAX_HALF_BLEND - h, MAX_HALF_BLEND + h + 1)
+        steps = 2 * h + 2
+        added = (
+            6 * position[:, span].max(axis=1) / steps**2 + 3 * velocity[:, span].max(axis=1) / steps
+        )
+        fits = (half < 0) & ((added <= budget) | (h >= room))
+        half[fits] = h
+    half[half < 0] = room[half < 0]
+    return (2 * np.minimum(half, room) + 1).astype(np.int32)
+
+
+def _largest_norm(vectors: np.ndarray) -> np.ndarray:
+    """max over vertices of |v|, for (..., V, 3) arrays."""
+    return np.sqrt(np.einsum("...vc,...vc->...v", vectors, vectors).max(axis=-1))

@@ -1,0 +1,25 @@
+"""One exception base for every failure a user can cause, with subclasses named for it.
+
+Messages are one line: they name the file, prim or attribute, quote the bad value and say
+what would be valid. The command line prints them without a traceback and exits with 1.
+"""
+
+
+class MotionGraphError(Exception):
+    """Base of every error motiongraph raises for bad input."""
+
+
+class StageFileError(MotionGraphError):
+    """A file that does not exist, is not USD, or cannot be written."""
+
+
+class ContractError(MotionGraphError):
+    """A stage that breaks the stage contract (shared/SCHEMA.md)."""
+
+
+class ParameterError(MotionGraphError):
+    """A parameter given to a library call or on the command line is out of range."""
+
+
+class AnalysisError(MotionGraphError):
+    """A template whose motion cannot be made into a motion graph."""
