@@ -7,17 +7,18 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import sparse
+from scipy import linalg, sparse
 from scipy.sparse import csgraph
 from scipy.spatial import cKDTree
 from sklearn.cluster import KMeans
-from sklearn.decomposition import PCA, FastICA
+from sklearn.decomposition import FastICA
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.metrics import silhouette_score
 
 # Automatic choices (the paper leaves them open):
 EXPLAINED_VARIANCE = 0.9  # components: fewest that explain this share of V^'s variance
 MAX_COMPONENTS = 10
+RANK_TOLERANCE = 1e-8  # principal variances below this share of the largest are noise
 MAX_GROUPS = 8  # groups: the k in [2, MAX_GROUPS] with the best silhouette of A's rows
 MIN_SILHOUETTE = 0.25  # below this no split is convincing, and the template is one group
 SILHOUETTE_SAMPLE = 2000
@@ -47,24 +48,42 @@ def segment(
     vertices, samples = speed_matrix.shape
     # ICA sees time as samples and vertices as mixed signals: V^.T = S A.T.
     signals = speed_matrix.T
-    limit = max(1, min(MAX_COMPONENTS, samples - 1, vertices))
+    variance = _component_variance(signals)
+    rank = int(np.count_nonzero(variance > variance[0] * RANK_TOLERANCE)) if variance.size else 0
     if components == 0:
-        components = _choose_components(signals, limit, seed)
-    components = min(components, samples - 1, vertices)
-    if signals.std() == 0 or components < 1:
-        labels = np.zeros(vertices, dtype=np.int32)
-        return Segmentation(labels, 0, {})
+        explained = np.cumsum(variance) / max(variance.sum(), 1e-300)
+        components = max(2, int(np.searchsorted(explained, EXPLAINED_VARIANCE)) + 1)
+        components = min(components, MAX_COMPONENTS)
+    # More components than the motion has independent patterns cannot be separated.
+    components = min(components, rank)
+    if components < 1:
+        return Segmentation(np.zeros(vertices, dtype=np.int32), 0, {})
     with warnings.catch_warnings():
+        # Few distinct rows (vertices that move alike) and slow ICA convergence are normal.
         warnings.simplefilter("ignore", ConvergenceWarning)
-        ica = FastICA(
-            n_components=components,
-            whiten="unit-variance",
-            max_iter=400,
-            tol=1e-3,
-            random_state=seed,
-        )
-        ica.fit(signals)
-    mixing = ica.mixing_  # (V, components)
+        return _segment(signals, adjacency, components, vertex_groups, seed)
+
+
+def _segment(
+    signals: np.ndarray,
+    adjacency: sparse.csr_matrix,
+    components: int,
+    vertex_groups: int,
+    seed: int,
+) -> Segmentation:
+    vertices = signals.shape[1]
+    ica = FastICA(
+        n_components=components,
+        whiten="arbitrary-variance",
+        max_iter=400,
+        tol=1e-3,
+        random_state=seed,
+    )
+    ica.fit(signals)
+    # Scale the mixing as if the sources had unit variance (sklearn's own "unit-variance"
+    # whitening divides by zero on low-rank clips such as a sheet pinned along one edge).
+    scale = ica.transform(signals).std(axis=0)
+    mixing = ica.mixing_ * np.where(scale > 0, scale, 1.0)  # (V, components)
 
     silhouettes: dict[int, float] = {}
     if vertex_groups == 0:
@@ -78,12 +97,10 @@ def segment(
     return Segmentation(labels.astype(np.int32), components, silhouettes)
 
 
-def _choose_components(signals: np.ndarray, limit: int, seed: int) -> int:
-    if limit <= 1 or signals.std() == 0:
-        return 1
-    pca = PCA(n_components=limit, random_state=seed).fit(signals)
-    explained = np.cumsum(pca.explained_variance_ratio_)
-    return int(min(limit, max(2, np.searchsorted(explained, EXPLAINED_VARIANCE) + 1)))
+def _component_variance(signals: np.ndarray) -> np.ndarray:
+    """Variance along each principal direction of the centred signals, largest first."""
+    centred = signals - signals.mean(axis=0)
+    return linalg.svd(centred, compute_uv=False, check_finite=False) ** 2
 
 
 def _choose_groups(mixing: np.ndarray, seed: int) -> tuple[int, dict[int, float]]:

@@ -8,6 +8,7 @@ prim or attribute, quotes the bad value and says what would be valid.
 from __future__ import annotations
 
 import os
+import re
 
 import numpy as np
 from pxr import Pcp, Sdf, Tf, Usd, UsdGeom
@@ -515,9 +516,9 @@ def _matrix(matrix) -> np.ndarray:
 
 
 def _first_line(error: object) -> str:
+    """The message of a USD error without its C++ function, file and line."""
     text = str(error).strip()
-    for line in text.splitlines():
-        line = line.strip(" -\t")
-        if line and not line.startswith("Error in") and "Warning:" not in line:
-            return line.split(" -- ")[-1].split("Warning:")[0].strip()
-    return text
+    found = re.search(r" in file \S+ : '(.*?)'\s*$", text.splitlines()[0] if text else "")
+    if found:
+        return found.group(1)
+    return text.splitlines()[0].split(" -- ")[-1].split("Warning:")[0].strip() if text else ""

@@ -1,0 +1,58 @@
+"""Library call behind `motiongraph analyze`: read a stage, analyse its templates (reusing
+an analysis stored on the stage when it is current) and optionally write the layer."""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from motiongraph.analysis import MotionGraphLayer, analyze, data_hash
+from motiongraph.errors import ContractError
+from motiongraph.stage_data import StageData
+from motiongraph.usd.analysis_layer import read_analysis, write_analysis_layer
+from motiongraph.usd.read import open_stage, read_stage
+
+
+@dataclass(frozen=True)
+class StageAnalysis:
+    data: StageData
+    layers: dict[str, MotionGraphLayer]  # template path -> its analysis
+    reused: frozenset[str]  # templates whose stored analysis was current
+    seconds: float
+
+
+def analyze_stage(
+    file: str | os.PathLike,
+    output: str | os.PathLike | None = None,
+    command: str = "",
+    progress: Callable[[str], None] = lambda message: None,
+) -> StageAnalysis:
+    """Analyse every template of the stage; write the analysis layer to `output` if given."""
+    start = time.perf_counter()
+    stage = open_stage(file)
+    data = read_stage(stage)
+    if not data.templates:
+        raise ContractError(
+            f"{file}: has no motion templates; apply MotionGraphTemplateAPI to a Mesh whose "
+            "points are time-sampled"
+        )
+    layers: dict[str, MotionGraphLayer] = {}
+    reused = set()
+    for path, template in data.templates.items():
+        stored = read_analysis(stage.GetPrimAtPath(path), template.times, data_hash(template))
+        if stored is not None:
+            layers[path] = stored
+            reused.add(path)
+            progress(f"{path}: analysis is current, reused")
+            continue
+        began = time.perf_counter()
+        layers[path] = analyze(template)
+        progress(
+            f"{path}: {template.vertex_count} vertices x {template.frame_count} frames -> "
+            f"{layers[path].group_count} vertex groups in {time.perf_counter() - began:.2f} s"
+        )
+    if output is not None:
+        write_analysis_layer(output, stage, layers, command)
+    return StageAnalysis(data, layers, frozenset(reused), time.perf_counter() - start)

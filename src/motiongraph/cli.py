@@ -1,0 +1,93 @@
+"""The command line: one library call per command. Errors print one line and exit 1."""
+
+from __future__ import annotations
+
+import json
+import shlex
+import sys
+
+import click
+
+from motiongraph import PLUGIN_DIR, __version__
+from motiongraph.errors import MotionGraphError
+
+
+def _progress(quiet: bool):
+    return (lambda message: None) if quiet else (lambda message: click.echo(message, err=True))
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="motiongraph")
+def cli() -> None:
+    """Background crowds for OpenUSD: analyse motion templates, then compose many
+    duplicates that follow the forces and paths authored in the stage."""
+
+
+@cli.command("analyze")
+@click.argument("stage", type=click.Path(dir_okay=False))
+@click.option(
+    "-o",
+    "--output",
+    required=True,
+    type=click.Path(dir_okay=False),
+    help="The analysis layer to write (.usdc or .usda).",
+)
+@click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
+def analyze_command(stage: str, output: str, quiet: bool) -> None:
+    """Segment each template of STAGE into vertex groups and build one motion graph per
+    group; write them as a layer over STAGE that usdview can open."""
+    from motiongraph.analyze_stage import analyze_stage
+
+    result = analyze_stage(stage, output, command=_command_line(), progress=_progress(quiet))
+    groups = sum(layer.group_count for layer in result.layers.values())
+    click.echo(
+        f"wrote {output}: {len(result.layers)} templates, {groups} vertex groups "
+        f"({len(result.reused)} reused) in {result.seconds:.2f} s"
+    )
+
+
+@cli.command("inspect")
+@click.argument("stage", type=click.Path(dir_okay=False))
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON document.")
+def inspect_command(stage: str, as_json: bool) -> None:
+    """Describe the templates (vertex groups, motion graphs), arrows, paths and scatters of
+    STAGE, an input stage or an analysis layer."""
+    from motiongraph.inspect_stage import format_text, inspect_stage
+
+    report = inspect_stage(stage)
+    click.echo(json.dumps(report, indent=2) if as_json else format_text(report))
+
+
+@cli.command("plugin-path")
+def plugin_path_command() -> None:
+    """Print the folder of the motionGraph schema plugin, for PXR_PLUGINPATH_NAME."""
+    click.echo(str(PLUGIN_DIR))
+
+
+def _command_line() -> str:
+    return shlex.join(["motiongraph", *sys.argv[1:]])
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the command line; return the exit status instead of raising."""
+    try:
+        cli.main(args=argv, prog_name="motiongraph", standalone_mode=False)
+    except MotionGraphError as error:
+        click.echo(f"motiongraph: error: {error}", err=True)
+        return 1
+    except click.exceptions.Abort:
+        click.echo("motiongraph: aborted", err=True)
+        return 130
+    except click.ClickException as error:
+        error.show()
+        return error.exit_code
+    return 0
+
+
+def run() -> None:
+    """Console-script entry point."""
+    sys.exit(main())
+
+
+if __name__ == "__main__":
+    run()

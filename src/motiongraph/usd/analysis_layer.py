@@ -1,0 +1,188 @@
+"""The analysis layer: each template's vertex groups and motion graphs, as USD.
+
+The layer is an overlay on the input stage: it sublayers the input by relative path and
+adds, over each template prim,
+
+- a GeomSubset per vertex group (elementType point, family motionGraph:vertexGroups, a
+  partition), carrying that group's motion graph as motionGraph:analysis:* attributes;
+- primvars:displayColor per vertex, one colour per group, so usdview shows the groups;
+- motionGraph:analysis:hash, the hash of the template data the analysis was made from.
+
+Frames are written as the template's time codes. Opening the layer shows the input with its
+groups coloured; reading it back gives the same MotionGraphLayer as the analysis made.
+"""
+
+from __future__ import annotations
+
+import colorsys
+import os
+
+import numpy as np
+from pxr import Sdf, Usd, UsdGeom, Vt
+
+from motiongraph.analysis import GroupGraph, MotionGraphLayer
+from motiongraph.usd.files import atomic_layer, check_not_input, provenance
+
+FAMILY = "motionGraph:vertexGroups"
+PREFIX = "motionGraph:analysis:"
+HASH = PREFIX + "hash"
+
+
+def group_colors(count: int) -> np.ndarray:
+    """Distinct, evenly spaced hues (golden-ratio steps), one per group."""
+    hues = (np.arange(count) * 0.618034) % 1.0
+    return np.array([colorsys.hsv_to_rgb(h, 0.65, 0.95) for h in hues], dtype=np.float32)
+
+
+def write_analysis_layer(
+    output: str | os.PathLike,
+    stage: Usd.Stage,
+    layers: dict[str, MotionGraphLayer],
+    command: str,
+) -> None:
+    """Write the analysis of the stage's templates to `output`, atomically."""
+    output = os.fspath(output)
+    check_not_input(output, stage)
+    source = stage.GetRootLayer().realPath
+    with atomic_layer(output) as layer:
+        layer.subLayerPaths.append(_relative(source, output))
+        _copy_stage_metadata(stage, layer)
+        layer.customLayerData = provenance(command, stage)
+        with Sdf.ChangeBlock():
+            for analysis in layers.values():
+                _write_template(layer, stage.GetPrimAtPath(analysis.template), analysis)
+
+
+def _write_template(layer: Sdf.Layer, prim: Usd.Prim, analysis: MotionGraphLayer) -> None:
+    path = Sdf.Path(analysis.template)
+    spec = Sdf.CreatePrimInLayer(layer, path)
+    _attribute(spec, HASH, Sdf.ValueTypeNames.String, analysis.data_hash)
+    _attribute(spec, PREFIX + "components", Sdf.ValueTypeNames.Int, analysis.components)
+    _attribute(
+        spec,
+        f"subsetFamily:{FAMILY}:familyType",
+        Sdf.ValueTypeNames.Token,
+        "partition",
+        uniform=True,
+    )
+
+    colors = group_colors(analysis.group_count)[analysis.labels]
+    color = _attribute(
+        spec,
+        "primvars:displayColor",
+        Sdf.ValueTypeNames.Color3fArray,
+        Vt.Vec3fArray.FromNumpy(colors),
+    )
+    color.SetInfo("interpolation", UsdGeom.Tokens.vertex)
+    if prim.GetAttribute("primvars:displayColor:indices").HasAuthoredValue():
+        _attribute(
+            spec, "primvars:displayColor:indices", Sdf.ValueTypeNames.IntArray, Sdf.ValueBlock()
+        )
+
+    times = analysis.times.astype(np.int64)
+    for index, group in enumerate(analysis.groups):
+        subset = Sdf.PrimSpec(spec, f"vertexGroup{index}", Sdf.SpecifierDef, "GeomSubset")
+        _attribute(subset, "elementType", Sdf.ValueTypeNames.Token, "point", uniform=True)
+        _attribute(subset, "familyName", Sdf.ValueTypeNames.Token, FAMILY, uniform=True)
+        _attribute(subset, "indices", Sdf.ValueTypeNames.IntArray, _ints(group.vertices))
+        _attribute(
+            subset, PREFIX + "keptFrames", Sdf.ValueTypeNames.IntArray, _ints(times[group.kept])
+        )
+        _attribute(
+            subset,
+            PREFIX + "transitionSources",
+            Sdf.ValueTypeNames.IntArray,
+            _ints(times[group.sources]),
+        )
+        _attribute(
+            subset,
+            PREFIX + "transitionTargets",
+            Sdf.ValueTypeNames.IntArray,
+            _ints(times[group.targets]),
+        )
+        _attribute(
+            subset,
+            PREFIX + "transitionCosts",
+            Sdf.ValueTypeNames.FloatArray,
+            Vt.FloatArray.FromNumpy(group.costs.astype(np.float32)),
+        )
+        _attribute(subset, PREFIX + "blendFrames", Sdf.ValueTypeNames.IntArray, _ints(group.blends))
+        _attribute(subset, PREFIX + "threshold", Sdf.ValueTypeNames.Float, group.threshold)
+        _attribute(subset, PREFIX + "static", Sdf.ValueTypeNames.Bool, group.static)
+
+
+def read_analysis(prim: Usd.Prim, times: np.ndarray, data_hash: str) -> MotionGraphLayer | None:
+    """The analysis stored on a template prim, or None when there is none or it is stale."""
+    stored = prim.GetAttribute(HASH)
+    if not stored or stored.Get() != data_hash:
+        return None
+    subsets = [s for s in UsdGeom.Subset.GetGeomSubsets(UsdGeom.Imageable(prim), familyName=FAMILY)]
+    subsets.sort(key=lambda s: int(s.GetPrim().GetName().removeprefix("vertexGroup") or 0))
+    frame_of = {int(t): f for f, t in enumerate(times)}
+    groups = []
+    vertex_count = 0
+    for subset in subsets:
+        p = subset.GetPrim()
+
+        def get(name: str, p: Usd.Prim = p):
+            return p.GetAttribute(PREFIX + name).Get()
+
+        def frames(name: str) -> np.ndarray:
+            return np.array([frame_of[int(t)] for t in get(name)], dtype=np.int32)
+
+        kept = np.zeros(times.size, dtype=bool)
+        kept[frames("keptFrames")] = True
+        vertices = np.asarray(subset.GetIndicesAttr().Get(), dtype=np.int32)
+        vertex_count += vertices.size
+        groups.append(
+            GroupGraph(
+                vertices=vertices,
+                kept=kept,
+                sources=frames("transitionSources"),
+                targets=frames("transitionTargets"),
+                costs=np.asarray(get("transitionCosts"), dtype=np.float32),
+                blends=np.asarray(get("blendFrames"), dtype=np.int32),
+                threshold=float(get("threshold")),
+                static=bool(get("static")),
+            )
+        )
+    labels = np.zeros(vertex_count, dtype=np.int32)
+    for index, group in enumerate(groups):
+        labels[group.vertices] = index
+    return MotionGraphLayer(
+        template=str(prim.GetPath()),
+        data_hash=data_hash,
+        times=times,
+        labels=labels,
+        components=int(prim.GetAttribute(PREFIX + "components").Get()),
+        groups=tuple(groups),
+    )
+
+
+def _attribute(spec: Sdf.PrimSpec, name: str, type_name, value, uniform: bool = False):
+    variability = Sdf.VariabilityUniform if uniform else Sdf.VariabilityVarying
+    attr = Sdf.AttributeSpec(spec, name, type_name, variability)
+    attr.default = value
+    return attr
+
+
+def _ints(values: np.ndarray) -> Vt.IntArray:
+    return Vt.IntArray.FromNumpy(np.ascontiguousarray(values, dtype=np.int32))
+
+
+def _relative(target: str, output: str) -> str:
+    path = os.path.relpath(target, os.path.dirname(os.path.abspath(output)))
+    return path.replace(os.sep, "/") if path.startswith(".") else "./" + path.replace(os.sep, "/")
+
+
+def _copy_stage_metadata(stage: Usd.Stage, layer: Sdf.Layer) -> None:
+    root = stage.GetRootLayer()
+    layer.timeCodesPerSecond = stage.GetTimeCodesPerSecond()
+    layer.framesPerSecond = stage.GetFramesPerSecond()
+    if root.HasStartTimeCode():
+        layer.startTimeCode = root.startTimeCode
+    if root.HasEndTimeCode():
+        layer.endTimeCode = root.endTimeCode
+    pseudo = layer.pseudoRoot
+    pseudo.SetInfo("upAxis", UsdGeom.GetStageUpAxis(stage))
+    pseudo.SetInfo("metersPerUnit", UsdGeom.GetStageMetersPerUnit(stage))

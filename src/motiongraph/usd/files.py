@@ -1,0 +1,70 @@
+"""Writing output files safely: atomically, never over an input, with provenance."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import sys
+import tempfile
+from collections.abc import Iterator
+
+from pxr import Sdf, Usd
+
+from motiongraph.errors import StageFileError
+
+
+def check_not_input(output: str, stage: Usd.Stage) -> None:
+    """Refuse to write over the input stage or any file it uses."""
+    target = os.path.realpath(output)
+    for layer in stage.GetUsedLayers():
+        if layer.realPath and os.path.realpath(layer.realPath) == target:
+            raise StageFileError(
+                f"{output}: is a file the input stage uses ({layer.identifier}); input files "
+                "are never written, choose another output path"
+            )
+
+
+@contextlib.contextmanager
+def atomic_layer(output: str) -> Iterator[Sdf.Layer]:
+    """A new layer that lands at `output` only if the block completes.
+
+    It is written under a temporary name in the output's folder (same file format, taken
+    from the extension) and renamed over `output`; on any error the temporary file is
+    removed and an existing `output` is left as it was.
+    """
+    folder = os.path.dirname(os.path.abspath(output))
+    extension = os.path.splitext(output)[1]
+    if Sdf.FileFormat.FindByExtension(extension.lstrip(".")) is None:
+        raise StageFileError(
+            f"{output}: not a USD file name; valid extensions are .usd, .usda and .usdc"
+        )
+    if not os.path.isdir(folder):
+        raise StageFileError(f"{output}: the folder {folder} does not exist")
+    handle, temporary = tempfile.mkstemp(
+        prefix=f".{os.path.basename(output)}.", suffix=extension, dir=folder
+    )
+    os.close(handle)
+    try:
+        layer = Sdf.Layer.CreateAnonymous(extension)
+        yield layer
+        if not layer.Export(temporary):
+            raise StageFileError(f"{output}: could not be written")
+        os.replace(temporary, output)
+    finally:
+        if os.path.exists(temporary):
+            os.remove(temporary)
+
+
+def provenance(command: str, stage: Usd.Stage, **extra: object) -> dict:
+    """customLayerData recording how an output was made."""
+    from motiongraph import CONTRACT_VERSION, __version__
+
+    data = {
+        "motiongraph:version": __version__,
+        "motiongraph:contractVersion": CONTRACT_VERSION,
+        "motiongraph:command": command,
+        "motiongraph:input": stage.GetRootLayer().identifier,
+        "motiongraph:python": sys.version.split()[0],
+    }
+    data.update({f"motiongraph:{key}": value for key, value in extra.items()})
+    return data
