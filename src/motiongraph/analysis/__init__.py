@@ -8,7 +8,7 @@ from functools import partial
 import numpy as np
 
 from motiongraph.analysis.graph import GroupGraph, MotionGraphLayer, build_graph, static_graph
-from motiongraph.analysis.segment import segment, vertex_adjacency
+from motiongraph.analysis.segment import segment_vertices, vertex_adjacency
 from motiongraph.analysis.transitions import blend_lengths, find_candidates
 from motiongraph.analysis.velocity import windowed_speed_matrix
 from motiongraph.stage_data import Template
@@ -51,7 +51,7 @@ def analyze(template: Template) -> MotionGraphLayer:
     adjacency = vertex_adjacency(
         vertex_count, template.face_vertex_counts, template.face_vertex_indices, points[0]
     )
-    segmentation = segment(
+    segmentation = segment_vertices(
         windowed_speed_matrix(points, template.window),
         adjacency,
         vertex_groups=template.vertex_groups,

@@ -33,7 +33,7 @@ class Segmentation:
     silhouettes: dict[int, float]  # k -> silhouette, when the group count was chosen
 
 
-def segment(
+def segment_vertices(
     speed_matrix: np.ndarray,
     adjacency: sparse.csr_matrix,
     vertex_groups: int = 0,
@@ -46,10 +46,12 @@ def segment(
     vertex_groups, components: 0 chooses automatically.
     """
     vertices, samples = speed_matrix.shape
-    # ICA sees time as samples and vertices as mixed signals: V^.T = S A.T.
-    signals = speed_matrix.T
-    variance = _component_variance(signals)
-    rank = int(np.count_nonzero(variance > variance[0] * RANK_TOLERANCE)) if variance.size else 0
+    # ICA sees time as samples and vertices as mixed signals: V^.T = S A.T. Whitening by
+    # our own SVD (sklearn's divides by zero on low-rank clips, such as a pinned sheet).
+    signals = speed_matrix.T - speed_matrix.T.mean(axis=0)
+    u, sigma, vt = linalg.svd(signals, full_matrices=False, check_finite=False)
+    variance = sigma**2
+    rank = int(np.count_nonzero(variance > variance[0] * RANK_TOLERANCE)) if sigma.size else 0
     if components == 0:
         explained = np.cumsum(variance) / max(variance.sum(), 1e-300)
         components = max(2, int(np.searchsorted(explained, EXPLAINED_VARIANCE)) + 1)
@@ -58,33 +60,34 @@ def segment(
     components = min(components, rank)
     if components < 1:
         return Segmentation(np.zeros(vertices, dtype=np.int32), 0, {})
+    whitened = u[:, :components] * np.sqrt(samples)  # unit-variance principal signals
     with warnings.catch_warnings():
         # Few distinct rows (vertices that move alike) and slow ICA convergence are normal.
         warnings.simplefilter("ignore", ConvergenceWarning)
-        return _segment(signals, adjacency, components, vertex_groups, seed)
+        unmixing = _unmixing(whitened, seed)
+        # X = S A.T with S = Z W.T unit-variance sources, so A = V_c diag(sigma/sqrt(T)) W^-1.
+        mixing = (vt[:components].T * (sigma[:components] / np.sqrt(samples))) @ linalg.pinv(
+            unmixing
+        )
+        return _group(mixing, adjacency, components, vertex_groups, seed)
 
 
-def _segment(
-    signals: np.ndarray,
+def _unmixing(whitened: np.ndarray, seed: int) -> np.ndarray:
+    """FastICA's rotation of whitened signals into independent ones."""
+    if whitened.shape[1] == 1:
+        return np.ones((1, 1))
+    ica = FastICA(whiten=False, max_iter=400, tol=1e-3, random_state=seed)
+    return ica.fit(whitened).components_
+
+
+def _group(
+    mixing: np.ndarray,
     adjacency: sparse.csr_matrix,
     components: int,
     vertex_groups: int,
     seed: int,
 ) -> Segmentation:
-    vertices = signals.shape[1]
-    ica = FastICA(
-        n_components=components,
-        whiten="arbitrary-variance",
-        max_iter=400,
-        tol=1e-3,
-        random_state=seed,
-    )
-    ica.fit(signals)
-    # Scale the mixing as if the sources had unit variance (sklearn's own "unit-variance"
-    # whitening divides by zero on low-rank clips such as a sheet pinned along one edge).
-    scale = ica.transform(signals).std(axis=0)
-    mixing = ica.mixing_ * np.where(scale > 0, scale, 1.0)  # (V, components)
-
+    vertices = mixing.shape[0]
     silhouettes: dict[int, float] = {}
     if vertex_groups == 0:
         vertex_groups, silhouettes = _choose_groups(mixing, seed)
@@ -95,12 +98,6 @@ def _segment(
         labels = np.zeros(vertices, dtype=np.int64)
     labels = make_coherent(labels, adjacency)
     return Segmentation(labels.astype(np.int32), components, silhouettes)
-
-
-def _component_variance(signals: np.ndarray) -> np.ndarray:
-    """Variance along each principal direction of the centred signals, largest first."""
-    centred = signals - signals.mean(axis=0)
-    return linalg.svd(centred, compute_uv=False, check_finite=False) ** 2
 
 
 def _choose_groups(mixing: np.ndarray, seed: int) -> tuple[int, dict[int, float]]:

@@ -7,6 +7,7 @@ prim or attribute, quotes the bad value and says what would be valid.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 
@@ -48,15 +49,25 @@ def open_stage(file: str | os.PathLike) -> Usd.Stage:
         raise StageFileError(
             f"{file}: not a USD file; valid extensions are .usd, .usda, .usdc and .usdz"
         )
-    try:
-        stage = Usd.Stage.Open(file)
-    except Tf.ErrorException as error:
-        raise StageFileError(f"{file}: cannot be read as USD ({_first_line(error)})") from None
-    if stage is None:
-        raise StageFileError(f"{file}: cannot be read as USD")
-    for error in stage.GetCompositionErrors():
-        if error.errorType in (Pcp.ErrorType_InvalidAssetPath, Pcp.ErrorType_InvalidSublayerPath):
-            raise StageFileError(f"{file}: {_first_line(error)}")
+    # USD also prints the composition errors below as warnings; trap them so that a user sees
+    # the one line we raise (other warnings are passed on when the trap closes). The trap is
+    # new in recent usd-core; older ones print the warning too.
+    trapping = hasattr(Tf, "DiagnosticTrap")
+    with Tf.DiagnosticTrap() if trapping else contextlib.nullcontext() as trap:
+        try:
+            stage = Usd.Stage.Open(file)
+        except Tf.ErrorException as error:
+            raise StageFileError(f"{file}: cannot be read as USD ({_first_line(error)})") from None
+        if stage is None:
+            raise StageFileError(f"{file}: cannot be read as USD")
+        for error in stage.GetCompositionErrors():
+            if error.errorType in (
+                Pcp.ErrorType_InvalidAssetPath,
+                Pcp.ErrorType_InvalidSublayerPath,
+            ):
+                if trapping:
+                    trap.Clear()
+                raise StageFileError(f"{file}: {_first_line(error)}")
     return stage
 
 
@@ -167,8 +178,8 @@ def _check_frames(attr: Usd.Attribute, times: np.ndarray, window: int) -> None:
         )
     steps = np.diff(times)
     if not np.allclose(times, np.round(times)) or not np.allclose(steps, 1.0):
-        bad = times[1:][~np.isclose(steps, 1.0)]
-        at = f" (after time {bad[0] - 1:g} comes {bad[0]:g})" if bad.size else ""
+        bad = np.flatnonzero(~np.isclose(steps, 1.0))
+        at = f" (after time {times[bad[0]]:g} comes {times[bad[0] + 1]:g})" if bad.size else ""
         raise ContractError(
             f"{attr.GetPath()}: samples must sit on consecutive integer time codes, one per "
             f"frame{at}"
