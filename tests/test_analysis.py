@@ -125,8 +125,8 @@ def test_make_coherent_folds_small_islands():
 
 
 def test_user_chosen_group_and_component_counts_are_used():
-    counts, indices = grid_faces(16, 8)
-    points = wave_points(16, 8, frames=120)
+    counts, indices = grid_faces(20, 10)
+    points = wave_points(20, 10, frames=120)
     layer = analyze(template(points, counts, indices, vertex_groups=3, components=3))
     assert layer.components == 3
     assert layer.group_count == 3

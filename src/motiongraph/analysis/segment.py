@@ -19,10 +19,10 @@ from sklearn.metrics import silhouette_score
 EXPLAINED_VARIANCE = 0.9  # components: fewest that explain this share of V^'s variance
 MAX_COMPONENTS = 10
 RANK_TOLERANCE = 1e-8  # principal variances below this share of the largest are noise
-MAX_GROUPS = 8  # groups: the k in [2, MAX_GROUPS] with the best silhouette of A's rows
+MAX_GROUPS = 6  # groups: the k in [2, MAX_GROUPS] with the best silhouette of A's rows
 MIN_SILHOUETTE = 0.25  # below this no split is convincing, and the template is one group
 SILHOUETTE_SAMPLE = 2000
-MIN_GROUP_SHARE = 0.02  # smaller groups merge into a neighbour: too small to move alone
+MIN_GROUP_SHARE = 0.05  # smaller groups merge into a neighbour: too small to move alone
 SMOOTHING_PASSES = 4
 
 

@@ -67,7 +67,7 @@ def open_stage(file: str | os.PathLike) -> Usd.Stage:
             ):
                 if trapping:
                     trap.Clear()
-                raise StageFileError(f"{file}: {_first_line(error)}")
+                raise StageFileError(f"{file}: {_composition_message(error)}")
     return stage
 
 
@@ -109,8 +109,8 @@ def read_template(prim: Usd.Prim) -> Template:
     where = str(prim.GetPath())
     if not prim.IsA(UsdGeom.PointBased):
         raise ContractError(
-            f"{where}: MotionGraphTemplateAPI is applied to a {prim.GetTypeName() or 'typeless'} "
-            "prim; it needs a point-based prim such as a Mesh"
+            f"{where}: MotionGraphTemplateAPI is applied to {_kind(prim)}; it needs a "
+            "point-based prim such as a Mesh"
         )
     window = _int(prim, "window", minimum=1)
     points_attr = UsdGeom.PointBased(prim).GetPointsAttr()
@@ -280,8 +280,8 @@ def _read_path(prim: Usd.Prim, templates: dict[str, Template]) -> Path:
     (curve_prim,) = _targets(prim, "curve", exactly_one=True)
     if not curve_prim.IsA(UsdGeom.BasisCurves):
         raise ContractError(
-            f"{where}.{NS}curve: targets {curve_prim.GetPath()}, a "
-            f"{curve_prim.GetTypeName() or 'typeless'} prim; it must be a BasisCurves prim"
+            f"{where}.{NS}curve: targets {curve_prim.GetPath()}, {_kind(curve_prim)}; it "
+            "must be a BasisCurves prim"
         )
     curves = UsdGeom.BasisCurves(curve_prim)
     first = _time(Usd.TimeCode.EarliestTime())
@@ -303,8 +303,12 @@ def _read_path(prim: Usd.Prim, templates: dict[str, Template]) -> Path:
     speed_attr = prim.GetAttribute(NS + "speed")
     speed = _keys(speed_attr)
     if speed.values.min() < 0 or speed.values.max() > 1:
-        bad = speed.values[(speed.values < 0) | (speed.values > 1)][0]
-        raise ContractError(f"{speed_attr.GetPath()}: {bad:g} is outside [0, 1]")
+        index = np.flatnonzero((speed.values < 0) | (speed.values > 1))[0]
+        at = f" at time {speed.times[index]:g}" if speed_attr.GetNumTimeSamples() else ""
+        raise ContractError(
+            f"{speed_attr.GetPath()}: {speed.values[index]:g}{at} is outside [0, 1]; the speed "
+            "is normalized"
+        )
     return Path(
         path=where,
         curve=str(curve_prim.GetPath()),
@@ -323,8 +327,8 @@ def _read_scatter(prim: Usd.Prim, templates: dict[str, Template]) -> Scatter:
     for region in regions:
         if not region.IsA(UsdGeom.Mesh):
             raise ContractError(
-                f"{where}.{NS}region: targets {region.GetPath()}, a "
-                f"{region.GetTypeName() or 'typeless'} prim; regions must be Mesh prims"
+                f"{where}.{NS}region: targets {region.GetPath()}, {_kind(region)}; regions "
+                "must be Mesh prims"
             )
         triangles.append(_world_triangles(UsdGeom.Mesh(region)))
     targets = _targets(prim, "templates")
@@ -335,7 +339,8 @@ def _read_scatter(prim: Usd.Prim, templates: dict[str, Template]) -> Scatter:
     if len(counts) != len(placed):
         raise ContractError(
             f"{counts_attr.GetPath()}: has {len(counts)} entries but {NS}templates has "
-            f"{len(placed)} targets; give one count per template"
+            f"{len(placed)} target{'s' if len(placed) != 1 else ''}; give one count per "
+            "template"
         )
     if any(c < 0 for c in counts):
         raise ContractError(f"{counts_attr.GetPath()}: {list(counts)} has a negative count")
@@ -524,6 +529,29 @@ def _to_world(points: np.ndarray, matrix) -> np.ndarray:
 
 def _matrix(matrix) -> np.ndarray:
     return np.array(matrix, dtype=np.float64).reshape(4, 4)
+
+
+def _composition_message(error: object) -> str:
+    """A missing reference or sublayer, said in terms of what to fix."""
+    text = _first_line(error)
+    found = re.search(r"Could not open asset @(.+?)@ for (\w+) introduced by @.*?@<(.*?)>", text)
+    if found:
+        asset, arc, prim = found.groups()
+        return (
+            f"{prim}: the {arc} to @{asset}@ cannot be opened; fix the asset path or remove "
+            f"the {arc}"
+        )
+    found = re.search(r"Could not load sublayer @(.+?)@ of layer @(.+?)@", text)
+    if found:
+        return (
+            f"the sublayer @{found.group(1)}@ of {found.group(2)} cannot be opened; fix the "
+            "path in subLayers or remove it"
+        )
+    return text
+
+
+def _kind(prim: Usd.Prim) -> str:
+    return f"a prim of type {prim.GetTypeName()}" if prim.GetTypeName() else "a typeless prim"
 
 
 def _first_line(error: object) -> str:
