@@ -93,3 +93,26 @@ def test_rerun_replaces_the_output_and_leaves_no_temporary_files(tmp_path):
     assert main(["analyze", str(stage_file), "-o", str(out), "-q"]) == 0
     assert main(["analyze", str(stage_file), "-o", str(out), "-q"]) == 0
     assert sorted(os.listdir(tmp_path)) == ["analysis.usdc", "scene.usda"]
+
+
+def test_a_failed_write_leaves_nothing_behind(tmp_path):
+    from motiongraph.usd.files import atomic_layer
+
+    existing = tmp_path / "kept.usda"
+    existing.write_text("#usda 1.0\n")
+    for output in (existing, tmp_path / "new" / "made.usdc"):
+        try:
+            with atomic_layer(str(output)) as layer:
+                layer.comment = "half written"
+                raise RuntimeError("the run fails here")
+        except RuntimeError:
+            pass
+    assert existing.read_text() == "#usda 1.0\n"
+    assert sorted(os.listdir(tmp_path)) == ["kept.usda"]
+
+
+def test_output_folder_is_made_when_missing(tmp_path):
+    out = tmp_path / "out" / "analysis.usda"
+    analyze_stage(make_stage(tmp_path, frames=90), out)
+    assert out.exists()
+    assert Usd.Stage.Open(str(out)).GetPrimAtPath("/Templates/Sheet")

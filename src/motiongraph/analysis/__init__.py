@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import time
 from functools import partial
 
 import numpy as np
@@ -43,9 +44,10 @@ def data_hash(template: Template) -> str:
     return digest.hexdigest()
 
 
-def analyze(template: Template) -> MotionGraphLayer:
+def analyze(template: Template, timings: dict[str, float] | None = None) -> MotionGraphLayer:
     """The template's motion graph layer: vertex groups by ICA + k-means, then one pruned
-    motion graph per group."""
+    motion graph per group. `timings`, if given, receives seconds per phase."""
+    clock = time.perf_counter()
     points = template.points
     frames, vertex_count = points.shape[:2]
     adjacency = vertex_adjacency(
@@ -58,6 +60,7 @@ def analyze(template: Template) -> MotionGraphLayer:
         components=template.components,
         seed=ANALYSIS_SEED,
     )
+    segmented = time.perf_counter()
     groups = []
     for label in range(int(segmentation.labels.max()) + 1):
         vertices = np.flatnonzero(segmentation.labels == label)
@@ -68,6 +71,9 @@ def analyze(template: Template) -> MotionGraphLayer:
         candidates = find_candidates(group_points, template.window, min_jump(template.window))
         graph = build_graph(vertices, frames, candidates, partial(blend_lengths, group_points))
         groups.append(graph)
+    if timings is not None:
+        timings["segment"] = segmented - clock
+        timings["graphs"] = time.perf_counter() - segmented
     return MotionGraphLayer(
         template=template.path,
         data_hash=data_hash(template),

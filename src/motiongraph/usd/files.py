@@ -29,8 +29,8 @@ def atomic_layer(output: str) -> Iterator[Sdf.Layer]:
     """A new layer that lands at `output` only if the block completes.
 
     It is written under a temporary name in the output's folder (same file format, taken
-    from the extension) and renamed over `output`; on any error the temporary file is
-    removed and an existing `output` is left as it was.
+    from the extension; the folder is made if needed) and renamed over `output`; on any
+    error the temporary file is removed and an existing `output` is left as it was.
     """
     folder = os.path.dirname(os.path.abspath(output))
     extension = os.path.splitext(output)[1]
@@ -38,11 +38,14 @@ def atomic_layer(output: str) -> Iterator[Sdf.Layer]:
         raise StageFileError(
             f"{output}: not a USD file name; valid extensions are .usd, .usda and .usdc"
         )
-    if not os.path.isdir(folder):
-        raise StageFileError(f"{output}: the folder {folder} does not exist")
-    handle, temporary = tempfile.mkstemp(
-        prefix=f".{os.path.basename(output)}.", suffix=extension, dir=folder
-    )
+    created = not os.path.isdir(folder)
+    try:
+        os.makedirs(folder, exist_ok=True)
+        handle, temporary = tempfile.mkstemp(
+            prefix=f".{os.path.basename(output)}.", suffix=extension, dir=folder
+        )
+    except OSError as error:
+        raise StageFileError(f"{output}: cannot be written ({error.strerror})") from None
     os.close(handle)
     try:
         layer = Sdf.Layer.CreateAnonymous(extension)
@@ -53,6 +56,8 @@ def atomic_layer(output: str) -> Iterator[Sdf.Layer]:
     finally:
         if os.path.exists(temporary):
             os.remove(temporary)
+        if created and not os.listdir(folder):  # a folder made for a failed run goes too
+            os.rmdir(folder)
 
 
 def provenance(command: str, stage: Usd.Stage, **extra: object) -> dict:
