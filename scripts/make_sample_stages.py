@@ -68,11 +68,9 @@ def grid_faces(rows: int, cols: int, start: int = 0, wrap: bool = False) -> np.n
     return quads.reshape(-1, 4) + start
 
 
-def fan_faces(center: int, ring: np.ndarray, wrap: bool = True) -> np.ndarray:
-    """Triangles from one vertex to consecutive vertices of a ring (caps, tips)."""
-    nxt = np.roll(ring, -1) if wrap else ring[1:]
-    cur = ring if wrap else ring[:-1]
-    return np.stack([np.full(cur.shape, center), cur, nxt], -1)
+def fan_faces(center: int, ring: np.ndarray) -> np.ndarray:
+    """Triangles from one vertex to consecutive vertices of a closed ring (caps)."""
+    return np.stack([np.full(ring.shape, center), ring, np.roll(ring, -1)], -1)
 
 
 def quad_normals(points: np.ndarray, quads: np.ndarray) -> np.ndarray:
@@ -146,7 +144,7 @@ class Wind:
         u = t / self.clip_seconds
         swell = 0.5 - 0.5 * np.cos(3 * np.pi * u + 0.3 * np.sin(2 * np.pi * u + self.phase[0]))
         ripple = 0.08 * np.sin(2 * np.pi * 2.3 * u + self.phase[1]) * swell * (1 - swell)
-        return self.low + (1 - self.low) * np.clip(swell + ripple, 0, 1)
+        return self.low + (1 - self.low) * (swell + ripple)  # the ripple keeps it in [0, 1]
 
     def angle(self, t: np.ndarray) -> np.ndarray:
         u = t / self.clip_seconds
@@ -171,15 +169,22 @@ class ClothParams:
     rows: int  # vertices down the pole (Y)
     spacing: float  # metres between neighbouring vertices
     top: float  # height of the flag's top corner on the pole
-    stretch: float = 60000.0  # spring stiffness per unit mass (1/s^2), structural
+    stretch: float = 40000.0  # spring stiffness per unit mass (1/s^2), structural
     shear: float = 0.3  # shear springs, relative to structural
     bend: float = 0.02  # skip-one bending springs, relative to structural
     damping: float = 0.06  # spring damping as a fraction of critical
-    drag_normal: float = 2.4  # air force per unit mass across the cloth (1/s)
-    drag_tangent: float = 0.35  # skin friction along the cloth (1/s)
+    drag_normal: float = 6.0  # air force per unit mass across the cloth, per m/s of wind
+    drag_tangent: float = 2.0  # skin friction along the cloth, per m/s of wind
     air_damping: float = 0.15  # still-air damping of every vertex (1/s)
     wind_speed: float = 7.0  # m/s at strength 1
     gustiness: float = 0.35  # turbulence relative to the mean wind
+    max_strain: float = 0.06  # stretch beyond which springs are pulled back
+
+
+def flat_ends(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Flat (vertex * 3 + axis) indices of spring ends, so one bincount scatters every
+    spring's 3-vector onto both its ends."""
+    return (np.concatenate([a, b])[:, None] * 3 + np.arange(3)).ravel()
 
 
 def cloth_springs(p: ClothParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -205,8 +210,21 @@ def cloth_springs(p: ClothParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return pairs[:, 0], pairs[:, 1], np.concatenate(stiffness)
 
 
+def limit_strain(x, a, b, length, ends, free, p: ClothParams) -> np.ndarray:
+    """Position corrections that pull springs stretched past p.max_strain back (a Jacobi
+    pass, shared by the free ends). Springs are soft enough to simulate at a frame-friendly
+    time step, and this keeps the corner at the pole, which carries the whole flag, from
+    stretching visibly. ends: the flat (vertex, axis) index of each spring end, a then b."""
+    d = x[b] - x[a]
+    dist = np.sqrt(np.einsum("ij,ij->i", d, d))
+    excess = np.maximum(dist - (1 + p.max_strain) * length, 0.0)
+    move = ((excess / (dist * np.maximum(free[a] + free[b], 1.0)))[:, None] * d).ravel()
+    corr = np.bincount(ends, np.concatenate([move, -move]), minlength=x.size).reshape(x.shape)
+    return corr * free[:, None]
+
+
 def simulate_flag(
-    p: ClothParams, frames: int, fps: float, wind: Wind, substeps: int = 40, settle: float = 3.0
+    p: ClothParams, frames: int, fps: float, wind: Wind, substeps: int = 30, settle: float = 3.0
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Mass-spring cloth pinned along its pole edge (x = 0), under gravity and the wind.
 
@@ -223,9 +241,16 @@ def simulate_flag(
     length = np.linalg.norm(rest[b] - rest[a], axis=1)
     c = 2 * p.damping * np.sqrt(k)
     pinned = rest[:, 0] == 0.0
+    free = (~pinned).astype(np.float64)
+    structural = k == p.stretch
+    limited = (
+        a[structural],
+        b[structural],
+        length[structural],
+        flat_ends(a[structural], b[structural]),
+    )
     vertices = len(rest)
-    # One bincount scatters every spring's force onto both its ends.
-    ends = (np.concatenate([a, b])[:, None] * 3 + np.arange(3)).ravel()
+    ends = flat_ends(a, b)
     incidence = np.zeros((vertices, len(quads)))
     np.put_along_axis(incidence.T, quads, 1.0, axis=1)
     gravity = np.array([0.0, -9.81, 0.0])
@@ -238,12 +263,15 @@ def simulate_flag(
     for step, t in enumerate(times):
         if step >= first and (step - first) % substeps == 0:
             recorded.append(x.copy())
+        # Springs: Hooke plus damping of the stretching speed, scattered onto both ends.
         d = x[b] - x[a]
         dist = np.sqrt(np.einsum("ij,ij->i", d, d))
         u = d / dist[:, None]
         closing = np.einsum("ij,ij->i", v[b] - v[a], u)
         f = ((k * (dist - length) + c * closing)[:, None] * u).ravel()
         springs = np.bincount(ends, np.concatenate([f, -f]), minlength=3 * vertices)
+        # Air: pressure across the cloth (the flapping comes from this) plus skin friction
+        # along it, from the wind relative to each vertex.
         p4 = x[quads]
         n = incidence @ np.cross(p4[:, 2] - p4[:, 0], p4[:, 3] - p4[:, 1])
         n /= np.linalg.norm(n, axis=1, keepdims=True)
@@ -253,16 +281,23 @@ def simulate_flag(
         acc = springs.reshape(-1, 3) + gravity + air - p.air_damping * v
         acc[pinned] = 0.0
         v += dt * acc
-        x += dt * v
+        # Strain limiting moves positions; the velocity follows, as in position-based dynamics.
+        moved = x + dt * v
+        for _ in range(2):
+            moved += limit_strain(moved, *limited, free, p)
+        v = (moved - x) / dt
+        x = moved
     return np.stack(recorded), quads, rest
 
 
 def make_flag(
-    name: str, p: ClothParams, frames: int, fps: float, seed: int, color: tuple
+    name: str, p: ClothParams, *, frames: int, fps: float, seed: int, color: tuple
 ) -> Clip:
     wind = Wind(np.random.default_rng(seed), clip_seconds=(frames - 1) / fps)
     points, quads, rest = simulate_flag(p, frames, fps, wind)
-    st = np.stack([rest[:, 0] / rest[:, 0].max(), (rest[:, 1] - rest[:, 1].min()) / np.ptp(rest[:, 1])], -1)
+    st = np.stack(
+        [rest[:, 0] / rest[:, 0].max(), (rest[:, 1] - rest[:, 1].min()) / np.ptp(rest[:, 1])], -1
+    )
     times = np.arange(frames) / fps
     return Clip(
         name=name,
@@ -355,7 +390,9 @@ def respond(chains: list[Chain], gusts: Gusts, times: np.ndarray, rng) -> np.nda
     phi, vel = drive[0].copy(), np.zeros_like(drive[0])
     out = np.empty_like(drive)
     for s in range(len(times)):
-        vel += dt * (omega[:, None] ** 2 * (drive[s] - phi) - 2 * zeta[:, None] * omega[:, None] * vel)
+        vel += dt * (
+            omega[:, None] ** 2 * (drive[s] - phi) - 2 * zeta[:, None] * omega[:, None] * vel
+        )
         phi += dt * vel
         out[s] = phi
     return out
@@ -427,12 +464,12 @@ def make_grass(frames: int, fps: float, gusts: Gusts, seed: int) -> Clip:
             Chain(
                 rest_dirs=dirs,
                 seg_len=np.full(levels - 1, heights[b] / (levels - 1)),
-                gain=rng.uniform(0.7, 1.0),
-                hz=rng.uniform(1.1, 1.9),
-                zeta=rng.uniform(0.12, 0.25),
+                gain=rng.uniform(0.9, 1.2),
+                hz=rng.uniform(0.8, 2.4),
+                zeta=rng.uniform(0.1, 0.3),
                 power=rng.uniform(1.4, 2.0),
-                flutter=rng.uniform(0.1, 0.2),
-                lag=rng.uniform(0.0, 0.12),
+                flutter=rng.uniform(0.2, 0.4),
+                lag=rng.uniform(0.0, 0.4),
             )
         )
     times = sample_times(frames, fps, settle=4.0, substeps=8)
@@ -473,6 +510,8 @@ def make_flower(frames: int, fps: float, gusts: Gusts, seed: int) -> Clip:
         power=1.3,
         flutter=0.1,
     )
+    # Leaves: (stem level they grow from, azimuth, natural frequency).
+    leaf_specs = ((3, 2.0, 2.4), (6, -1.3, 2.9))
     leaves = [
         Chain(
             rest_dirs=arched_dirs(leaf_levels, az, 0.9, 1.9),
@@ -484,8 +523,9 @@ def make_flower(frames: int, fps: float, gusts: Gusts, seed: int) -> Clip:
             flutter=0.25,
             lag=0.05,
         )
-        for az, hz in ((2.0, 2.4), (-1.3, 2.9))
+        for _, az, hz in leaf_specs
     ]
+    # The head only needs a spring of its own (it nods on the stem's tip); no segments.
     head = Chain(
         rest_dirs=np.array([[0.0, 0.0, 1.0]]),
         seg_len=np.array([1.0]),
@@ -509,8 +549,8 @@ def make_flower(frames: int, fps: float, gusts: Gusts, seed: int) -> Clip:
     u, v = np.meshgrid(np.arange(ring) / ring, sigma)
     st = [np.stack([u.ravel(), v.ravel()], -1)]
 
-    for leaf, at, az in zip(leaves, (3, 6), (2.0, -1.3), strict=True):
-        centers, rot = bend_chain(leaf, phi[:, chains.index(leaf)])
+    for n, (leaf, (at, az, _)) in enumerate(zip(leaves, leaf_specs, strict=True)):
+        centers, rot = bend_chain(leaf, phi[:, 1 + n])
         lsig = np.linspace(0, 1, leaf_levels)
         half = 1.4 * np.sin(np.pi * np.clip(lsig, 0.08, 1)) ** 0.7 + 0.1
         offsets = ribbon_offsets(leaf.rest_dirs, az, half, crease=0.2)
@@ -559,7 +599,7 @@ def make_flower(frames: int, fps: float, gusts: Gusts, seed: int) -> Clip:
 # ---------------------------------------------------------------------------- bird
 
 
-def make_bird(frames: int, fps: float, seed: int) -> Clip:
+def make_bird(*, frames: int, fps: float, seed: int) -> Clip:
     """A bird flapping in place, Y up and +Z forward: an ellipsoid body, a tail fan and two
     wings that bend along the span (the outer wing lags and swings further) and twist.
 
@@ -573,7 +613,7 @@ def make_bird(frames: int, fps: float, seed: int) -> Clip:
     u = t_fine / t_fine[-1]
     tau = 0.6 - 0.4 * np.cos(3 * np.pi * u + 0.15 * np.sin(2 * np.pi * u))
     hz = 0.8 + 2.8 * tau
-    phase = (2 * np.pi * np.concatenate([[0.0], np.cumsum(0.5 * (hz[1:] + hz[:-1]))]) / (fps * sub))
+    phase = 2 * np.pi * np.concatenate([[0.0], np.cumsum(0.5 * (hz[1:] + hz[:-1]))]) / (fps * sub)
     phase, tau = phase[::sub] + rng.uniform(0, 2 * np.pi), tau[::sub]
     amp = np.radians(12 + 38 * tau)
     bob = 0.015 * (amp / amp.max()) * np.cos(phase)
@@ -583,9 +623,16 @@ def make_bird(frames: int, fps: float, seed: int) -> Clip:
     theta = np.linspace(0, np.pi, rings + 2)[1:-1]
     psi = 2 * np.pi * np.arange(seg) / seg
     z = 0.2 * np.cos(theta) + 0.02
-    r = 0.065 * np.sin(theta) * (1 - 0.25 * np.cos(theta)) + 0.012 * np.exp(-(((theta - 0.55) / 0.2) ** 2))
+    r = 0.065 * np.sin(theta) * (1 - 0.25 * np.cos(theta)) + 0.012 * np.exp(
+        -(((theta - 0.55) / 0.2) ** 2)
+    )
     body = np.stack(
-        [np.outer(r, np.cos(psi)), 0.85 * np.outer(r, np.sin(psi)), np.repeat(z, seg).reshape(rings, seg)], -1
+        [
+            np.outer(r, np.cos(psi)),
+            0.85 * np.outer(r, np.sin(psi)),
+            np.repeat(z, seg).reshape(rings, seg),
+        ],
+        -1,
     ).reshape(-1, 3)
     body = np.concatenate([body, [[0, 0, 0.22], [0, 0, -0.18]]])
     nose, tail_end = rings * seg, rings * seg + 1
@@ -597,7 +644,10 @@ def make_bird(frames: int, fps: float, seed: int) -> Clip:
     lift = np.stack([np.zeros(frames), bob, np.zeros(frames)], -1)[:, None]
     parts = [body[None] + lift]
     faces = list(body_faces)
-    st = [np.stack([np.tile(psi / (2 * np.pi), rings), np.repeat(theta / np.pi, seg)], -1), [[0.5, 0.0], [0.5, 1.0]]]
+    st = [
+        np.stack([np.tile(psi / (2 * np.pi), rings), np.repeat(theta / np.pi, seg)], -1),
+        [[0.5, 0.0], [0.5, 1.0]],
+    ]
 
     # Tail: a fan of 3 x 4 vertices behind the body that flicks with the strokes.
     q, w = np.meshgrid(np.linspace(0, 1, 3), np.linspace(-1, 1, 4), indexing="ij")
@@ -654,12 +704,21 @@ def make_bird(frames: int, fps: float, seed: int) -> Clip:
 # ---------------------------------------------------------------------------- writing USD
 
 
-def set_stage_metadata(stage, up: str, meters: float, fps: float, start: int, end: int, doc: str):
-    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y if up == "Y" else UsdGeom.Tokens.z)
-    UsdGeom.SetStageMetersPerUnit(stage, meters)
-    stage.SetTimeCodesPerSecond(fps)
-    stage.SetFramesPerSecond(fps)
-    stage.SetStartTimeCode(start)
+@dataclass(frozen=True)
+class Units:
+    """A stage's up axis, metres per unit and frame rate (time codes per second)."""
+
+    up: str  # "Y" or "Z"
+    meters: float
+    fps: float
+
+
+def set_stage_metadata(stage: Usd.Stage, units: Units, end: int, doc: str) -> None:
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y if units.up == "Y" else UsdGeom.Tokens.z)
+    UsdGeom.SetStageMetersPerUnit(stage, units.meters)
+    stage.SetTimeCodesPerSecond(units.fps)
+    stage.SetFramesPerSecond(units.fps)
+    stage.SetStartTimeCode(1)
     stage.SetEndTimeCode(end)
     stage.GetRootLayer().documentation = doc
 
@@ -703,12 +762,11 @@ def write_template(stage: Usd.Stage, path: str, clip: Clip) -> None:
         prim.GetAttribute(NS + name).Set(value)
 
 
-def write_template_layer(folder: Path, clips: list[Clip], up: str, meters: float, fps: float):
+def write_template_layer(folder: Path, clips: list[Clip], units: Units) -> None:
+    """templates.usdc: the templates under /Templates (its default prim)."""
     stage = Usd.Stage.CreateNew(str(folder / "templates.usdc"))
     end = max(c.frames for c in clips)
-    set_stage_metadata(
-        stage, up, meters, fps, 1, end, "Motion templates: one sample of points per time code."
-    )
+    set_stage_metadata(stage, units, end, "Motion templates: one sample of points per time code.")
     scope = UsdGeom.Scope.Define(stage, "/Templates")
     stage.SetDefaultPrim(scope.GetPrim())
     for clip in clips:
@@ -716,22 +774,23 @@ def write_template_layer(folder: Path, clips: list[Clip], up: str, meters: float
     stage.GetRootLayer().Save()
 
 
-def new_root(folder: Path, name: str, up: str, meters: float, fps: float, end: int, doc: str):
-    """The root layer: metadata, /World and /Templates referenced from templates.usdc."""
-    stage = Usd.Stage.CreateNew(str(folder / f"{name}.usda"))
-    set_stage_metadata(stage, up, meters, fps, 1, end, doc)
+def new_root(folder: Path, units: Units, end: int, doc: str) -> Usd.Stage:
+    """The root layer FOLDER/FOLDER.usda: metadata, /World (the default prim) and /Templates
+    referenced from templates.usdc. Its end time code is the scene's length."""
+    stage = Usd.Stage.CreateNew(str(folder / f"{folder.name}.usda"))
+    set_stage_metadata(stage, units, end, doc)
     world = UsdGeom.Xform.Define(stage, "/World")
     stage.SetDefaultPrim(world.GetPrim())
     stage.DefinePrim("/Templates").GetReferences().AddReference("./templates.usdc", "/Templates")
     return stage
 
 
-def ground_mesh(stage, path: str, quads_2d: np.ndarray, up: str) -> None:
+def ground_mesh(stage: Usd.Stage, path: str, quads_2d: np.ndarray, up: str) -> None:
     """A region mesh from (F, 4, 2) horizontal quads, counter-clockwise seen from above."""
     corners, inverse = np.unique(quads_2d.reshape(-1, 2), axis=0, return_inverse=True)
     zero = np.zeros(len(corners))
     if up == "Y":  # horizontal plane X-Z; (x, z) counter-clockwise from +Y is (x, -z)
-        points = np.stack([corners[:, 0], zero, -corners[:, 1]], -1)
+        points = np.stack([corners[:, 0], zero, 0.0 - corners[:, 1]], -1) + 0.0
     else:
         points = np.stack([corners[:, 0], corners[:, 1], zero], -1)
     mesh = UsdGeom.Mesh.Define(stage, path)
@@ -748,7 +807,9 @@ def rect(x0: float, y0: float, x1: float, y1: float) -> np.ndarray:
     return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=np.float64)
 
 
-def force_arrow(stage, path: str, forces: dict, translate=None, radius: float = 0.0) -> None:
+def force_arrow(
+    stage: Usd.Stage, path: str, *, forces: dict, translate, radius: float = 0.0
+) -> None:
     """A force arrow with keyed world-space forces; translate is a fixed position or a
     {time: position} dict for a moving arrow."""
     prim = stage.DefinePrim(path, "MotionGraphForceArrow")
@@ -762,7 +823,16 @@ def force_arrow(stage, path: str, forces: dict, translate=None, radius: float = 
     prim.GetAttribute(NS + "radius").Set(radius)
 
 
-def scatter(stage, path: str, region: list[str], templates: list[str], counts, seed, scale):
+def scatter(
+    stage: Usd.Stage,
+    path: str,
+    *,
+    region: list[str],
+    templates: list[str],
+    counts: list[int],
+    seed: int,
+    scale: tuple[float, float],
+) -> None:
     prim = stage.DefinePrim(path, "MotionGraphScatter")
     prim.GetRelationship(NS + "region").SetTargets([Sdf.Path(p) for p in region])
     prim.GetRelationship(NS + "templates").SetTargets([Sdf.Path(p) for p in templates])
@@ -771,7 +841,7 @@ def scatter(stage, path: str, region: list[str], templates: list[str], counts, s
     prim.GetAttribute(NS + "scaleRange").Set(Gf.Vec2f(*scale))
 
 
-def scene(stage, frames: int, seed: int = 0) -> None:
+def scene(stage: Usd.Stage, frames: int, seed: int = 0) -> None:
     prim = stage.DefinePrim("/World/Scene", "MotionGraphScene")
     prim.GetAttribute(NS + "frames").Set(frames)
     prim.GetAttribute(NS + "seed").Set(seed)
@@ -789,38 +859,51 @@ def fresh_folder(name: str) -> Path:
 
 
 def flag_field() -> list[Clip]:
-    fps, frames, scene_frames = 24.0, 216, 480
+    units, scene_frames = Units("Y", 1.0, 24.0), 480
     clips = [
         make_flag(
-            "FlagA", ClothParams(cols=24, rows=14, spacing=0.065, top=2.4), frames, fps, 11,
-            (0.75, 0.12, 0.1),
+            "FlagA",
+            ClothParams(cols=24, rows=14, spacing=0.065, top=2.4),
+            frames=216,
+            fps=units.fps,
+            seed=11,
+            color=(0.75, 0.12, 0.1),
         ),
-        make_flag(
+        make_flag(  # smaller, heavier and stiffer: it answers the same wind differently
             "FlagB",
-            ClothParams(cols=20, rows=12, spacing=0.065, top=2.1, drag_normal=2.0, bend=0.04),
-            200, fps, 12, (0.1, 0.25, 0.7),
+            ClothParams(cols=20, rows=12, spacing=0.065, top=2.1, drag_normal=4.5, bend=0.04),
+            frames=200,
+            fps=units.fps,
+            seed=12,
+            color=(0.1, 0.25, 0.7),
         ),
     ]
     folder = fresh_folder("flag_field")
-    write_template_layer(folder, clips, "Y", 1.0, fps)
-    stage = new_root(
-        folder, "flag_field", "Y", 1.0, fps, scene_frames,
-        "Sample stage: forty flags on a 40 x 40 m field, in a wind set by two force arrows.",
-    )
-    ground_mesh(stage, "/World/Ground", np.stack([rect(x, z, x + 20, z + 20) for x in (-20, 0) for z in (-20, 0)]), "Y")
+    write_template_layer(folder, clips, units)
+    doc = "Sample stage: forty flags on a 40 x 40 m field, in a wind set by two force arrows."
+    stage = new_root(folder, units, scene_frames, doc)
+    field_quads = np.stack([rect(x, z, x + 20, z + 20) for x in (-20, 0) for z in (-20, 0)])
+    ground_mesh(stage, "/World/Ground", field_quads, units.up)
     scatter(
-        stage, "/World/FlagScatter", ["/World/Ground"],
-        [f"/Templates/{c.name}" for c in clips], [20, 20], 1, (0.9, 1.1),
+        stage,
+        "/World/FlagScatter",
+        region=["/World/Ground"],
+        templates=[f"/Templates/{c.name}" for c in clips],
+        counts=[20, 20],
+        seed=1,
+        scale=(0.9, 1.1),
     )
-    # West: everywhere, veering and rising then easing. East: local (radius), and it moves.
+    # West: reaches everywhere, veering and rising then easing. East: local, and moving.
     force_arrow(
-        stage, "/World/WindWest",
-        {1: (0.5, 0, 0.2), 160: (0.95, 0, 0.1), 320: (0.4, 0, -0.3), 480: (0.8, 0, 0.3)},
+        stage,
+        "/World/WindWest",
+        forces={1: (0.5, 0, 0.2), 160: (0.95, 0, 0.1), 320: (0.4, 0, -0.3), 480: (0.8, 0, 0.3)},
         translate=(-20.0, 0.0, 0.0),
     )
     force_arrow(
-        stage, "/World/WindEast",
-        {1: (0.3, 0, 0.6), 240: (0.6, 0, 0.7), 480: (0.2, 0, 0.9)},
+        stage,
+        "/World/WindEast",
+        forces={1: (0.3, 0, 0.6), 240: (0.6, 0, 0.7), 480: (0.2, 0, 0.9)},
         translate={1: (20.0, 0.0, -12.0), 480: (20.0, 0.0, 12.0)},
         radius=30.0,
     )
@@ -830,30 +913,39 @@ def flag_field() -> list[Clip]:
 
 
 def meadow() -> list[Clip]:
-    fps, frames, scene_frames = 30.0, 150, 300
-    gusts = Gusts(np.random.default_rng(21), start=-4.0, end=(frames - 1) / fps)
-    clips = [make_grass(frames, fps, gusts, 22), make_flower(frames, fps, gusts, 23)]
+    units, frames, scene_frames = Units("Z", 0.01, 30.0), 180, 300
+    # Both plants feel the same gusts, so their features agree frame by frame.
+    gusts = Gusts(np.random.default_rng(21), start=-4.0, end=(frames - 1) / units.fps)
+    clips = [
+        make_grass(frames, units.fps, gusts, seed=22),
+        make_flower(frames, units.fps, gusts, seed=23),
+    ]
     folder = fresh_folder("meadow")
-    write_template_layer(folder, clips, "Z", 0.01, fps)
-    stage = new_root(
-        folder, "meadow", "Z", 0.01, fps, scene_frames,
-        "Sample stage: grass tufts and flowers (centimetres) over an L-shaped meadow in gusts.",
-    )
-    region = np.stack([rect(0, 0, 300, 300), rect(300, 0, 800, 300), rect(0, 300, 300, 800)])
-    ground_mesh(stage, "/World/Ground", region, "Z")
+    write_template_layer(folder, clips, units)
+    doc = "Sample stage: grass tufts and flowers (centimetres) over an L-shaped meadow in gusts."
+    stage = new_root(folder, units, scene_frames, doc)
+    region = np.stack([rect(0, 0, 400, 400), rect(400, 0, 1000, 400), rect(0, 400, 400, 1000)])
+    ground_mesh(stage, "/World/Ground", region, units.up)
     scatter(
-        stage, "/World/PlantScatter", ["/World/Ground"],
-        [f"/Templates/{c.name}" for c in clips], [40, 15], 3, (0.8, 1.2),
+        stage,
+        "/World/PlantScatter",
+        region=["/World/Ground"],
+        templates=[f"/Templates/{c.name}" for c in clips],
+        counts=[40, 15],
+        seed=3,
+        scale=(0.8, 1.2),
     )
     force_arrow(
-        stage, "/World/BreezeWest",
-        {1: (0.4, 0.1, 0), 100: (0.9, 0.3, 0), 200: (0.5, -0.2, 0), 300: (0.7, 0.1, 0)},
-        translate=(-100.0, 150.0, 0.0),
+        stage,
+        "/World/BreezeWest",
+        forces={1: (0.4, 0.1, 0), 100: (0.9, 0.3, 0), 200: (0.5, -0.2, 0), 300: (0.7, 0.1, 0)},
+        translate=(-100.0, 200.0, 0.0),
     )
     force_arrow(
-        stage, "/World/GustNorth",
-        {1: (0.2, -0.6, 0), 150: (0.5, -0.8, 0), 300: (0.1, -0.4, 0)},
-        translate={1: (100.0, 900.0, 0.0), 300: (600.0, 600.0, 0.0)},
+        stage,
+        "/World/GustNorth",
+        forces={1: (0.2, -0.6, 0), 150: (0.5, -0.8, 0), 300: (0.1, -0.4, 0)},
+        translate={1: (100.0, 1100.0, 0.0), 300: (800.0, 700.0, 0.0)},
         radius=500.0,
     )
     scene(stage, scene_frames)
@@ -862,19 +954,20 @@ def meadow() -> list[Clip]:
 
 
 def bird() -> list[Clip]:
-    fps, frames, scene_frames = 24.0, 192, 360
-    clips = [make_bird(frames, fps, 31)]
+    units, scene_frames = Units("Y", 1.0, 24.0), 360
+    clips = [make_bird(frames=192, fps=units.fps, seed=31)]
     folder = fresh_folder("bird")
-    write_template_layer(folder, clips, "Y", 1.0, fps)
-    stage = new_root(
-        folder, "bird", "Y", 1.0, fps, scene_frames,
-        "Sample stage: five birds flying a looping route at changing speed.",
-    )
-    # Route: a wavy loop 3 m up, drawn counter-clockwise from above, closed by repeating
-    # its first point.
+    write_template_layer(folder, clips, units)
+    doc = "Sample stage: five birds flying a looping route at changing speed."
+    stage = new_root(folder, units, scene_frames, doc)
+    # Route: a wavy loop 3 m up, counter-clockwise seen from above, closed by repeating its
+    # first point.
     angle = np.linspace(0, 2 * np.pi, 65)
     radius = 12.0 * (1 + 0.2 * np.sin(2 * angle))
-    route = np.stack([radius * np.cos(angle), np.full_like(angle, 3.0), -radius * np.sin(angle)], -1)
+    route = np.stack(
+        [radius * np.cos(angle), np.full_like(angle, 3.0), -radius * np.sin(angle)], -1
+    )
+    route = np.round(route, 4) + 0.0  # readable text; + 0.0 turns -0 into 0
     route[-1] = route[0]
     curves = UsdGeom.BasisCurves.Define(stage, "/World/Route")
     curves.CreateTypeAttr(UsdGeom.Tokens.linear)
