@@ -121,7 +121,7 @@ def test_make_coherent_folds_small_islands():
     labels = (np.arange(100) >= 50).astype(int)
     noisy = labels.copy()
     noisy[[12, 13, 77]] = 1 - noisy[[12, 13, 77]]
-    np.testing.assert_array_equal(make_coherent(noisy, adjacency), labels)
+    np.testing.assert_array_equal(make_coherent(noisy, adjacency, np.zeros((100, 3))), labels)
 
 
 def test_user_chosen_group_and_component_counts_are_used():

@@ -56,6 +56,7 @@ def analyze(template: Template, timings: dict[str, float] | None = None) -> Moti
     segmentation = segment_vertices(
         windowed_speed_matrix(points, template.window),
         adjacency,
+        points[0],
         vertex_groups=template.vertex_groups,
         components=template.components,
         seed=ANALYSIS_SEED,

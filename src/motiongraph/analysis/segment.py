@@ -36,6 +36,7 @@ class Segmentation:
 def segment_vertices(
     speed_matrix: np.ndarray,
     adjacency: sparse.csr_matrix,
+    rest_points: np.ndarray,
     vertex_groups: int = 0,
     components: int = 0,
     seed: int = 0,
@@ -43,6 +44,7 @@ def segment_vertices(
     """Split the vertices into groups that move independently.
 
     speed_matrix: (V, T) windowed velocity matrix. adjacency: (V, V) vertex neighbours.
+    rest_points: (V, 3) positions, to join small separate pieces to the nearest group.
     vertex_groups, components: 0 chooses automatically.
     """
     vertices, samples = speed_matrix.shape
@@ -69,7 +71,7 @@ def segment_vertices(
         mixing = (vt[:components].T * (sigma[:components] / np.sqrt(samples))) @ linalg.pinv(
             unmixing
         )
-        return _group(mixing, adjacency, components, vertex_groups, seed)
+        return _group(mixing, adjacency, rest_points, components, vertex_groups, seed)
 
 
 def _unmixing(whitened: np.ndarray, seed: int) -> np.ndarray:
@@ -83,11 +85,16 @@ def _unmixing(whitened: np.ndarray, seed: int) -> np.ndarray:
 def _group(
     mixing: np.ndarray,
     adjacency: sparse.csr_matrix,
+    rest_points: np.ndarray,
     components: int,
     vertex_groups: int,
     seed: int,
 ) -> Segmentation:
     vertices = mixing.shape[0]
+    # Cluster by which independent motions drive a vertex, not by how strongly: a blade's
+    # tip and base share a motion at different amplitudes and belong together.
+    norms = np.linalg.norm(mixing, axis=1, keepdims=True)
+    mixing = mixing / np.where(norms > 0, norms, 1.0)
     silhouettes: dict[int, float] = {}
     if vertex_groups == 0:
         vertex_groups, silhouettes = _choose_groups(mixing, seed)
@@ -96,7 +103,7 @@ def _group(
         labels = KMeans(vertex_groups, n_init=4, random_state=seed).fit_predict(mixing)
     else:
         labels = np.zeros(vertices, dtype=np.int64)
-    labels = make_coherent(labels, adjacency)
+    labels = make_coherent(labels, adjacency, rest_points)
     return Segmentation(labels.astype(np.int32), components, silhouettes)
 
 
@@ -122,9 +129,12 @@ def _choose_groups(mixing: np.ndarray, seed: int) -> tuple[int, dict[int, float]
     return (best if scores[best] >= MIN_SILHOUETTE else 1), scores
 
 
-def make_coherent(labels: np.ndarray, adjacency: sparse.csr_matrix) -> np.ndarray:
+def make_coherent(
+    labels: np.ndarray, adjacency: sparse.csr_matrix, rest_points: np.ndarray
+) -> np.ndarray:
     """Majority-smooth labels over mesh neighbours, then grow the groups' large parts over
-    every island too small to move alone, so that a group is a part of the object."""
+    every island too small to move alone, so that a group is a part of the object. A small
+    group on a separate piece of the mesh joins the group nearest to it."""
     labels = np.asarray(labels, dtype=np.int64)
     vertices = labels.size
     adjacency = adjacency.tocsr()
@@ -150,6 +160,10 @@ def make_coherent(labels: np.ndarray, adjacency: sparse.csr_matrix) -> np.ndarra
         if not reached.any():  # what is left are separate pieces of the mesh
             break
         labels[reached] = _majority(votes)[reached]
+    small = (np.bincount(labels) < minimum)[labels]
+    if small.any() and not small.all():
+        _, nearest = cKDTree(rest_points[~small]).query(rest_points[small])
+        labels[small] = labels[~small][nearest]
     return _renumber(labels)
 
 
