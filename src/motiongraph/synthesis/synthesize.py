@@ -1,0 +1,226 @@
+"""Edit decision lists: which template frame each vertex group of each instance plays.
+
+For every group of a template, all its instances are solved together:
+
+1. first pass: each instance starts on a frame drawn from those whose feature best meets
+   its constraint at the first frame, and walks the graph at least cost
+   E = C_T + alpha C_C + beta N_T (transition cost, constraint cost, transitions), with its
+   own small random spread of transition costs so that duplicates choose differently;
+2. global pass, by repeated subsequence replacement: windows of the output are re-solved in
+   turn with everything outside pinned, adding penalties for playing what a neighbour plays
+   at the same time (within a couple of frames) and for replaying a frame this instance
+   already played more than a few seconds away. Instances are updated in colour classes of
+   the neighbour graph, so neighbours never move at the same time and cannot chase each
+   other.
+
+Random streams are seeded from the scene seed and the instance's name, so results do not
+depend on order or on the number of workers.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from motiongraph.analysis import GroupGraph, MotionGraphLayer
+from motiongraph.scene.instance import Instance
+from motiongraph.synthesis.search import BLOCKED, Edges, best_walks, make_edges
+
+START_TOLERANCE = 0.05  # start frames within this feature distance of the best are drawn from
+COST_SPREAD = 0.3  # log-normal spread of each instance's transition costs
+NEIGHBOURS = 4  # nearest duplicates of the same template compared in the global pass
+NEAR_FRAMES = 2  # playing within this many frames of a neighbour counts as the same frame
+NEIGHBOUR_PENALTY = 0.3  # per output frame and neighbour playing the same frame
+REPEAT_PENALTY = 0.05  # per output frame replaying a frame played far away in time
+REPEAT_SECONDS = 2.0  # "far away": a repeat of a stretch at least this long is visible
+WINDOW_SECONDS = 8.0  # the length of a replaced subsequence
+SWEEPS = 1  # global passes over every window
+MEMORY_ELEMENTS = 6_000_000  # instances solved per batch: about this many cost entries
+
+
+@dataclass(frozen=True)
+class Settings:
+    constraint_weight: float  # alpha
+    transition_weight: float  # beta
+    seed: int
+    fps: float
+
+
+@dataclass(frozen=True)
+class GroupPlan:
+    """One instance's walk on one group's graph."""
+
+    frames: np.ndarray  # (L,) template frame index played at each output frame
+    jumps: np.ndarray  # (K,) output frames at which a transition's target is played
+
+
+def instance_rng(seed: int, name: str) -> np.random.Generator:
+    digest = hashlib.sha256(name.encode()).digest()
+    return np.random.default_rng([seed, int.from_bytes(digest[:8], "little")])
+
+
+def plan_template(
+    layer: MotionGraphLayer,
+    features: np.ndarray,
+    instances: list[Instance],
+    settings: Settings,
+) -> list[list[GroupPlan]]:
+    """Plans for every instance (outer list, in order) and group (inner list)."""
+    rngs = [instance_rng(settings.seed, inst.name) for inst in instances]
+    draws = [[rng.spawn(1)[0] for _ in layer.groups] for rng in rngs]
+    constraint = np.stack([inst.constraint for inst in instances])  # (N, L, 3)
+    neighbours = _neighbours(instances)
+    classes = _colour_classes(neighbours)
+    per_group = [
+        _plan_group(
+            group, features, constraint, [d[g] for d in draws], neighbours, classes, settings
+        )
+        for g, group in enumerate(layer.groups)
+    ]
+    return [[per_group[g][n] for g in range(len(layer.groups))] for n in range(len(instances))]
+
+
+def _plan_group(
+    group: GroupGraph,
+    features: np.ndarray,
+    constraint: np.ndarray,
+    rngs: list[np.random.Generator],
+    neighbours: np.ndarray,
+    classes: list[np.ndarray],
+    settings: Settings,
+) -> list[GroupPlan]:
+    count, length = constraint.shape[:2]
+    frames = features.shape[0]
+    # Transition costs relative to the group's threshold: every accepted transition costs at
+    # most 1 (+ beta), whatever the template's own scale of frame-to-frame change.
+    relative = group.costs / max(group.threshold, 1e-9)
+    edges = make_edges(group.kept, group.sources, group.targets, relative, group.blends)
+    spread = np.stack([np.exp(COST_SPREAD * r.standard_normal(edges.sources.size)) for r in rngs])
+    jump_costs = edges.costs[None] * spread + settings.transition_weight
+    base = settings.constraint_weight * _feature_distance(constraint, features)
+    base[:, :, ~group.kept] = BLOCKED
+    first = _feature_distance(constraint[:, :1], features)[:, 0]  # (N, F)
+    first[:, ~group.kept] = np.inf
+    starts = np.full((count, frames), BLOCKED)
+    for n, rng in enumerate(rngs):
+        allowed = np.flatnonzero(first[n] <= first[n].min() + START_TOLERANCE)
+        starts[n, rng.choice(allowed)] = 0.0
+
+    walks = np.zeros((count, length), dtype=np.int64)
+    jumps: list[np.ndarray] = [np.zeros(0, dtype=np.int64)] * count
+    batch = max(1, MEMORY_ELEMENTS // (length * frames))
+    for lo in range(0, count, batch):
+        part = slice(lo, lo + batch)
+        walks[part], jumps[part] = best_walks(base[part], edges, starts[part], jump_costs[part])
+
+    window = max(int(WINDOW_SECONDS * settings.fps), 2 * edges.hold + 1)
+    for _ in range(SWEEPS):
+        for start in range(0, length, window // 2):
+            lo, hi = start, min(length, start + window)
+            for members in classes:
+                _replace(
+                    walks, jumps, members, lo, hi, base, edges, jump_costs, neighbours, settings
+                )
+    return [GroupPlan(walks[n], jumps[n]) for n in range(count)]
+
+
+def _replace(walks, jumps, members, lo, hi, base, edges, jump_costs, neighbours, settings) -> None:
+    """Re-solve output frames [lo, hi) of these instances with the rest of their walks
+    pinned, against what their neighbours and their own walks play elsewhere.
+
+    A hold before the window keeps new transitions clear of the blends of old ones; two
+    holds after it let the new walk rejoin through an old transition there."""
+    length = walks.shape[1]
+    a, b = max(0, lo - edges.hold), min(length, hi + 2 * edges.hold)
+    frames = base.shape[2]
+    pieces = max(1, members.size * (b - a) * frames // MEMORY_ELEMENTS + 1)
+    for chunk in np.array_split(members, pieces):
+        if chunk.size == 0:
+            continue
+        costs = base[chunk, a:b].copy()
+        costs += _neighbour_penalty(walks, chunk, neighbours, a, b, frames)
+        costs += _repeat_penalty(walks[chunk], a, b, frames, int(REPEAT_SECONDS * settings.fps))
+        # Pin the walk outside the window: only its own frame is playable there.
+        times = np.r_[np.arange(a, lo), np.arange(hi, b)] - a
+        pinned = np.full((chunk.size, times.size, frames), BLOCKED)
+        rows, columns = np.arange(chunk.size)[:, None], np.arange(times.size)[None]
+        pinned[rows, columns, walks[chunk][:, times + a]] = 0.0
+        costs[:, times] += pinned
+        starts = np.full((chunk.size, frames), BLOCKED)
+        starts[np.arange(chunk.size), walks[chunk, a]] = 0.0
+        new, new_jumps = best_walks(costs, edges, starts, jump_costs[chunk])
+        for i, n in enumerate(chunk):
+            if (new[i, times] != walks[n, times + a]).any():
+                continue  # could not rejoin the pinned walk: keep the old one
+            walks[n, a:b] = new[i]
+            kept = jumps[n][(jumps[n] < a) | (jumps[n] >= b)]
+            jumps[n] = np.sort(np.r_[kept, new_jumps[i] + a])
+
+
+def _feature_distance(constraint: np.ndarray, features: np.ndarray) -> np.ndarray:
+    """|feature(f) - c(u)| for every instance, output frame and template frame: (N, L, F)."""
+    c2 = np.einsum("nlk,nlk->nl", constraint, constraint)
+    f2 = np.einsum("fk,fk->f", features, features)
+    cross = np.einsum("nlk,fk->nlf", constraint, features)
+    return np.sqrt(np.maximum(c2[:, :, None] + f2[None, None] - 2 * cross, 0.0))
+
+
+def _neighbour_penalty(walks, chunk, neighbours, a, b, frames) -> np.ndarray:
+    """NEIGHBOUR_PENALTY per neighbour playing within NEAR_FRAMES of frame f at time u."""
+    penalty = np.zeros((chunk.size, b - a, frames))
+    if neighbours.shape[1] == 0:
+        return penalty
+    played = walks[neighbours[chunk]][:, :, a:b]  # (C, K, W)
+    near = played[..., None] + np.arange(-NEAR_FRAMES, NEAR_FRAMES + 1)  # (C, K, W, 2d+1)
+    rows = np.broadcast_to(np.arange(chunk.size)[:, None, None, None], near.shape)
+    times = np.broadcast_to(np.arange(b - a)[None, None, :, None], near.shape)
+    inside = (near >= 0) & (near < frames)
+    np.add.at(penalty, (rows[inside], times[inside], near[inside]), NEIGHBOUR_PENALTY)
+    return penalty
+
+
+def _repeat_penalty(walks: np.ndarray, a: int, b: int, frames: int, far: int) -> np.ndarray:
+    """Per output frame in [a, b): how often the walk plays frame f at least `far` output
+    frames away (outside [a, b), where the walk stays as it is)."""
+    count, length = walks.shape
+    usage = np.zeros((count, length + 1, frames))
+    np.put_along_axis(usage[:, 1:], walks[:, :, None], 1.0, axis=2)
+    usage = np.cumsum(usage, axis=1)  # usage[:, u] = plays of f in output frames [0, u)
+    outside = usage[:, -1] - (usage[:, b] - usage[:, a])
+    times = np.arange(a, b)
+    near_lo = np.clip(times - far + 1, 0, length)
+    near_hi = np.clip(times + far, 0, length)
+    near_outside = (usage[:, near_hi] - usage[:, near_lo]) - (
+        usage[:, np.clip(near_hi, a, b)] - usage[:, np.clip(near_lo, a, b)]
+    )
+    return REPEAT_PENALTY * (outside[:, None] - near_outside)
+
+
+def _neighbours(instances: list[Instance]) -> np.ndarray:
+    """(N, K) indices of each instance's nearest duplicates."""
+    positions = np.stack([inst.translations[0] for inst in instances])
+    if len(instances) < 2:
+        return np.zeros((len(instances), 0), dtype=np.int64)
+    k = min(NEIGHBOURS + 1, len(instances))
+    _, nearest = cKDTree(positions).query(positions, k=k)
+    return np.asarray(nearest).reshape(len(instances), k)[:, 1:]
+
+
+def _colour_classes(neighbours: np.ndarray) -> list[np.ndarray]:
+    """Greedy colouring: no two instances in a class are neighbours either way."""
+    count = len(neighbours)
+    linked = [set(map(int, row)) for row in neighbours]
+    for n, row in enumerate(neighbours):
+        for m in row:
+            linked[int(m)].add(n)
+    colour = np.full(count, -1)
+    for n in range(count):
+        used = {colour[m] for m in linked[n] if colour[m] >= 0}
+        colour[n] = next(c for c in range(count + 1) if c not in used)
+    return [np.flatnonzero(colour == c) for c in range(colour.max() + 1)]
+
+
+__all__ = ["Edges", "GroupPlan", "Settings", "instance_rng", "plan_template"]

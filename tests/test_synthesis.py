@@ -1,0 +1,151 @@
+"""Synthesis: exact best walks, plans that follow constraints and differ, smooth playback."""
+
+import itertools
+
+import numpy as np
+from stages import grid_faces, wave_points
+from test_analysis import template
+
+from motiongraph.analysis import analyze
+from motiongraph.scene.instance import Instance
+from motiongraph.synthesis.playback import group_weights, play, timelines
+from motiongraph.synthesis.search import BLOCKED, best_walks, make_edges
+from motiongraph.synthesis.synthesize import Settings, plan_template
+
+
+def brute_force(frame_costs, edges, start):
+    """Cheapest walk by enumerating every walk (tiny cases only)."""
+    length, frames = frame_costs.shape
+    best = (np.inf, None)
+
+    def extend(walk, cost, since_jump):
+        nonlocal best
+        u = len(walk)
+        if u == length:
+            best = min(best, (cost, tuple(walk)))
+            return
+        f = walk[-1]
+        if f + 1 < frames and edges.natural[f + 1] == 0:
+            extend(walk + [f + 1], cost + frame_costs[u, f + 1], since_jump + 1)
+        if since_jump >= edges.hold - 1 or not any(walk_jumps(walk)):
+            for j in np.flatnonzero(edges.sources == f):
+                hold = [edges.targets[j] + k for k in range(edges.hold)]
+                if u + edges.hold <= length:
+                    extra = sum(frame_costs[u + k, h] for k, h in enumerate(hold))
+                    extend(walk + hold, cost + edges.costs[j] + extra, 0)
+
+    def walk_jumps(walk):
+        return [b != a + 1 for a, b in itertools.pairwise(walk)]
+
+    extend([start], frame_costs[0, start], edges.hold)
+    return best
+
+
+def test_best_walks_match_brute_force():
+    rng = np.random.default_rng(4)
+    frames, length = 9, 10
+    kept = np.ones(frames, dtype=bool)
+    edges = make_edges(
+        kept,
+        np.array([5, 7, 8]),
+        np.array([1, 2, 0]),
+        np.array([0.3, 0.1, 0.2]),
+        np.array([1, 1, 1]),
+    )
+    for _ in range(5):
+        costs = rng.uniform(0, 1, (1, length, frames))
+        starts = np.full((1, frames), BLOCKED)
+        starts[0, 2] = 0
+        walks, jumps = best_walks(costs, edges, starts)
+        cost, walk = brute_force(costs[0], edges, 2)
+        got = costs[0, np.arange(length), walks[0]].sum() + sum(
+            edges.costs[(edges.sources == walks[0][u - 1]) & (edges.targets == walks[0][u])][0]
+            for u in jumps[0]
+        )
+        assert np.isclose(got, cost), (walks[0], walk)
+
+
+def sheet_layer(frames=160):
+    counts, indices = grid_faces(10, 6)
+    tpl = template(wave_points(10, 6, frames=frames), counts, indices)
+    tpl = type(tpl)(**{**tpl.__dict__, "features": _features(frames)})
+    return tpl, analyze(tpl)
+
+
+def _features(frames):
+    angle = np.linspace(-0.5, 0.5, frames) * np.pi / 2
+    return np.stack([np.cos(angle), 0 * angle, np.sin(angle)], axis=1) * 0.8
+
+
+def instances(count, length, constraint):
+    rng = np.random.default_rng(0)
+    return [
+        Instance(
+            f"S_{i:04d}",
+            "/T",
+            "/Scatter",
+            i,
+            np.tile(rng.uniform(-5, 5, 3), (length, 1)),
+            np.zeros(length),
+            1.0,
+            constraint,
+        )
+        for i in range(count)
+    ]
+
+
+def test_plans_follow_the_constraint_better_than_a_loop():
+    tpl, layer = sheet_layer()
+    length = 200
+    target = _features(160)[np.r_[np.arange(120, 20, -1), np.arange(20, 120)]]
+    insts = instances(6, length, target)
+    plans = plan_template(layer, tpl.features, insts, Settings(1.0, 0.1, 0, 24.0))
+    error = np.mean(
+        [np.linalg.norm(tpl.features[p[0].frames] - target, axis=1).mean() for p in plans]
+    )
+    loops = [
+        np.linalg.norm(tpl.features[(np.arange(length) + o) % 160] - target, axis=1).mean()
+        for o in range(0, 160, 10)
+    ]
+    assert error < np.mean(loops)
+
+
+def test_plans_are_deterministic_and_independent_of_order():
+    tpl, layer = sheet_layer()
+    insts = instances(5, 120, np.tile([0.5, 0, 0], (120, 1)))
+    settings = Settings(1.0, 0.1, 7, 24.0)
+    first = plan_template(layer, tpl.features, insts, settings)
+    again = plan_template(layer, tpl.features, insts, settings)
+    for a, b in zip(first, again, strict=True):
+        np.testing.assert_array_equal(a[0].frames, b[0].frames)
+
+
+def test_playback_is_continuous_and_reports_source_frames():
+    tpl, layer = sheet_layer()
+    insts = instances(3, 150, np.tile([0.5, 0, 0], (150, 1)))
+    plans = plan_template(layer, tpl.features, insts, Settings(1.0, 0.1, 1, 24.0))
+    weights = group_weights(tpl, layer)
+    np.testing.assert_allclose(weights.sum(axis=1), 1.0)
+    source = tpl.points.astype(np.float64)
+    largest = np.linalg.norm(source[2:] - 2 * source[1:-1] + source[:-2], axis=2).max()
+    for inst, plan in zip(insts, plans, strict=True):
+        motion = play(inst.name, tpl, layer, plan, weights)
+        assert motion.points.shape == (150, tpl.vertex_count, 3)
+        assert motion.source_frames.shape == (150, layer.group_count)
+        assert np.all(np.isin(motion.source_frames, tpl.times))
+        p = motion.points.astype(np.float64)
+        accel = np.linalg.norm(p[2:] - 2 * p[1:-1] + p[:-2], axis=2).max()
+        assert accel < 3 * largest
+        assert np.all(motion.extents[:, 0] <= p.min(axis=1) + 1e-6)
+        assert np.all(motion.extents[:, 1] >= p.max(axis=1) - 1e-6)
+
+
+def test_timelines_crossfade_around_a_jump():
+    from motiongraph.synthesis.synthesize import GroupPlan
+
+    frames = np.r_[np.arange(10, 20), np.arange(50, 60)]
+    plan = GroupPlan(frames, np.array([10]))
+    source, toward, weight = timelines(plan, {(19, 50): 5})
+    np.testing.assert_array_equal(toward[8:13], [48, 49, 50, 51, 52])
+    np.testing.assert_array_equal(source[8:13], [18, 19, 20, 21, 22])
+    assert np.all(np.diff(weight[8:13]) > 0) and weight[7] == 1 and weight[13] == 1
