@@ -7,12 +7,16 @@ import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from motiongraph.analysis import MotionGraphLayer, analyze, data_hash
 from motiongraph.errors import ContractError
 from motiongraph.stage_data import StageData
 from motiongraph.usd.analysis_layer import read_analysis, write_analysis_layer
 from motiongraph.usd.read import open_stage, read_stage
+
+if TYPE_CHECKING:
+    from pxr import Usd
 
 
 @dataclass(frozen=True)
@@ -38,6 +42,16 @@ def analyze_stage(
             f"{file}: has no motion templates; apply MotionGraphTemplateAPI to a Mesh whose "
             "points are time-sampled"
         )
+    layers, reused = analyze_templates(stage, data, progress)
+    if output is not None:
+        write_analysis_layer(output, stage, layers, command)
+    return StageAnalysis(data, layers, reused, time.perf_counter() - start)
+
+
+def analyze_templates(
+    stage: Usd.Stage, data: StageData, progress: Callable[[str], None]
+) -> tuple[dict[str, MotionGraphLayer], frozenset[str]]:
+    """Each template's analysis: the one stored on the stage when current, else computed."""
     layers: dict[str, MotionGraphLayer] = {}
     reused = set()
     for path, template in data.templates.items():
@@ -53,6 +67,4 @@ def analyze_stage(
             f"{path}: {template.vertex_count} vertices x {template.frame_count} frames -> "
             f"{layers[path].group_count} vertex groups in {time.perf_counter() - began:.2f} s"
         )
-    if output is not None:
-        write_analysis_layer(output, stage, layers, command)
-    return StageAnalysis(data, layers, frozenset(reused), time.perf_counter() - start)
+    return layers, frozenset(reused)

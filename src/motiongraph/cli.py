@@ -58,6 +58,46 @@ def inspect_command(stage: str, as_json: bool) -> None:
     click.echo(json.dumps(report, indent=2) if as_json else format_text(report))
 
 
+@cli.command("compose")
+@click.argument("stage", type=click.Path(dir_okay=False))
+@click.option(
+    "-o",
+    "--output",
+    required=True,
+    type=click.Path(dir_okay=False),
+    help="The root layer to write (.usda); chunk layers go in OUTPUT.motiongraph/.",
+)
+@click.option("--frames", type=click.IntRange(min=1), help="Output length in frames.")
+@click.option("--seed", type=int, help="Synthesis seed (overrides the scene prim's).")
+@click.option(
+    "--workers",
+    type=click.IntRange(min=1),
+    default=1,
+    show_default=True,
+    help="Worker processes that play back and write chunks.",
+)
+@click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
+def compose_command(stage: str, output: str, frames, seed, workers: int, quiet: bool) -> None:
+    """Compose STAGE into a layered output stage in which every duplicate plays its own
+    long motion that follows the force arrows and paths authored in STAGE."""
+    from motiongraph.compose_stage import compose_stage
+
+    result = compose_stage(
+        stage,
+        output,
+        frames=frames,
+        seed=seed,
+        workers=workers,
+        command=_command_line(),
+        progress=_progress(quiet),
+    )
+    phases = ", ".join(f"{name} {value:.2f} s" for name, value in result.seconds.items())
+    click.echo(
+        f"wrote {output}: {result.instances} instances x {result.frames} frames in "
+        f"{result.layers} layers, {result.bytes_written / 1e6:.1f} MB ({phases})"
+    )
+
+
 @cli.command("plugin-path")
 def plugin_path_command() -> None:
     """Print the folder of the motionGraph schema plugin, for PXR_PLUGINPATH_NAME."""

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import contextlib
 import os
+import secrets
 import sys
-import tempfile
 from collections.abc import Iterator
 
 from pxr import Sdf, Usd
@@ -41,12 +41,9 @@ def atomic_layer(output: str) -> Iterator[Sdf.Layer]:
     created = not os.path.isdir(folder)
     try:
         os.makedirs(folder, exist_ok=True)
-        handle, temporary = tempfile.mkstemp(
-            prefix=f".{os.path.basename(output)}.", suffix=extension, dir=folder
-        )
+        temporary = _new_file(folder, f".{os.path.basename(output)}.", extension)
     except OSError as error:
         raise StageFileError(f"{output}: cannot be written ({error.strerror})") from None
-    os.close(handle)
     try:
         layer = Sdf.Layer.CreateAnonymous(extension)
         yield layer
@@ -58,6 +55,18 @@ def atomic_layer(output: str) -> Iterator[Sdf.Layer]:
             os.remove(temporary)
         if created and not os.listdir(folder):  # a folder made for a failed run goes too
             os.rmdir(folder)
+
+
+def _new_file(folder: str, prefix: str, suffix: str) -> str:
+    """Create an empty file with a fresh name, with the permissions of any new file (the
+    umask's; tempfile.mkstemp would give 0600, and the rename would keep them)."""
+    while True:
+        path = os.path.join(folder, prefix + secrets.token_hex(4) + suffix)
+        try:
+            os.close(os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
+        except FileExistsError:
+            continue
+        return path
 
 
 def provenance(command: str, stage: Usd.Stage, **extra: object) -> dict:

@@ -1,0 +1,204 @@
+"""Library call behind `motiongraph compose`: input stage -> layered output stage.
+
+Phases: read and analyse (reusing stored analysis), design the scene (placements, flow,
+constraints), plan every instance's walks (all instances of a template together, since the
+global pass compares neighbours), then play back and write the instances in chunks, in
+spawned worker processes when asked, and last the root layer.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import time
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from multiprocessing import get_context
+
+import numpy as np
+
+from motiongraph.analysis import MotionGraphLayer
+from motiongraph.analyze_stage import analyze_templates
+from motiongraph.errors import ContractError, ParameterError
+from motiongraph.scene import DefaultForceArrow, Instance, design_scene
+from motiongraph.stage_data import Template
+from motiongraph.synthesis.playback import group_weights, play
+from motiongraph.synthesis.synthesize import GroupPlan, Settings, plan_template
+from motiongraph.usd.read import open_stage, read_stage
+from motiongraph.usd.write import OutputFiles, template_prim_types, write_chunk, write_root
+
+CHUNK_INSTANCES = 25  # instances per chunk layer: the unit a worker writes
+
+
+@dataclass
+class ComposeResult:
+    instances: int
+    frames: int
+    layers: int
+    bytes_written: int
+    seconds: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class ChunkJob:
+    """Everything a worker needs to play back and write one chunk: plain data only."""
+
+    path: str
+    instances: list[Instance]
+    plans: list[list[GroupPlan]]
+    templates: dict[str, Template]
+    layers: dict[str, MotionGraphLayer]
+    template_types: dict[str, str]
+    times: np.ndarray
+    up_axis: str
+    time_codes_per_second: float
+
+
+def compose_stage(
+    file: str | os.PathLike,
+    output: str | os.PathLike,
+    frames: int | None = None,
+    seed: int | None = None,
+    workers: int = 1,
+    command: str = "",
+    progress: Callable[[str], None] = lambda message: None,
+) -> ComposeResult:
+    """Compose the output stage of `file` into `output` (a .usda root over .usdc chunks)."""
+    for name, value, minimum in (("frames", frames, 1), ("workers", workers, 1)):
+        if value is not None and (not isinstance(value, int) or value < minimum):
+            raise ParameterError(
+                f"The '{name}' parameter must be an int >= {minimum}. Got {value!r} instead."
+            )
+    clock = time.perf_counter()
+    seconds: dict[str, float] = {}
+
+    def phase(name: str) -> None:
+        nonlocal clock
+        now = time.perf_counter()
+        seconds[name] = now - clock
+        clock = now
+
+    stage = open_stage(file)
+    data = read_stage(stage)
+    if not data.templates:
+        raise ContractError(f"{file}: has no motion templates to compose")
+    layers, _ = analyze_templates(stage, data, progress)
+    phase("analyze")
+
+    length = frames or data.settings.frames or int(data.end_time_code - data.start_time_code + 1)
+    used_seed = data.settings.seed if seed is None else seed
+    times = data.start_time_code + np.arange(length, dtype=np.float64)
+    instances, arrows = design_scene(data, length, data.start_time_code)
+    if not instances:
+        raise ContractError(
+            f"{file}: places no instances; add a MotionGraphScatter or a MotionGraphPath"
+        )
+    phase("scene")
+
+    settings = Settings(
+        data.settings.constraint_weight,
+        data.settings.transition_weight,
+        used_seed,
+        data.time_codes_per_second,
+    )
+    plans: dict[str, list[GroupPlan]] = {}
+    for path, template in data.templates.items():
+        members = [inst for inst in instances if inst.template == path]
+        if members:
+            for inst, plan in zip(
+                members,
+                plan_template(layers[path], template.features, members, settings),
+                strict=True,
+            ):
+                plans[inst.name] = plan
+            progress(f"{path}: planned {len(members)} instances x {length} frames")
+    phase("synthesize")
+
+    types = template_prim_types(stage, list(data.templates))
+    total = 0
+    with OutputFiles(output, stage) as files:
+        jobs = []
+        for index, start in enumerate(range(0, len(instances), CHUNK_INSTANCES)):
+            chunk = instances[start : start + CHUNK_INSTANCES]
+            used = {inst.template for inst in chunk}
+            jobs.append(
+                ChunkJob(
+                    path=files.chunk_path(index),
+                    instances=chunk,
+                    plans=[plans[inst.name] for inst in chunk],
+                    templates={p: data.templates[p] for p in used},
+                    layers={p: layers[p] for p in used},
+                    template_types=types,
+                    times=times,
+                    up_axis=data.up_axis,
+                    time_codes_per_second=data.time_codes_per_second,
+                )
+            )
+        for done, size in enumerate(_run(jobs, workers), start=1):
+            total += size
+            progress(f"wrote chunk {done}/{len(jobs)} ({total / 1e6:.1f} MB)")
+        used_settings = {
+            "seed": used_seed,
+            "frames": length,
+            "constraintWeight": settings.constraint_weight,
+            "transitionWeight": settings.transition_weight,
+            "workers": workers,
+        }
+        write_root(
+            output,
+            stage,
+            [job.path for job in jobs],
+            data,
+            times,
+            [a for a in arrows if isinstance(a, DefaultForceArrow)],
+            used_settings,
+            command,
+            _inputs_hash([layer.realPath for layer in stage.GetUsedLayers()], used_settings),
+        )
+    total += os.path.getsize(output)
+    phase("write")
+    return ComposeResult(len(instances), length, len(jobs) + 1, total, seconds)
+
+
+def _run(jobs: list[ChunkJob], workers: int):
+    """Chunk sizes in order, from this process or from spawned workers."""
+    if workers == 1 or len(jobs) == 1:
+        yield from map(write_job, jobs)
+        return
+    with ProcessPoolExecutor(min(workers, len(jobs)), mp_context=get_context("spawn")) as pool:
+        yield from pool.map(write_job, jobs)
+
+
+def write_job(job: ChunkJob) -> int:
+    """Play back one chunk's instances and write its layer; returns its bytes."""
+    weights = {p: group_weights(job.templates[p], job.layers[p]) for p in job.templates}
+    motions = [
+        play(
+            inst.name,
+            job.templates[inst.template],
+            job.layers[inst.template],
+            plan,
+            weights[inst.template],
+        )
+        for inst, plan in zip(job.instances, job.plans, strict=True)
+    ]
+    return write_chunk(
+        job.path,
+        job.instances,
+        motions,
+        job.templates,
+        job.times,
+        job.up_axis,
+        time_codes_per_second=job.time_codes_per_second,
+        template_types=job.template_types,
+    )
+
+
+def _inputs_hash(files: list[str], settings: dict) -> str:
+    """A hash of every file the input stage uses and of the settings used."""
+    digest = hashlib.sha256(repr(sorted(settings.items())).encode())
+    for path in sorted(f for f in files if f and os.path.isfile(f)):
+        with open(path, "rb") as handle:
+            digest.update(hashlib.sha256(handle.read()).digest())
+    return digest.hexdigest()

@@ -1,0 +1,564 @@
+"""The output of `motiongraph compose IN -o OUT.usda`: a root layer over binary chunk layers.
+
+File layout, for OUT = shot/crowd.usda::
+
+    shot/crowd.usda                                    the root layer (text, small)
+    shot/crowd.usda.motiongraph/run-1a2b3c4d/chunk_0000.usdc
+    shot/crowd.usda.motiongraph/run-1a2b3c4d/chunk_0001.usdc   one binary layer per chunk
+
+The root layer's subLayers are the chunks, then IN, all by relative paths
+("./crowd.usda.motiongraph/run-1a2b3c4d/chunk_0000.usdc", "./scene.usda"), so the output
+opens, moves with its folder and layers into a shot like any other layer. The data folder is
+named after the root's whole file name, extension included, so two outputs in one folder
+(crowd.usda, crowd.usdc) never share one; everything in it belongs to that root.
+
+Prims: each instance is `def Mesh "<root_prim>/Instances/<instance.name>"` (root_prim is
+/MotionGraph unless the caller says otherwise; instance names are unique in an output, so the
+path is readable and deterministic). Every chunk layer defines the parent Scopes
+/MotionGraph and /MotionGraph/Instances again; that is fine in USD, the specs of all
+sublayers compose into one prim. An instance prim
+
+- prepends an internal reference to its template prim, so topology, UVs, materials and any
+  other constant data come along, and deletes MotionGraphTemplateAPI from its apiSchemas (it
+  is a result, not a template: reading OUT as an input must not take its instances for
+  templates);
+- authors `visibility = "inherited"`, since the root layer hides the templates and the
+  reference would carry that opinion;
+- authors xformOp:translate (double3), xformOp:rotateY or xformOp:rotateZ (about the stage's
+  up axis, float degrees, not wrapped, so that interpolation between frames turns the short
+  way the synthesis meant) and xformOp:scale (float3, uniform), in that order: a template
+  point p lands at translate + R_up(yaw) (scale p). Translate and rotate are time-sampled at
+  every output frame when they change over the output and a default value otherwise; the
+  scale is always a default;
+- authors points, extent, every animated per-point attribute of the template (same type name
+  and interpolation) and motionGraph:sourceFrames (custom int[]) at every output time code.
+
+The root layer carries IN's upAxis, metersPerUnit, timeCodesPerSecond and framesPerSecond,
+the output's startTimeCode and endTimeCode, customLayerData recording how it was made, an
+`over` with `visibility = "invisible"` for every template and force arrow of IN, and a
+`def MotionGraphForceArrow` (also invisible) for every default arrow motiongraph made, at the
+arrow's own path (scene.flow.DEFAULT_ARROW_PATH), where the user can see and edit it.
+
+Each chunk layer authors timeCodesPerSecond too: USD rescales the time samples of a sublayer
+whose rate differs from the root's, and an unauthored rate counts as 24.
+
+Atomicity. Every layer is written under a temporary name in its folder and renamed when
+complete (files.atomic_layer). A run as a whole is made atomic by versioning: OutputFiles
+gives each run a fresh folder run-<random> inside the data folder, and the chunks go there.
+The root is written last; its rename is the moment the new output replaces the old one. Until
+then the previous root and its run folder are untouched, so a run that fails at any point
+(its run folder is then removed) leaves the previous output exactly as it was. Once the new
+root is in place, every other run folder in the data folder (the previous run's, and any left
+by a run that was killed) is removed. Renaming many chunk files into fixed names was the
+alternative; it has a window in which the old root points at a mix of old and new chunks.
+"""
+
+from __future__ import annotations
+
+import os
+import secrets
+import shutil
+import warnings
+from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING
+
+import numpy as np
+from pxr import Gf, Sdf, Tf, Usd, UsdGeom, Vt
+
+from motiongraph.errors import ParameterError, StageFileError
+from motiongraph.usd.files import atomic_layer, check_not_input, provenance
+
+if TYPE_CHECKING:  # plain data classes; only their attributes are used here
+    from motiongraph.scene.instance import Instance
+    from motiongraph.stage_data import ForceArrow, Keys, StageData, Template
+    from motiongraph.synthesis.motion import Motion
+
+ROOT_PRIM = "/MotionGraph"
+INSTANCES_SCOPE = "Instances"
+TEMPLATE_API = "MotionGraphTemplateAPI"
+ARROW_TYPE = "MotionGraphForceArrow"
+SOURCE_FRAMES = "motionGraph:sourceFrames"
+DATA_FOLDER_SUFFIX = ".motiongraph"
+RUN_PREFIX = "run-"
+CHUNK_NAME = "chunk_{index:04d}.usdc"
+
+ROTATE_OPS = {"Y": "xformOp:rotateY", "Z": "xformOp:rotateZ"}
+TRANSLATE_OP = "xformOp:translate"
+SCALE_OP = "xformOp:scale"
+
+# customLayerData keys (after "motiongraph:") that write_root fills itself.
+RESERVED_KEYS = frozenset(
+    {"version", "contractVersion", "command", "input", "python", "inputsHash"}
+)
+
+_TYPES = Sdf.ValueTypeNames
+
+
+# ---------------------------------------------------------------------------- paths
+
+
+def instance_path(name: str, root_prim: str = ROOT_PRIM) -> str:
+    """The prim path of the instance called `name` in the output."""
+    return str(Sdf.Path(root_prim).AppendChild(INSTANCES_SCOPE).AppendChild(name))
+
+
+def data_folder(output: str | os.PathLike) -> str:
+    """The folder beside OUT that holds its chunk layers: OUT's file name + .motiongraph."""
+    output = os.path.abspath(os.fspath(output))
+    return output + DATA_FOLDER_SUFFIX
+
+
+def template_prim_types(stage: Usd.Stage, paths: Sequence[str]) -> dict[str, str]:
+    """The prim type name of each template, for write_chunk's template_types (plain data)."""
+    return {path: str(stage.GetPrimAtPath(path).GetTypeName()) for path in paths}
+
+
+# ---------------------------------------------------------------------------- chunks
+
+
+def write_chunk(
+    path: str | os.PathLike,
+    instances: Sequence[Instance],
+    motions: Sequence[Motion],
+    templates: Mapping[str, Template],
+    times: np.ndarray,
+    up_axis: str,
+    root_prim: str = ROOT_PRIM,
+    *,
+    time_codes_per_second: float,
+    template_types: Mapping[str, str] | None = None,
+) -> int:
+    """Write one chunk layer (binary .usdc) holding the prims of `instances`, atomically.
+
+    motions[i] is the animation of instances[i] over the output time codes `times` (L,).
+    time_codes_per_second must be the input stage's (see the module docstring).
+    template_types maps template paths to their prim type names (template_prim_types());
+    without it a template with faces is a "Mesh", any other gets its type from the reference.
+    Plain data only, so it runs in a worker process. Returns the size of the file written.
+    """
+    path = os.fspath(path)
+    times = _check_times(times)
+    if up_axis not in ROTATE_OPS:
+        raise ParameterError(
+            f"The 'up_axis' parameter must be 'Y' or 'Z'. Got {up_axis!r} instead."
+        )
+    if not (np.isfinite(time_codes_per_second) and time_codes_per_second > 0):
+        raise ParameterError(
+            "The 'time_codes_per_second' parameter must be a number > 0. "
+            f"Got {time_codes_per_second!r} instead."
+        )
+    if len(instances) != len(motions):
+        raise ValueError(f"{len(instances)} instances but {len(motions)} motions; give one each")
+    root = Sdf.Path(root_prim) if Sdf.Path.IsValidPathString(root_prim) else Sdf.Path()
+    if not (root.IsAbsolutePath() and root.IsPrimPath()):
+        raise ParameterError(
+            f"The 'root_prim' parameter must be an absolute prim path. Got {root_prim!r} instead."
+        )
+    scope = root.AppendChild(INSTANCES_SCOPE)
+    names = [instance.name for instance in instances]
+    if len(set(names)) != len(names):
+        raise ValueError("instance names must be unique in a chunk")
+    with atomic_layer(path) as layer:
+        layer.timeCodesPerSecond = float(time_codes_per_second)
+        with Sdf.ChangeBlock():
+            parent = _define_scopes(layer, scope)
+            for instance, motion in zip(instances, motions, strict=True):
+                template = templates.get(instance.template)
+                if template is None:
+                    raise ValueError(f"{instance.name}: no template {instance.template} given")
+                type_name = (template_types or {}).get(instance.template)
+                if type_name is None:
+                    type_name = "Mesh" if template.face_vertex_counts is not None else ""
+                _write_instance(
+                    layer, parent, instance, motion, template, type_name, times, up_axis
+                )
+    return os.path.getsize(path)
+
+
+def _define_scopes(layer: Sdf.Layer, path: Sdf.Path) -> Sdf.PrimSpec:
+    """`def Scope` for path and each of its ancestors."""
+    spec = Sdf.CreatePrimInLayer(layer, path)
+    for prefix in path.GetPrefixes():
+        parent = layer.GetPrimAtPath(prefix)
+        parent.specifier = Sdf.SpecifierDef
+        parent.typeName = "Scope"
+    return spec
+
+
+def _write_instance(
+    layer: Sdf.Layer,
+    parent: Sdf.PrimSpec,
+    instance: Instance,
+    motion: Motion,
+    template: Template,
+    type_name: str,
+    times: np.ndarray,
+    up_axis: str,
+) -> None:
+    _check_instance(instance, motion, template, times.size)
+    if not Sdf.Path.IsValidIdentifier(instance.name):
+        raise ValueError(f"{instance.name!r} is not a valid prim name")
+    spec = Sdf.PrimSpec(parent, instance.name, Sdf.SpecifierDef, type_name)
+    spec.referenceList.Prepend(Sdf.Reference(primPath=Sdf.Path(instance.template)))
+    api = Sdf.TokenListOp()
+    api.deletedItems = [TEMPLATE_API]
+    spec.SetInfo("apiSchemas", api)
+    _attribute(spec, "visibility", _TYPES.Token).default = UsdGeom.Tokens.inherited
+    stamps = [float(t) for t in times]
+
+    # The transform: translate, rotate about up, uniform scale.
+    rotate_op = ROTATE_OPS[up_axis]
+    translations = np.asarray(instance.translations, dtype=np.float64)
+    translate = _attribute(spec, TRANSLATE_OP, _TYPES.Double3)
+    if np.ptp(translations, axis=0).max() > 0:
+        for t, row in zip(stamps, translations.tolist(), strict=True):
+            layer.SetTimeSample(translate.path, t, Gf.Vec3d(*row))
+    else:
+        translate.default = Gf.Vec3d(*translations[0].tolist())
+    yaws = np.asarray(instance.yaws, dtype=np.float64)
+    rotate = _attribute(spec, rotate_op, _TYPES.Float)
+    if np.ptp(yaws) > 0:
+        for t, yaw in zip(stamps, yaws.tolist(), strict=True):
+            layer.SetTimeSample(rotate.path, t, yaw)
+    else:
+        rotate.default = float(yaws[0])
+    scale = float(instance.scale)
+    _attribute(spec, SCALE_OP, _TYPES.Float3).default = Gf.Vec3f(scale, scale, scale)
+    order = _attribute(spec, "xformOpOrder", _TYPES.TokenArray, uniform=True)
+    order.default = Vt.TokenArray([TRANSLATE_OP, rotate_op, SCALE_OP])
+
+    # The animation, one sample per output time code.
+    _samples(layer, _attribute(spec, "points", _TYPES.Point3fArray), stamps, motion.points)
+    _samples(layer, _attribute(spec, "extent", _TYPES.Float3Array), stamps, motion.extents)
+    for data in template.per_point:
+        value_type = Sdf.ValueTypeNames.Find(data.type_name)
+        attr = _attribute(spec, data.name, value_type)
+        if data.name.startswith("primvars:") or data.name == "normals":
+            attr.SetInfo("interpolation", data.interpolation)
+        _samples(layer, attr, stamps, motion.per_point[data.name])
+    source = _attribute(spec, SOURCE_FRAMES, _TYPES.IntArray, custom=True)
+    _samples(layer, source, stamps, motion.source_frames)
+
+
+def _samples(
+    layer: Sdf.Layer, attr: Sdf.AttributeSpec, stamps: list[float], values: np.ndarray
+) -> None:
+    """values[i] at stamps[i], converted to the attribute's array type straight from numpy."""
+    array_type = attr.typeName.type.pythonClass
+    dtype = np.asarray(array_type()).dtype
+    values = np.ascontiguousarray(values, dtype=dtype)
+    path = attr.path
+    convert = array_type.FromNumpy
+    for t, frame in zip(stamps, values, strict=True):
+        layer.SetTimeSample(path, t, convert(frame))
+
+
+def _check_instance(instance: Instance, motion: Motion, template: Template, length: int) -> None:
+    where = instance.name
+    if motion.name != instance.name:
+        raise ValueError(f"{where}: its motion is named {motion.name!r}; give them in one order")
+    expected = {
+        "translations": (np.shape(instance.translations), (length, 3)),
+        "yaws": (np.shape(instance.yaws), (length,)),
+        "points": (np.shape(motion.points), (length, template.vertex_count, 3)),
+        "extents": (np.shape(motion.extents), (length, 2, 3)),
+    }
+    for name, (shape, wanted) in expected.items():
+        if shape != wanted:
+            raise ValueError(f"{where}: {name} has shape {shape}; expected {wanted}")
+    frames = np.shape(motion.source_frames)
+    if len(frames) != 2 or frames[0] != length:
+        raise ValueError(f"{where}: source_frames has shape {frames}; expected ({length}, groups)")
+    wanted_names = {data.name for data in template.per_point}
+    if set(motion.per_point) != wanted_names:
+        raise ValueError(
+            f"{where}: per-point attributes {sorted(motion.per_point)} do not match its "
+            f"template's {sorted(wanted_names)}"
+        )
+    for data in template.per_point:
+        shape = np.shape(motion.per_point[data.name])
+        if shape[:1] != (length,) or shape[1:] != data.values.shape[1:]:
+            raise ValueError(
+                f"{where}: {data.name} has shape {shape}; expected "
+                f"{(length, *data.values.shape[1:])}"
+            )
+
+
+# ---------------------------------------------------------------------------- root
+
+
+def write_root(
+    output: str | os.PathLike,
+    stage: Usd.Stage,
+    chunk_paths: Sequence[str | os.PathLike],
+    data: StageData,
+    times: np.ndarray,
+    default_arrows: Sequence[ForceArrow],
+    settings: Mapping[str, object],
+    command: str,
+    inputs_hash: str,
+) -> None:
+    """Write the root layer OUT over the chunk layers and the input stage, atomically.
+
+    settings are the values the run used (they must include "seed"); each is recorded in
+    customLayerData as "motiongraph:<key>", with the command and "motiongraph:inputsHash".
+    Write the chunks first: each must exist and have the input's timeCodesPerSecond.
+    """
+    output = os.fspath(output)
+    chunk_paths = [os.fspath(path) for path in chunk_paths]
+    times = _check_times(times)
+    if "seed" not in settings:
+        raise ValueError("settings must include the 'seed' the run used")
+    reserved = sorted(RESERVED_KEYS.intersection(settings))
+    if reserved:
+        raise ValueError(f"settings may not use the keys {reserved}; provenance writes them")
+    check_not_input(output, stage)
+    source = stage.GetRootLayer().realPath
+    if not source:
+        raise StageFileError("the input stage has no file; an output layers over a saved stage")
+    rate = float(stage.GetTimeCodesPerSecond())
+    for chunk in chunk_paths:
+        check_not_input(chunk, stage)
+        _check_chunk(chunk, rate)
+    with atomic_layer(output) as layer:
+        layer.subLayerPaths = [_relative(path, output) for path in [*chunk_paths, source]]
+        layer.timeCodesPerSecond = rate
+        layer.framesPerSecond = float(stage.GetFramesPerSecond())
+        layer.startTimeCode = float(times[0])
+        layer.endTimeCode = float(times[-1])
+        layer.pseudoRoot.SetInfo("upAxis", data.up_axis)
+        layer.pseudoRoot.SetInfo("metersPerUnit", float(data.meters_per_unit))
+        layer.customLayerData = provenance(
+            command, stage, inputsHash=inputs_hash, **_plain_settings(settings)
+        )
+        with Sdf.ChangeBlock():
+            for path in [*data.templates, *(arrow.path for arrow in data.arrows)]:
+                spec = Sdf.CreatePrimInLayer(layer, Sdf.Path(path))
+                _attribute(spec, "visibility", _TYPES.Token).default = UsdGeom.Tokens.invisible
+            for arrow in default_arrows:
+                _write_arrow(layer, stage, arrow)
+
+
+def _check_chunk(chunk: str, rate: float) -> None:
+    if not os.path.isfile(chunk):
+        raise StageFileError(f"{chunk}: no such chunk layer; write the chunks before the root")
+    header = Sdf.Layer.OpenAsAnonymous(chunk, metadataOnly=True)
+    if header is None:
+        raise StageFileError(f"{chunk}: cannot be read as USD")
+    chunk_rate = header.timeCodesPerSecond if header.HasTimeCodesPerSecond() else 24.0
+    if chunk_rate != rate:
+        raise ValueError(
+            f"{chunk}: has timeCodesPerSecond {chunk_rate:g} but the input has {rate:g}; USD "
+            "would rescale its samples"
+        )
+
+
+def _write_arrow(layer: Sdf.Layer, stage: Usd.Stage, arrow: ForceArrow) -> None:
+    """A default arrow: def MotionGraphForceArrow at its path, invisible, with def Scope
+    parents where the input has no prim. Its positions are written as the translate."""
+    path = Sdf.Path(arrow.path)
+    if not path.IsAbsolutePath() or not path.IsPrimPath():
+        raise ValueError(f"{arrow.path!r} is not an absolute prim path")
+    spec = Sdf.CreatePrimInLayer(layer, path)
+    for prefix in path.GetPrefixes()[:-1]:
+        if not stage.GetPrimAtPath(prefix):
+            parent = layer.GetPrimAtPath(prefix)
+            parent.specifier = Sdf.SpecifierDef
+            parent.typeName = parent.typeName or "Scope"
+    spec.specifier = Sdf.SpecifierDef
+    spec.typeName = ARROW_TYPE
+    _attribute(spec, "visibility", _TYPES.Token).default = UsdGeom.Tokens.invisible
+    _keys(layer, _attribute(spec, TRANSLATE_OP, _TYPES.Double3), arrow.positions, Gf.Vec3d)
+    order = _attribute(spec, "xformOpOrder", _TYPES.TokenArray, uniform=True)
+    order.default = Vt.TokenArray([TRANSLATE_OP])
+    _keys(layer, _attribute(spec, "motionGraph:force", _TYPES.Vector3f), arrow.forces, Gf.Vec3f)
+    _attribute(spec, "motionGraph:radius", _TYPES.Float).default = float(arrow.radius)
+
+
+def _keys(layer: Sdf.Layer, attr: Sdf.AttributeSpec, keys: Keys, kind: type) -> None:
+    """A single key as the default value, several as time samples."""
+    values = np.asarray(keys.values, dtype=np.float64).reshape(len(keys.times), 3).tolist()
+    if len(values) == 1:
+        attr.default = kind(*values[0])
+        return
+    for t, value in zip(np.asarray(keys.times, dtype=np.float64).tolist(), values, strict=True):
+        layer.SetTimeSample(attr.path, t, kind(*value))
+
+
+def _plain_settings(settings: Mapping[str, object]) -> dict[str, object]:
+    """Settings as values customLayerData can hold; None values are left out."""
+    result = {}
+    for key, value in settings.items():
+        plain = _plain(value)
+        if plain is not None:
+            result[str(key)] = plain
+    return result
+
+
+def _plain(value: object) -> object:
+    if value is None or isinstance(value, bool | int | float | str):
+        return value
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, Mapping):
+        return {str(k): v for k, v in ((k, _plain(v)) for k, v in value.items()) if v is not None}
+    if isinstance(value, list | tuple | np.ndarray):
+        items = [_plain(v) for v in np.asarray(value, dtype=object).ravel().tolist()]
+        kinds = {type(v) for v in items}
+        for allowed, array in (
+            ({bool}, Vt.BoolArray),
+            ({int}, Vt.IntArray),
+            ({int, float}, Vt.DoubleArray),
+            ({str}, Vt.StringArray),
+        ):
+            if kinds <= allowed:
+                return array(items)
+    return str(value)
+
+
+# ---------------------------------------------------------------------------- a whole run
+
+
+class OutputFiles:
+    """The files of one compose run into OUT, and their clean-up (see the module docstring).
+
+        with OutputFiles(out, stage) as files:
+            paths = [files.chunk_path(i) for i in range(chunk_count)]
+            ...  # write_chunk(paths[i], ...), in worker processes if you like
+            write_root(out, stage, paths, ...)
+
+    When the block ends, whether by an exception or not: if the root on disk is this run's,
+    every other run folder is removed; otherwise this run's folder is removed and the
+    previous output is as it was. Stop the workers before the block ends.
+    """
+
+    def __init__(self, output: str | os.PathLike, stage: Usd.Stage) -> None:
+        self.output = os.path.abspath(os.fspath(output))
+        self.folder = data_folder(self.output)
+        self.run_folder: str | None = None
+        self._created: list[str] = []
+        check_not_input(self.output, stage)
+        inside = os.path.realpath(self.folder) + os.sep
+        for layer in stage.GetUsedLayers():
+            if layer.realPath and os.path.realpath(layer.realPath).startswith(inside):
+                raise StageFileError(
+                    f"{output}: the input stage uses {layer.realPath}, inside the output's "
+                    f"data folder {self.folder}; choose another output path"
+                )
+
+    def __enter__(self) -> OutputFiles:
+        self._created = _make_folders(self.folder)
+        while self.run_folder is None:
+            candidate = os.path.join(self.folder, RUN_PREFIX + secrets.token_hex(4))
+            try:
+                os.mkdir(candidate)
+            except FileExistsError:
+                continue
+            except OSError as error:
+                self._remove_created()
+                raise StageFileError(f"{candidate}: cannot be made ({error.strerror})") from None
+            self.run_folder = candidate
+        return self
+
+    def chunk_path(self, index: int) -> str:
+        """The file of chunk number `index` in this run."""
+        if self.run_folder is None:
+            raise RuntimeError("OutputFiles.chunk_path is for use inside its `with` block")
+        return os.path.join(self.run_folder, CHUNK_NAME.format(index=index))
+
+    def __exit__(self, *exc_info: object) -> None:
+        if self.run_folder is None:
+            return
+        if self.landed():
+            for entry in os.listdir(self.folder):
+                old = os.path.join(self.folder, entry)
+                if entry.startswith(RUN_PREFIX) and old != self.run_folder and os.path.isdir(old):
+                    _remove_tree(old)
+        else:
+            _remove_tree(self.run_folder)
+            self._remove_created()
+        self.run_folder = None
+
+    def landed(self) -> bool:
+        """Whether the root on disk at OUT is this run's: it sublayers a chunk of this run."""
+        if self.run_folder is None or not os.path.isfile(self.output):
+            return False
+        try:
+            header = Sdf.Layer.OpenAsAnonymous(self.output, metadataOnly=True)
+        except Tf.ErrorException:
+            return False
+        if header is None:
+            return False
+        base = os.path.dirname(self.output)
+        inside = os.path.realpath(self.run_folder) + os.sep
+        return any(
+            os.path.realpath(os.path.join(base, path)).startswith(inside)
+            for path in header.subLayerPaths
+        )
+
+    def _remove_created(self) -> None:
+        for folder in reversed(self._created):
+            if os.path.isdir(folder) and not os.listdir(folder):
+                os.rmdir(folder)
+        self._created = []
+
+
+def _make_folders(folder: str) -> list[str]:
+    """Make folder and its missing parents; return those made, outermost first."""
+    missing = []
+    current = folder
+    while not os.path.isdir(current):
+        missing.append(current)
+        current = os.path.dirname(current)
+    try:
+        os.makedirs(folder, exist_ok=True)
+    except OSError as error:
+        raise StageFileError(f"{folder}: cannot be made ({error.strerror})") from None
+    return list(reversed(missing))
+
+
+def _remove_tree(folder: str) -> None:
+    try:
+        shutil.rmtree(folder)
+    except FileNotFoundError:
+        pass
+    except OSError as error:
+        warnings.warn(
+            f"{folder}: could not be removed ({error.strerror}); the next run into this output "
+            "removes it",
+            stacklevel=3,
+        )
+
+
+# ---------------------------------------------------------------------------- helpers
+
+
+def _check_times(times: np.ndarray) -> np.ndarray:
+    times = np.asarray(times, dtype=np.float64)
+    if times.ndim != 1 or times.size == 0 or not np.isfinite(times).all():
+        raise ValueError(f"times must be a non-empty 1-D array of finite time codes; got {times}")
+    if times.size > 1 and not (np.diff(times) > 0).all():
+        raise ValueError("times must increase")
+    return times
+
+
+def _attribute(
+    spec: Sdf.PrimSpec,
+    name: str,
+    type_name: Sdf.ValueTypeName,
+    uniform: bool = False,
+    custom: bool = False,
+) -> Sdf.AttributeSpec:
+    variability = Sdf.VariabilityUniform if uniform else Sdf.VariabilityVarying
+    return Sdf.AttributeSpec(spec, name, type_name, variability, custom)
+
+
+def _relative(target: str, output: str) -> str:
+    """target as a path relative to output's folder, "./" or "../" first (absolute when no
+    relative path exists, e.g. on another drive)."""
+    try:
+        path = os.path.relpath(os.path.abspath(target), os.path.dirname(os.path.abspath(output)))
+    except ValueError:
+        return os.path.abspath(target).replace(os.sep, "/")
+    path = path.replace(os.sep, "/")
+    return path if path.startswith("../") else "./" + path
