@@ -116,8 +116,15 @@ def compose_stage(
     phase("synthesize")
 
     types = template_prim_types(stage, list(data.templates))
+    used_settings = {
+        "seed": used_seed,
+        "frames": length,
+        "constraintWeight": settings.constraint_weight,
+        "transitionWeight": settings.transition_weight,
+    }
+    inputs_hash = _inputs_hash([layer.realPath for layer in stage.GetUsedLayers()], used_settings)
     total = 0
-    with OutputFiles(output, stage) as files:
+    with OutputFiles(output, stage, inputs_hash) as files:
         jobs = []
         for index, start in enumerate(range(0, len(instances), CHUNK_INSTANCES)):
             chunk = instances[start : start + CHUNK_INSTANCES]
@@ -138,13 +145,6 @@ def compose_stage(
         for done, size in enumerate(_run(jobs, workers), start=1):
             total += size
             progress(f"wrote chunk {done}/{len(jobs)} ({total / 1e6:.1f} MB)")
-        used_settings = {
-            "seed": used_seed,
-            "frames": length,
-            "constraintWeight": settings.constraint_weight,
-            "transitionWeight": settings.transition_weight,
-            "workers": workers,
-        }
         write_root(
             output,
             stage,
@@ -154,7 +154,7 @@ def compose_stage(
             [a for a in arrows if isinstance(a, DefaultForceArrow)],
             used_settings,
             command,
-            _inputs_hash([layer.realPath for layer in stage.GetUsedLayers()], used_settings),
+            inputs_hash,
         )
     total += os.path.getsize(output)
     phase("write")

@@ -3,11 +3,11 @@
 File layout, for OUT = shot/crowd.usda::
 
     shot/crowd.usda                                    the root layer (text, small)
-    shot/crowd.usda.motiongraph/run-1a2b3c4d/chunk_0000.usdc
-    shot/crowd.usda.motiongraph/run-1a2b3c4d/chunk_0001.usdc   one binary layer per chunk
+    shot/crowd.usda.motiongraph/run-1a2b3c4d5e6f/chunk_0000.usdc
+    shot/crowd.usda.motiongraph/run-1a2b3c4d5e6f/chunk_0001.usdc   one binary layer per chunk
 
 The root layer's subLayers are the chunks, then IN, all by relative paths
-("./crowd.usda.motiongraph/run-1a2b3c4d/chunk_0000.usdc", "./scene.usda"), so the output
+("./crowd.usda.motiongraph/run-1a2b3c4d5e6f/chunk_0000.usdc", "./scene.usda"), so the output
 opens, moves with its folder and layers into a shot like any other layer. The data folder is
 named after the root's whole file name, extension included, so two outputs in one folder
 (crowd.usda, crowd.usdc) never share one; everything in it belongs to that root.
@@ -44,7 +44,8 @@ whose rate differs from the root's, and an unauthored rate counts as 24.
 
 Atomicity. Every layer is written under a temporary name in its folder and renamed when
 complete (files.atomic_layer). A run as a whole is made atomic by versioning: OutputFiles
-gives each run a fresh folder run-<random> inside the data folder, and the chunks go there.
+gives each run a fresh folder run-<inputs hash> inside the data folder (a number is
+appended while an earlier run's folder of that name still exists), and the chunks go there.
 The root is written last; its rename is the moment the new output replaces the old one. Until
 then the previous root and its run folder are untouched, so a run that fails at any point
 (its run folder is then removed) leaves the previous output exactly as it was. Once the new
@@ -56,7 +57,6 @@ alternative; it has a window in which the old root points at a mix of old and ne
 from __future__ import annotations
 
 import os
-import secrets
 import shutil
 import warnings
 from collections.abc import Mapping, Sequence
@@ -432,10 +432,13 @@ class OutputFiles:
     previous output is as it was. Stop the workers before the block ends.
     """
 
-    def __init__(self, output: str | os.PathLike, stage: Usd.Stage) -> None:
+    def __init__(self, output: str | os.PathLike, stage: Usd.Stage, run_name: str = "") -> None:
         self.output = os.path.abspath(os.fspath(output))
         self.folder = data_folder(self.output)
         self.run_folder: str | None = None
+        # Named for the run's inputs, so the same inputs give the same file names; a
+        # number is added only while a folder of that name is still in use.
+        self.run_name = run_name or "0"
         self._created: list[str] = []
         check_not_input(self.output, stage)
         inside = os.path.realpath(self.folder) + os.sep
@@ -448,8 +451,11 @@ class OutputFiles:
 
     def __enter__(self) -> OutputFiles:
         self._created = _make_folders(self.folder)
+        attempt = 0
         while self.run_folder is None:
-            candidate = os.path.join(self.folder, RUN_PREFIX + secrets.token_hex(4))
+            suffix = f"-{attempt}" if attempt else ""
+            attempt += 1
+            candidate = os.path.join(self.folder, RUN_PREFIX + self.run_name[:12] + suffix)
             try:
                 os.mkdir(candidate)
             except FileExistsError:
