@@ -105,13 +105,20 @@ def play(
 
 def _mix_into(out, values, element_weights, source, toward, w) -> None:
     """out += element_weights * ((1 - w) values[source] + w values[toward]), on the elements
-    this group moves."""
+    this group moves; only frames inside a blend pay for the second timeline."""
     support = np.flatnonzero(element_weights > 0)
     if support.size == 0:
         return
-    shape = (-1,) + (1,) * (values.ndim - 1)
-    ew = element_weights[support].reshape((1, -1) + (1,) * (values.ndim - 2))
-    blended = values[toward][:, support] * w.reshape(shape) + values[source][:, support] * (
-        1 - w
-    ).reshape(shape)
-    out[:, support] += (ew * blended).astype(np.float32)
+    trailing = (1,) * (values.ndim - 2)
+    ew = element_weights[support].astype(np.float32).reshape((1, -1) + trailing)
+    local = values[:, support]  # (F, S, ...): gather the group's elements once
+    whole = support.size == out.shape[1] and np.all(ew == 1)
+    played = local[toward] if whole else ew * local[toward]
+    blending = np.flatnonzero(w < 1)
+    if blending.size:
+        fade = (1 - w[blending]).astype(np.float32).reshape((-1, 1) + trailing)
+        played[blending] += fade * (ew * (local[source[blending]] - local[toward[blending]]))
+    if whole:
+        out += played
+    else:
+        out[:, support] += played
