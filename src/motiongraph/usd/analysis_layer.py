@@ -21,7 +21,7 @@ import numpy as np
 from pxr import Sdf, Usd, UsdGeom, Vt
 
 from motiongraph.analysis import GroupGraph, MotionGraphLayer
-from motiongraph.usd.files import atomic_layer, check_not_input, provenance
+from motiongraph.usd.files import atomic_layer, check_not_input, provenance, relative_path
 
 FAMILY = "motionGraph:vertexGroups"
 PREFIX = "motionGraph:analysis:"
@@ -45,7 +45,7 @@ def write_analysis_layer(
     check_not_input(output, stage)
     source = stage.GetRootLayer().realPath
     with atomic_layer(output) as layer:
-        layer.subLayerPaths.append(_relative(source, output))
+        layer.subLayerPaths.append(relative_path(source, output))
         _copy_stage_metadata(stage, layer)
         layer.customLayerData = provenance(command, stage)
         with Sdf.ChangeBlock():
@@ -168,11 +168,6 @@ def _attribute(spec: Sdf.PrimSpec, name: str, type_name, value, uniform: bool = 
 
 def _ints(values: np.ndarray) -> Vt.IntArray:
     return Vt.IntArray.FromNumpy(np.ascontiguousarray(values, dtype=np.int32))
-
-
-def _relative(target: str, output: str) -> str:
-    path = os.path.relpath(target, os.path.dirname(os.path.abspath(output)))
-    return path.replace(os.sep, "/") if path.startswith(".") else "./" + path.replace(os.sep, "/")
 
 
 def _copy_stage_metadata(stage: Usd.Stage, layer: Sdf.Layer) -> None:

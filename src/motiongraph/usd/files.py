@@ -82,3 +82,14 @@ def provenance(command: str, stage: Usd.Stage, **extra: object) -> dict:
     }
     data.update({f"motiongraph:{key}": value for key, value in extra.items()})
     return data
+
+
+def relative_path(target: str, output: str) -> str:
+    """target as a path relative to output's folder, "./" or "../" first (absolute when no
+    relative path exists, e.g. on another drive)."""
+    try:
+        path = os.path.relpath(os.path.abspath(target), os.path.dirname(os.path.abspath(output)))
+    except ValueError:
+        return os.path.abspath(target).replace(os.sep, "/")
+    path = path.replace(os.sep, "/")
+    return path if path.startswith("../") else "./" + path

@@ -66,7 +66,7 @@ import numpy as np
 from pxr import Gf, Sdf, Tf, Usd, UsdGeom, Vt
 
 from motiongraph.errors import ParameterError, StageFileError
-from motiongraph.usd.files import atomic_layer, check_not_input, provenance
+from motiongraph.usd.files import atomic_layer, check_not_input, provenance, relative_path
 
 if TYPE_CHECKING:  # plain data classes; only their attributes are used here
     from motiongraph.scene.instance import Instance
@@ -321,7 +321,7 @@ def write_root(
         check_not_input(chunk, stage)
         _check_chunk(chunk, rate)
     with atomic_layer(output) as layer:
-        layer.subLayerPaths = [_relative(path, output) for path in [*chunk_paths, source]]
+        layer.subLayerPaths = [relative_path(path, output) for path in [*chunk_paths, source]]
         layer.timeCodesPerSecond = rate
         layer.framesPerSecond = float(stage.GetFramesPerSecond())
         layer.startTimeCode = float(times[0])
@@ -557,14 +557,3 @@ def _attribute(
 ) -> Sdf.AttributeSpec:
     variability = Sdf.VariabilityUniform if uniform else Sdf.VariabilityVarying
     return Sdf.AttributeSpec(spec, name, type_name, variability, custom)
-
-
-def _relative(target: str, output: str) -> str:
-    """target as a path relative to output's folder, "./" or "../" first (absolute when no
-    relative path exists, e.g. on another drive)."""
-    try:
-        path = os.path.relpath(os.path.abspath(target), os.path.dirname(os.path.abspath(output)))
-    except ValueError:
-        return os.path.abspath(target).replace(os.sep, "/")
-    path = path.replace(os.sep, "/")
-    return path if path.startswith("../") else "./" + path
