@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 from pxr import Gf, Sdf, Usd, UsdGeom, Vt
+from scipy.ndimage import gaussian_filter1d
 
 import motiongraph  # noqa: F401  (registers the motionGraph schema plugin)
 
@@ -120,7 +121,12 @@ def sample_times(frames: int, fps: float, settle: float, substeps: int) -> np.nd
 class Wind:
     """A horizontal wind (X-Z plane, Y up) whose strength rises and falls between `low` and
     1 and whose direction swings about +X, plus turbulence: a few smooth travelling waves
-    that make neighbouring parts of the cloth move differently."""
+    that make neighbouring parts of the cloth move differently.
+
+    The mean wind holds a level for a while, then moves smoothly to the next (a few levels
+    of strength and direction over the clip): within a level the cloth flaps steadily and
+    revisits its poses, which gives the motion graph transitions, and the levels give it a
+    range of features to follow a constraint with."""
 
     rng: np.random.Generator
     clip_seconds: float
@@ -136,19 +142,28 @@ class Wind:
         wavenumbers /= np.linalg.norm(wavenumbers, axis=1, keepdims=True)
         self.wavenumbers = wavenumbers * self.rng.uniform(2.0, 5.0, (self.modes, 1))
         self.omegas = 2 * np.pi * self.rng.uniform(0.4, 1.4, self.modes)
+        # Levels of strength (in [low, 1]) and angle, one per hold, in a shuffled order.
+        self.holds = max(3, int(round(self.clip_seconds / 2.4)))
+        self.levels = self.rng.permutation(np.linspace(self.low, 1.0, self.holds))
+        self.angles = self.rng.permutation(np.linspace(-self.swing, self.swing, self.holds))
         self.mode_phases = self.rng.uniform(0, 2 * np.pi, self.modes)
 
+    def _held(self, t: np.ndarray, levels: np.ndarray) -> np.ndarray:
+        """Hold each level, with a smoothstep ramp over the last third of each hold. Before
+        the clip (the run-up) the first level holds."""
+        x = np.clip(np.asarray(t, dtype=np.float64) / self.clip_seconds, 0, 1) * self.holds
+        index = np.minimum(np.floor(x).astype(int), self.holds - 1)
+        ramp = np.clip((x - index - 2 / 3) * 3, 0, 1)
+        ramp = ramp * ramp * (3 - 2 * ramp)
+        following = levels[np.minimum(index + 1, self.holds - 1)]
+        return levels[index] + (following - levels[index]) * ramp
+
     def strength(self, t: np.ndarray) -> np.ndarray:
-        """Normalized strength in [low, 1]: one and a half slow swells over the clip, with a
-        smaller faster one on top so that no two rises look the same."""
-        u = t / self.clip_seconds
-        swell = 0.5 - 0.5 * np.cos(3 * np.pi * u + 0.3 * np.sin(2 * np.pi * u + self.phase[0]))
-        ripple = 0.08 * np.sin(2 * np.pi * 2.3 * u + self.phase[1]) * swell * (1 - swell)
-        return self.low + (1 - self.low) * (swell + ripple)  # the ripple keeps it in [0, 1]
+        """Normalized strength in [low, 1]."""
+        return self._held(t, self.levels)
 
     def angle(self, t: np.ndarray) -> np.ndarray:
-        u = t / self.clip_seconds
-        return self.swing * np.sin(2 * np.pi * 0.8 * u + self.phase[2])
+        return self._held(t, self.angles)
 
     def feature(self, t: np.ndarray) -> np.ndarray:
         """The wind as a feature arrow: horizontal direction times strength."""
@@ -261,7 +276,7 @@ def simulate_flag(
     recorded = []
     first = len(times) - (frames - 1) * substeps - 1
     for step, t in enumerate(times):
-        if step >= first and (step - first) % substeps == 0:
+        if step >= first - 3 * substeps:  # every substep, with a margin for the filter
             recorded.append(x.copy())
         # Springs: Hooke plus damping of the stretching speed, scattered onto both ends.
         d = x[b] - x[a]
@@ -287,7 +302,11 @@ def simulate_flag(
             moved += limit_strain(moved, *limited, free, p)
         v = (moved - x) / dt
         x = moved
-    return np.stack(recorded), quads, rest
+    # Low-pass before keeping one substep per frame: flapping faster than the frame rate
+    # would otherwise alias into frame-to-frame jitter.
+    fine = gaussian_filter1d(np.stack(recorded), 0.6 * substeps, axis=0, mode="nearest")
+    start = 3 * substeps
+    return fine[start::substeps][:frames], quads, rest
 
 
 def make_flag(
@@ -864,7 +883,7 @@ def flag_field() -> list[Clip]:
         make_flag(
             "FlagA",
             ClothParams(cols=24, rows=14, spacing=0.065, top=2.4),
-            frames=216,
+            frames=288,
             fps=units.fps,
             seed=11,
             color=(0.75, 0.12, 0.1),
@@ -872,7 +891,7 @@ def flag_field() -> list[Clip]:
         make_flag(  # smaller, heavier and stiffer: it answers the same wind differently
             "FlagB",
             ClothParams(cols=20, rows=12, spacing=0.065, top=2.1, drag_normal=4.5, bend=0.04),
-            frames=200,
+            frames=288,
             fps=units.fps,
             seed=12,
             color=(0.1, 0.25, 0.7),

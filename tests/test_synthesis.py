@@ -8,7 +8,7 @@ from test_analysis import template
 
 from motiongraph.analysis import analyze
 from motiongraph.scene.instance import Instance
-from motiongraph.synthesis.playback import group_weights, play, timelines
+from motiongraph.synthesis.playback import play, rig, timelines
 from motiongraph.synthesis.search import BLOCKED, best_walks, make_edges
 from motiongraph.synthesis.synthesize import Settings, plan_template
 
@@ -99,7 +99,7 @@ def test_plans_follow_the_constraint_better_than_a_loop():
     length = 200
     target = _features(160)[np.r_[np.arange(120, 20, -1), np.arange(20, 120)]]
     insts = instances(6, length, target)
-    plans = plan_template(layer, tpl.features, insts, Settings(1.0, 0.1, 0, 24.0))
+    plans = plan_template(layer, tpl, insts, Settings(1.0, 0.1, 0, 24.0))
     error = np.mean(
         [np.linalg.norm(tpl.features[p[0].frames] - target, axis=1).mean() for p in plans]
     )
@@ -114,8 +114,8 @@ def test_plans_are_deterministic_and_independent_of_order():
     tpl, layer = sheet_layer()
     insts = instances(5, 120, np.tile([0.5, 0, 0], (120, 1)))
     settings = Settings(1.0, 0.1, 7, 24.0)
-    first = plan_template(layer, tpl.features, insts, settings)
-    again = plan_template(layer, tpl.features, insts, settings)
+    first = plan_template(layer, tpl, insts, settings)
+    again = plan_template(layer, tpl, insts, settings)
     for a, b in zip(first, again, strict=True):
         np.testing.assert_array_equal(a[0].frames, b[0].frames)
 
@@ -123,13 +123,13 @@ def test_plans_are_deterministic_and_independent_of_order():
 def test_playback_is_continuous_and_reports_source_frames():
     tpl, layer = sheet_layer()
     insts = instances(3, 150, np.tile([0.5, 0, 0], (150, 1)))
-    plans = plan_template(layer, tpl.features, insts, Settings(1.0, 0.1, 1, 24.0))
-    weights = group_weights(tpl, layer)
-    np.testing.assert_allclose(weights.sum(axis=1), 1.0)
+    plans = plan_template(layer, tpl, insts, Settings(1.0, 0.1, 1, 24.0))
+    prepared = rig(tpl, layer)
+    np.testing.assert_allclose(prepared.weights.sum(axis=1), 1.0)
     source = tpl.points.astype(np.float64)
     largest = np.linalg.norm(source[2:] - 2 * source[1:-1] + source[:-2], axis=2).max()
     for inst, plan in zip(insts, plans, strict=True):
-        motion = play(inst.name, tpl, layer, plan, weights)
+        motion = play(inst.name, tpl, layer, plan, prepared)
         assert motion.points.shape == (150, tpl.vertex_count, 3)
         assert motion.source_frames.shape == (150, layer.group_count)
         assert np.all(np.isin(motion.source_frames, tpl.times))
@@ -144,8 +144,8 @@ def test_timelines_crossfade_around_a_jump():
     from motiongraph.synthesis.synthesize import GroupPlan
 
     frames = np.r_[np.arange(10, 20), np.arange(50, 60)]
-    plan = GroupPlan(frames, np.array([10]))
-    source, toward, weight = timelines(plan, {(19, 50): 5})
+    plan = GroupPlan(frames, np.array([10]), np.array([5]))
+    source, toward, weight = timelines(plan)
     np.testing.assert_array_equal(toward[8:13], [48, 49, 50, 51, 52])
     np.testing.assert_array_equal(source[8:13], [18, 19, 20, 21, 22])
     assert np.all(np.diff(weight[8:13]) > 0) and weight[7] == 1 and weight[13] == 1

@@ -23,7 +23,7 @@ from motiongraph.analyze_stage import analyze_templates
 from motiongraph.errors import ContractError, ParameterError
 from motiongraph.scene import DefaultForceArrow, Instance, design_scene
 from motiongraph.stage_data import Template
-from motiongraph.synthesis.playback import group_weights, play
+from motiongraph.synthesis.playback import play, rig
 from motiongraph.synthesis.synthesize import GroupPlan, Settings, plan_template
 from motiongraph.usd.read import open_stage, read_stage
 from motiongraph.usd.write import OutputFiles, template_prim_types, write_chunk, write_root
@@ -108,7 +108,7 @@ def compose_stage(
         if members:
             for inst, plan in zip(
                 members,
-                plan_template(layers[path], template.features, members, settings),
+                plan_template(layers[path], template, members, settings),
                 strict=True,
             ):
                 plans[inst.name] = plan
@@ -172,14 +172,14 @@ def _run(jobs: list[ChunkJob], workers: int):
 
 def write_job(job: ChunkJob) -> int:
     """Play back one chunk's instances and write its layer; returns its bytes."""
-    weights = {p: group_weights(job.templates[p], job.layers[p]) for p in job.templates}
+    rigs = {p: rig(job.templates[p], job.layers[p]) for p in job.templates}
     motions = [
         play(
             inst.name,
             job.templates[inst.template],
             job.layers[inst.template],
             plan,
-            weights[inst.template],
+            rigs[inst.template],
         )
         for inst, plan in zip(job.instances, job.plans, strict=True)
     ]

@@ -7,15 +7,17 @@ import time
 from functools import partial
 
 import numpy as np
+from scipy import sparse
 
 from motiongraph.analysis.graph import GroupGraph, MotionGraphLayer, build_graph, static_graph
-from motiongraph.analysis.segment import segment_vertices, vertex_adjacency
-from motiongraph.analysis.transitions import blend_lengths, find_candidates
+from motiongraph.analysis.segment import merge_inseparable, segment_vertices, vertex_adjacency
+from motiongraph.analysis.transitions import blend_lengths, crossfade_strain, find_candidates
 from motiongraph.analysis.velocity import windowed_speed_matrix
 from motiongraph.stage_data import Template
 
 # Bump when a change to the analysis makes earlier cached results wrong.
-ANALYSIS_VERSION = 1
+ANALYSIS_VERSION = 3
+STRAIN_SLACK = 10.0  # a crossfade may stretch an edge 5% beyond what the clip ever does
 ANALYSIS_SEED = 0  # analysis is a property of the template, not of a scene's seed
 
 __all__ = ["ANALYSIS_VERSION", "GroupGraph", "MotionGraphLayer", "analyze", "data_hash"]
@@ -53,6 +55,10 @@ def analyze(template: Template, timings: dict[str, float] | None = None) -> Moti
     adjacency = vertex_adjacency(
         vertex_count, template.face_vertex_counts, template.face_vertex_indices, points[0]
     )
+    edges = np.zeros((0, 2), dtype=np.int64)  # mesh edges; a point cloud has none to strain
+    if template.face_vertex_counts is not None:
+        upper = sparse.triu(adjacency, k=1).tocoo()
+        edges = np.stack([upper.row, upper.col], axis=1).astype(np.int64)
     segmentation = segment_vertices(
         windowed_speed_matrix(points, template.window),
         adjacency,
@@ -61,16 +67,28 @@ def analyze(template: Template, timings: dict[str, float] | None = None) -> Moti
         components=template.components,
         seed=ANALYSIS_SEED,
     )
+    labels = segmentation.labels
+    if template.vertex_groups == 0:  # automatic groups only: a count the user chose stands
+        labels = merge_inseparable(labels, points, edges)
     segmented = time.perf_counter()
     groups = []
-    for label in range(int(segmentation.labels.max()) + 1):
-        vertices = np.flatnonzero(segmentation.labels == label)
+    for label in range(int(labels.max()) + 1):
+        vertices = np.flatnonzero(labels == label)
         group_points = points[:, vertices]
         if np.ptp(group_points, axis=0).max() == 0:
             groups.append(static_graph(vertices, frames))
             continue
         candidates = find_candidates(group_points, template.window, min_jump(template.window))
-        graph = build_graph(vertices, frames, candidates, partial(blend_lengths, group_points))
+        strain = crossfade_strain(
+            group_points, candidates.sources, candidates.targets, _group_edges(edges, vertices)
+        )
+        graph = build_graph(
+            vertices,
+            frames,
+            candidates,
+            partial(blend_lengths, group_points),
+            strained=strain > STRAIN_SLACK,
+        )
         groups.append(graph)
     if timings is not None:
         timings["segment"] = segmented - clock
@@ -79,7 +97,18 @@ def analyze(template: Template, timings: dict[str, float] | None = None) -> Moti
         template=template.path,
         data_hash=data_hash(template),
         times=template.times,
-        labels=segmentation.labels,
+        labels=labels.astype(np.int32),
         components=segmentation.components,
         groups=tuple(groups),
     )
+
+
+def _group_edges(edges: np.ndarray, vertices: np.ndarray) -> np.ndarray:
+    """The mesh edges inside a group, in the group's own vertex numbering."""
+    local = np.full(int(edges.max(initial=-1)) + 1 if edges.size else 0, -1)
+    inside = vertices[vertices < local.size]
+    local[inside] = np.searchsorted(vertices, inside)
+    if edges.size == 0:
+        return edges
+    mapped = local[edges]
+    return mapped[(mapped >= 0).all(axis=1)]

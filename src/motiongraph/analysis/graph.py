@@ -86,16 +86,32 @@ def _largest_strong_part(frames: int, sources, targets) -> np.ndarray:
 
 
 def build_graph(
-    vertices: np.ndarray, frames: int, candidates: Candidates, blends_for
+    vertices: np.ndarray,
+    frames: int,
+    candidates: Candidates,
+    blends_for,
+    strained: np.ndarray | None = None,
 ) -> GroupGraph:
     """Accept the cheapest candidates up to the threshold, more if the graph would keep too
-    little of the clip, and prune to the largest strongly connected part.
+    little of the clip, and prune to the largest strongly connected part. Candidates whose
+    crossfade would strain the mesh (`strained`) come last: only taken when nothing else
+    keeps enough of the clip.
 
     blends_for(sources, targets) gives the blend length of each accepted transition.
     """
+    if strained is None:
+        strained = np.zeros(candidates.costs.size, dtype=bool)
+    order = np.lexsort((candidates.costs, strained))
+    candidates = Candidates(
+        candidates.sources[order],
+        candidates.targets[order],
+        candidates.costs[order],
+        candidates.natural_cost,
+    )
+    strained = strained[order]
     cheap = int(
-        np.searchsorted(
-            candidates.costs, RELATIVE_THRESHOLD * candidates.natural_cost, side="right"
+        np.count_nonzero(
+            ~strained & (candidates.costs <= RELATIVE_THRESHOLD * candidates.natural_cost)
         )
     )
     count = _smallest_count(frames, candidates, cheap)
@@ -107,7 +123,7 @@ def build_graph(
     natural = candidates.natural_cost
     threshold = RELATIVE_THRESHOLD
     if count > cheap and natural > 0:  # raised to keep enough of the clip
-        threshold = float(candidates.costs[count - 1] / natural)
+        threshold = float(candidates.costs[:count].max() / natural)
     return GroupGraph(
         vertices=vertices.astype(np.int32),
         kept=kept,

@@ -24,6 +24,7 @@ MIN_SILHOUETTE = 0.25  # below this no split is convincing, and the template is 
 SILHOUETTE_SAMPLE = 2000
 MIN_GROUP_SHARE = 0.05  # smaller groups merge into a neighbour: too small to move alone
 SMOOTHING_PASSES = 4
+SEPARABLE = 1.0  # groups whose border drifts more than 1 edge length (rms) apart merge
 
 
 @dataclass(frozen=True)
@@ -218,3 +219,46 @@ def vertex_adjacency(
     matrix.setdiag(0)
     matrix.eliminate_zeros()
     return matrix.tocsr()
+
+
+def border_mismatch(
+    points: np.ndarray, labels: np.ndarray, edges: np.ndarray
+) -> dict[tuple[int, int], tuple[np.ndarray, int]]:
+    """For each pair of groups g > h that share mesh edges: the (F, F) mean squared distance,
+    in squared edge lengths, between the border vertices' pose at frame f and at frame f'
+    (what the border suffers when g plays f while h plays f'), and the number of border
+    vertices."""
+    from motiongraph.analysis.transitions import squared_distances
+
+    if edges.size == 0:
+        return {}
+    a, b = edges[:, 0], edges[:, 1]
+    edge = float(np.linalg.norm(points[0, a] - points[0, b], axis=1).mean())
+    frames = points.shape[0]
+    result = {}
+    for g in range(int(labels.max()) + 1):
+        for h in range(g):
+            across = ((labels[a] == g) & (labels[b] == h)) | ((labels[a] == h) & (labels[b] == g))
+            if not across.any():
+                continue
+            band = np.unique(np.r_[a[across], b[across]])
+            flat = points[:, band].reshape(frames, -1).astype(np.float64)
+            mismatch = squared_distances(flat) / band.size / max(edge**2, 1e-24)
+            result[g, h] = (mismatch, int(band.size))
+    return result
+
+
+def merge_inseparable(
+    labels: np.ndarray, points: np.ndarray, edges: np.ndarray, limit: float = SEPARABLE
+) -> np.ndarray:
+    """Merge groups whose shared border, between two unrelated frames of the clip, is on
+    average more than sqrt(limit) edge lengths apart: such parts (the bands of a flag) cannot
+    play different frames without tearing, so they must move as one group."""
+    while True:
+        mismatch = border_mismatch(points, labels, edges)
+        worst = {pair: float(m.mean()) for pair, (m, _) in mismatch.items()}
+        if not worst or max(worst.values()) <= limit:
+            return _renumber(labels)
+        g, h = max(worst, key=worst.get)
+        labels = np.where(labels == g, h, labels)
+        labels = _renumber(labels)

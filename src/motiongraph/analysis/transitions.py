@@ -20,6 +20,7 @@ from scipy import ndimage
 
 POSITION_WEIGHT = 1.0  # alpha
 VELOCITY_WEIGHT = 1.0  # beta
+MINIMUM_FOOTPRINT = (1, 3)  # local minima along each row: every source frame's best targets
 MAX_HALF_BLEND = 8  # a blend spans at most 2 * 8 + 1 frames
 ACCELERATION_BUDGET = 0.5  # a blend may add this share of the group's largest acceleration
 
@@ -76,9 +77,9 @@ def find_candidates(points: np.ndarray, window: int, min_jump: int) -> Candidate
     frames away from where the clip would have gone."""
     cost, natural_cost = cost_matrix(points, window)
     frames = points.shape[0]
-    is_minimum = cost == ndimage.minimum_filter(cost, size=3, mode="nearest")
+    is_minimum = cost == ndimage.minimum_filter(cost, size=MINIMUM_FOOTPRINT, mode="nearest")
     # A flat neighbourhood is no minimum: it would admit every jump of a static group.
-    is_minimum &= cost < ndimage.maximum_filter(cost, size=3, mode="nearest")
+    is_minimum &= cost < ndimage.maximum_filter(cost, size=MINIMUM_FOOTPRINT, mode="nearest")
     a, b = np.nonzero(is_minimum)
     keep = np.abs(b - a) >= min_jump
     a, b = a[keep], b[keep]
@@ -141,3 +142,33 @@ def blend_lengths(points: np.ndarray, sources: np.ndarray, targets: np.ndarray) 
 def _largest_norm(vectors: np.ndarray) -> np.ndarray:
     """max over vertices of |v|, for (..., V, 3) arrays."""
     return np.sqrt(np.einsum("...vc,...vc->...v", vectors, vectors).max(axis=-1))
+
+
+def crossfade_strain(
+    points: np.ndarray,
+    sources: np.ndarray,
+    targets: np.ndarray,
+    edges: np.ndarray,
+    reach: int = 4,
+) -> np.ndarray:
+    """How far each transition's crossfade stretches or shrinks an edge beyond the range
+    that edge ever has in the clip, relative to that range: 0 when it stays inside.
+
+    The halfway pose of the two timelines is measured at each offset within `reach` frames
+    of the jump. edges: (E, 2) vertex indices (of this group's points).
+    """
+    if edges.size == 0 or sources.size == 0:
+        return np.zeros(sources.size)
+    frames = points.shape[0]
+    pts = points.astype(np.float32)
+    lengths = np.linalg.norm(pts[:, edges[:, 0]] - pts[:, edges[:, 1]], axis=2)  # (F, E)
+    low, high = lengths.min(axis=0), lengths.max(axis=0)
+    worst = np.zeros(sources.size)
+    for u in range(-reach, reach + 1):
+        o = np.clip(sources + 1 + u, 0, frames - 1)
+        t = np.clip(targets + u, 0, frames - 1)
+        half = 0.5 * (pts[o] + pts[t])  # (C, Vg, 3)
+        length = np.linalg.norm(half[:, edges[:, 0]] - half[:, edges[:, 1]], axis=2)
+        beyond = np.maximum((low - length) / np.maximum(low, 1e-12), (length - high) / high)
+        worst = np.maximum(worst, beyond.max(axis=1))
+    return np.maximum(worst, 0.0)

@@ -4,10 +4,15 @@ attribute) at every output frame.
 Each group plays its walk; around each transition it crossfades its old timeline into the
 new one with a smoothstep over the transition's blend frames. Where groups meet, vertices
 mix the poses of the groups around them (weights diffused a few rings over the mesh), so
-groups that play different frames bend into each other instead of tearing apart.
+groups that play different frames bend into each other instead of tearing apart. A
+crossfade or a mix can still shorten or stretch an edge (two poses of a flapping corner
+average to a shorter edge), so on those frames a few passes of edge projection pull every
+edge back inside the range of lengths it has in the source clip.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 from scipy import sparse
@@ -19,6 +24,41 @@ from motiongraph.synthesis.motion import Motion
 from motiongraph.synthesis.synthesize import GroupPlan
 
 BORDER_RINGS = 3  # rings of mesh neighbours over which adjacent groups mix
+PROJECTION_PASSES = 8  # Jacobi passes of edge-length projection on blended frames
+
+
+@dataclass(frozen=True)
+class Rig:
+    """What playback needs of a template beyond its clip, computed once per template."""
+
+    weights: np.ndarray  # (V, G) how much each group's pose moves each vertex
+    edges: np.ndarray  # (E, 2) mesh edges
+    shortest: np.ndarray  # (E,) each edge's shortest length in the clip
+    longest: np.ndarray  # (E,) and its longest
+    movable: np.ndarray  # (V,) 1 for vertices that move in the clip, 0 for pinned ones
+
+
+def rig(template: Template, layer: MotionGraphLayer) -> Rig:
+    edges = np.zeros((0, 2), dtype=np.int64)
+    if template.face_vertex_counts is not None:
+        adjacency = vertex_adjacency(
+            template.vertex_count,
+            template.face_vertex_counts,
+            template.face_vertex_indices,
+            template.points[0],
+        )
+        upper = sparse.triu(adjacency, k=1).tocoo()
+        edges = np.stack([upper.row, upper.col], axis=1).astype(np.int64)
+    points = template.points
+    lengths = np.linalg.norm(points[:, edges[:, 0]] - points[:, edges[:, 1]], axis=2)
+    movable = (np.ptp(points, axis=0).max(axis=1) > 0).astype(np.float32)
+    return Rig(
+        group_weights(template, layer),
+        edges,
+        lengths.min(axis=0) if edges.size else np.zeros(0),
+        lengths.max(axis=0) if edges.size else np.zeros(0),
+        movable,
+    )
 
 
 def group_weights(template: Template, layer: MotionGraphLayer) -> np.ndarray:
@@ -41,18 +81,16 @@ def group_weights(template: Template, layer: MotionGraphLayer) -> np.ndarray:
     return weights
 
 
-def timelines(
-    plan: GroupPlan, blends: dict[tuple[int, int], int]
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def timelines(plan: GroupPlan) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """For each output frame: the frame blended from, the frame blended toward (the frame
     played, outside blends) and the weight of the latter."""
     toward = plan.frames.copy()
     source = plan.frames.copy()
     weight = np.ones(toward.size)
     length = toward.size
-    for u in plan.jumps:
+    for u, blend in zip(plan.jumps, plan.blends, strict=True):
         s, t = int(plan.frames[u - 1]), int(plan.frames[u])
-        half = blends.get((s, t), 1) // 2
+        half = int(blend) // 2
         k = np.arange(-half, half + 1)
         keep = (u + k >= 0) & (u + k < length)
         k = k[keep]
@@ -68,9 +106,10 @@ def play(
     template: Template,
     layer: MotionGraphLayer,
     plans: list[GroupPlan],
-    weights: np.ndarray,
+    rig: Rig,
 ) -> Motion:
     """The instance's points, extents, other per-point data and source frames."""
+    weights = rig.weights
     length = plans[0].frames.size
     element_vertex = {
         "vertex": None,
@@ -83,12 +122,12 @@ def play(
         for data in template.per_point
     }
     source_frames = np.zeros((length, layer.group_count), dtype=np.int32)
-    for g, (group, plan) in enumerate(zip(layer.groups, plans, strict=True)):
-        blends = {
-            (int(s), int(t)): int(b)
-            for s, t, b in zip(group.sources, group.targets, group.blends, strict=True)
-        }
-        source, toward, w = timelines(plan, blends)
+    mixed = np.zeros(length, dtype=bool)  # frames that are not one source frame
+    for g, plan in enumerate(plans):
+        source, toward, w = timelines(plan)
+        mixed |= w < 1
+        if g:
+            mixed |= plan.frames != plans[0].frames
         source_frames[:, g] = layer.times[toward].astype(np.int32)
         _mix_into(points, template.points, weights[:, g], source, toward, w)
         for data in template.per_point:
@@ -99,6 +138,8 @@ def play(
         if data.type_name.startswith("normal"):
             lengths = np.linalg.norm(extra[data.name], axis=-1, keepdims=True)
             extra[data.name] /= np.where(lengths > 0, lengths, 1.0)
+    if mixed.any() and rig.edges.size:
+        points[mixed] = project_edges(points[mixed], rig)
     extents = np.stack([points.min(axis=1), points.max(axis=1)], axis=1)
     return Motion(name, points, extents, extra, source_frames)
 
@@ -122,3 +163,30 @@ def _mix_into(out, values, element_weights, source, toward, w) -> None:
         out += played
     else:
         out[:, support] += played
+
+
+def project_edges(points: np.ndarray, rig: Rig) -> np.ndarray:
+    """Move vertices so that every edge's length lies within its range in the source clip:
+    Jacobi passes, each edge correcting both ends (pinned vertices stay), for (K, V, 3)."""
+    a, b = rig.edges[:, 0], rig.edges[:, 1]
+    count = points.shape[1]
+    edge = np.arange(a.size)
+    ends = sparse.csr_matrix(  # +1 at an edge's first vertex, -1 at its second
+        (np.r_[np.ones(a.size), -np.ones(b.size)], (np.r_[a, b], np.r_[edge, edge])),
+        shape=(count, a.size),
+    )
+    share = rig.movable[a] + rig.movable[b]
+    share = np.where(share > 0, 1.0 / np.maximum(share, 1), 0.0)
+    moved = np.moveaxis(points.astype(np.float64), 1, 0).reshape(count, -1)  # (V, K*3)
+    frames = points.shape[0]
+    for _ in range(PROJECTION_PASSES):
+        p = moved.reshape(count, frames, 3)
+        d = p[b] - p[a]  # (E, K, 3)
+        length = np.linalg.norm(d, axis=2)
+        target = np.clip(length, rig.shortest[:, None], rig.longest[:, None])
+        excess = np.where(length > 0, (length - target) / np.maximum(length, 1e-12), 0.0)
+        if np.abs(excess).max() < 1e-4:
+            break
+        fix = (excess * share[:, None])[:, :, None] * d  # pull a toward b, b toward a
+        moved += (ends @ fix.reshape(a.size, -1)) * rig.movable[:, None]
+    return np.moveaxis(moved.reshape(count, frames, 3), 0, 1).astype(np.float32)

@@ -23,10 +23,13 @@ import hashlib
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import sparse
 from scipy.spatial import cKDTree
 
 from motiongraph.analysis import GroupGraph, MotionGraphLayer
+from motiongraph.analysis.segment import border_mismatch, vertex_adjacency
 from motiongraph.scene.instance import Instance
+from motiongraph.stage_data import Template
 from motiongraph.synthesis.search import BLOCKED, Edges, best_walks, make_edges
 
 START_TOLERANCE = 0.05  # start frames within this feature distance of the best are drawn from
@@ -38,6 +41,8 @@ REPEAT_PENALTY = 0.05  # per output frame replaying a frame played far away in t
 REPEAT_SECONDS = 2.0  # "far away": a repeat of a stretch at least this long is visible
 WINDOW_SECONDS = 8.0  # the length of a replaced subsequence
 SWEEPS = 1  # global passes over every window
+COUPLING_WEIGHT = 10.0  # per output frame, per squared edge length of border mismatch
+COUPLING_LIMIT = 0.1  # mean coupling cost above which a group plays its partner's frames
 MEMORY_ELEMENTS = 6_000_000  # instances solved per batch: about this many cost entries
 
 
@@ -55,6 +60,7 @@ class GroupPlan:
 
     frames: np.ndarray  # (L,) template frame index played at each output frame
     jumps: np.ndarray  # (K,) output frames at which a transition's target is played
+    blends: np.ndarray  # (K,) frames crossfaded around each jump (odd)
 
 
 def instance_rng(seed: int, name: str) -> np.random.Generator:
@@ -64,29 +70,86 @@ def instance_rng(seed: int, name: str) -> np.random.Generator:
 
 def plan_template(
     layer: MotionGraphLayer,
-    features: np.ndarray,
+    template: Template,
     instances: list[Instance],
     settings: Settings,
 ) -> list[list[GroupPlan]]:
-    """Plans for every instance (outer list, in order) and group (inner list)."""
+    """Plans for every instance (outer list, in order) and group (inner list).
+
+    Groups are planned in order; each later group also pays for playing frames whose pose
+    at its border with an earlier group differs from what that group plays there, so the
+    groups of one instance may drift apart in time but never tear where they meet."""
     rngs = [instance_rng(settings.seed, inst.name) for inst in instances]
     draws = [[rng.spawn(1)[0] for _ in layer.groups] for rng in rngs]
     constraint = np.stack([inst.constraint for inst in instances])  # (N, L, 3)
     neighbours = _neighbours(instances)
     classes = _colour_classes(neighbours)
-    per_group = [
-        _plan_group(
-            group, features, constraint, [d[g] for d in draws], neighbours, classes, settings
+    borders = border_costs(template, layer)
+    walks: list[np.ndarray] = []
+    per_group = []
+    for g, group in enumerate(layer.groups):
+        coupling = np.zeros((len(instances), constraint.shape[1], template.frame_count))
+        for h in range(g):
+            if (g, h) in borders:
+                coupling += np.moveaxis(borders[g, h][0][:, walks[h]], 0, -1)
+        plans = _plan_group(
+            group,
+            template.features,
+            constraint,
+            coupling,
+            [d[g] for d in draws],
+            neighbours,
+            classes,
+            settings,
         )
-        for g, group in enumerate(layer.groups)
-    ]
+        partner = _partner(borders, g)
+        if partner is not None:
+            # Where the border cannot agree, play what the partner plays: the source
+            # motion itself, which never tears.
+            frames = np.stack([plan.frames for plan in plans])
+            torn = np.take_along_axis(coupling, frames[:, :, None], axis=2).mean(axis=(1, 2))
+            plans = [
+                per_group[partner][n] if torn[n] > COUPLING_LIMIT else plan
+                for n, plan in enumerate(plans)
+            ]
+        walks.append(np.stack([plan.frames for plan in plans]))
+        per_group.append(plans)
     return [[per_group[g][n] for g in range(len(layer.groups))] for n in range(len(instances))]
+
+
+def _partner(borders: dict[tuple[int, int], np.ndarray], g: int) -> int | None:
+    """The earlier group that group g shares the most border with."""
+    touching = [h for (a, h) in borders if a == g]
+    return min(touching, key=lambda h: (-borders[g, h][1], h)) if touching else None
+
+
+def border_costs(
+    template: Template, layer: MotionGraphLayer
+) -> dict[tuple[int, int], tuple[np.ndarray, int]]:
+    """For each pair of groups g > h that touch: the (F, F) cost, per output frame, of g
+    playing frame f while h plays f' (COUPLING_WEIGHT x their border's mismatch in squared
+    edge lengths), and the number of border vertices."""
+    if layer.group_count < 2 or template.face_vertex_counts is None:
+        return {}
+    adjacency = vertex_adjacency(
+        template.vertex_count,
+        template.face_vertex_counts,
+        template.face_vertex_indices,
+        template.points[0],
+    )
+    upper = sparse.triu(adjacency, k=1).tocoo()
+    edges = np.stack([upper.row, upper.col], axis=1)
+    return {
+        pair: (COUPLING_WEIGHT * mismatch, size)
+        for pair, (mismatch, size) in border_mismatch(template.points, layer.labels, edges).items()
+    }
 
 
 def _plan_group(
     group: GroupGraph,
     features: np.ndarray,
     constraint: np.ndarray,
+    coupling: np.ndarray,
     rngs: list[np.random.Generator],
     neighbours: np.ndarray,
     classes: list[np.ndarray],
@@ -100,14 +163,16 @@ def _plan_group(
     edges = make_edges(group.kept, group.sources, group.targets, relative, group.blends)
     spread = np.stack([np.exp(COST_SPREAD * r.standard_normal(edges.sources.size)) for r in rngs])
     jump_costs = edges.costs[None] * spread + settings.transition_weight
-    base = settings.constraint_weight * _feature_distance(constraint, features)
+    base = settings.constraint_weight * _feature_distance(constraint, features) + coupling
     base[:, :, ~group.kept] = BLOCKED
     first = _feature_distance(constraint[:, :1], features)[:, 0]  # (N, F)
     first[:, ~group.kept] = np.inf
     starts = np.full((count, frames), BLOCKED)
+    coupled = coupling.any()
     for n, rng in enumerate(rngs):
         allowed = np.flatnonzero(first[n] <= first[n].min() + START_TOLERANCE)
-        starts[n, rng.choice(allowed)] = 0.0
+        # The first group draws its start; later ones start where their border agrees.
+        starts[n, allowed if coupled else rng.choice(allowed)] = 0.0
 
     walks = np.zeros((count, length), dtype=np.int64)
     jumps: list[np.ndarray] = [np.zeros(0, dtype=np.int64)] * count
@@ -124,7 +189,21 @@ def _plan_group(
                 _replace(
                     walks, jumps, members, lo, hi, base, edges, jump_costs, neighbours, settings
                 )
-    return [GroupPlan(walks[n], jumps[n]) for n in range(count)]
+    blend_of = {
+        (int(a), int(b)): int(c)
+        for a, b, c in zip(group.sources, group.targets, group.blends, strict=True)
+    }
+    return [
+        GroupPlan(
+            walks[n],
+            jumps[n],
+            np.array(
+                [blend_of[int(walks[n, u - 1]), int(walks[n, u])] for u in jumps[n]],
+                dtype=np.int64,
+            ),
+        )
+        for n in range(count)
+    ]
 
 
 def _replace(walks, jumps, members, lo, hi, base, edges, jump_costs, neighbours, settings) -> None:

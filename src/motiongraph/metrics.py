@@ -1,0 +1,96 @@
+"""Quality measures of synthesized motion, as the compose issue defines them. Pure numpy.
+
+Every function takes plain arrays: points (L, V, 3), template frames played (L,) or
+(L, G) as 0-based indices, features (F, 3), constraints (L, 3).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+POP_FACTOR = 1.5  # a pop: a vertex accelerating more than 1.5x the clip's largest
+CRACK_SLACK = 0.05  # a crack: an edge 5% outside the range of lengths it has in the clip
+NEAR_FRAMES = 2  # "the same frame": within two frames
+
+
+def largest_acceleration(points: np.ndarray) -> float:
+    p = points.astype(np.float64)
+    return float(np.linalg.norm(p[2:] - 2 * p[1:-1] + p[:-2], axis=2).max())
+
+
+def pop_share(points: np.ndarray, source: np.ndarray) -> float:
+    """Share of output frames where some vertex accelerates more than POP_FACTOR times the
+    largest acceleration of the source clip."""
+    p = points.astype(np.float64)
+    accel = np.linalg.norm(p[2:] - 2 * p[1:-1] + p[:-2], axis=2).max(axis=1)
+    return float(np.mean(accel > POP_FACTOR * largest_acceleration(source)))
+
+
+def crack_share(points: np.ndarray, source: np.ndarray, edges: np.ndarray) -> float:
+    """Share of output frames where some edge is more than CRACK_SLACK outside the range of
+    lengths that edge has in the source clip."""
+    if edges.size == 0:
+        return 0.0
+    a, b = edges[:, 0], edges[:, 1]
+    clip = np.linalg.norm(source[:, a].astype(np.float64) - source[:, b], axis=2)
+    low, high = clip.min(axis=0) * (1 - CRACK_SLACK), clip.max(axis=0) * (1 + CRACK_SLACK)
+    out = np.linalg.norm(points[:, a].astype(np.float64) - points[:, b], axis=2)
+    return float(np.mean(((out < low) | (out > high)).any(axis=1)))
+
+
+def same_frames(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(L,) whether two instances play the same frames (every group within NEAR_FRAMES)."""
+    a, b = np.atleast_2d(a.T).T, np.atleast_2d(b.T).T
+    return (np.abs(a - b) <= NEAR_FRAMES).all(axis=1)
+
+
+def overlap_share(a: np.ndarray, b: np.ndarray, stretch: int) -> float:
+    """Share of output frames in which two instances play the same frames for at least
+    `stretch` frames in a row (a short coincidence is not visible)."""
+    same = same_frames(a, b).astype(np.int8)
+    edges = np.diff(np.r_[0, same, 0])
+    starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    runs = stops - starts
+    return float(runs[runs >= stretch].sum() / same.size)
+
+
+def repeat_share(frames: np.ndarray, stretch: int) -> float:
+    """Share of output frames that lie in a `stretch`-long run of frames the instance
+    already played, frame for frame (every group), earlier and not overlapping."""
+    frames = np.atleast_2d(frames.T).T
+    length = frames.shape[0]
+    if length < 2 * stretch:
+        return 0.0
+    repeated = np.zeros(length, dtype=bool)
+    first: dict[bytes, int] = {}
+    rows = np.ascontiguousarray(frames)
+    for u in range(length - stretch + 1):
+        key = rows[u : u + stretch].tobytes()
+        seen = first.setdefault(key, u)
+        if seen <= u - stretch:
+            repeated[u : u + stretch] = True
+    return float(repeated.mean())
+
+
+def constraint_error(features: np.ndarray, frames: np.ndarray, constraint: np.ndarray) -> float:
+    """Mean distance between the played frames' features and the constraint."""
+    return float(np.linalg.norm(features[frames] - constraint, axis=1).mean())
+
+
+def loop_error(features: np.ndarray, constraint: np.ndarray, offsets: np.ndarray) -> float:
+    """The same for the clip looped from each of `offsets`, averaged: what studios do."""
+    length, count = constraint.shape[0], features.shape[0]
+    return float(
+        np.mean(
+            [
+                constraint_error(features, (np.arange(length) + o) % count, constraint)
+                for o in offsets
+            ]
+        )
+    )
+
+
+def best_error(features: np.ndarray, constraint: np.ndarray) -> float:
+    """The same for the best frame at every output frame, transitions free."""
+    distance = np.linalg.norm(constraint[:, None] - features[None], axis=2)
+    return float(distance.min(axis=1).mean())
