@@ -932,7 +932,7 @@ def flag_field() -> list[Clip]:
 
 
 def meadow() -> list[Clip]:
-    units, frames, scene_frames = Units("Z", 0.01, 30.0), 180, 300
+    units, frames, scene_frames = Units("Z", 0.01, 30.0), 300, 300
     # Both plants feel the same gusts, so their features agree frame by frame.
     gusts = Gusts(np.random.default_rng(21), start=-4.0, end=(frames - 1) / units.fps)
     clips = [

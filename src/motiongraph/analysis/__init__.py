@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import hashlib
 import time
-from functools import partial
 
 import numpy as np
 from scipy import sparse
@@ -16,7 +15,7 @@ from motiongraph.analysis.velocity import windowed_speed_matrix
 from motiongraph.stage_data import Template
 
 # Bump when a change to the analysis makes earlier cached results wrong.
-ANALYSIS_VERSION = 3
+ANALYSIS_VERSION = 4
 STRAIN_SLACK = 10.0  # a crossfade may stretch an edge 5% beyond what the clip ever does
 ANALYSIS_SEED = 0  # analysis is a property of the template, not of a scene's seed
 
@@ -82,13 +81,9 @@ def analyze(template: Template, timings: dict[str, float] | None = None) -> Moti
         strain = crossfade_strain(
             group_points, candidates.sources, candidates.targets, _group_edges(edges, vertices)
         )
-        graph = build_graph(
-            vertices,
-            frames,
-            candidates,
-            partial(blend_lengths, group_points),
-            strained=strain > STRAIN_SLACK,
-        )
+        blends, quiet = blend_lengths(group_points, candidates.sources, candidates.targets)
+        # A transition whose crossfade strains the mesh or cannot be made smooth comes last.
+        graph = build_graph(vertices, frames, candidates, blends, (strain > STRAIN_SLACK) | ~quiet)
         groups.append(graph)
     if timings is not None:
         timings["segment"] = segmented - clock

@@ -89,18 +89,16 @@ def build_graph(
     vertices: np.ndarray,
     frames: int,
     candidates: Candidates,
-    blends_for,
-    strained: np.ndarray | None = None,
+    blends: np.ndarray,
+    strained: np.ndarray,
 ) -> GroupGraph:
     """Accept the cheapest candidates up to the threshold, more if the graph would keep too
     little of the clip, and prune to the largest strongly connected part. Candidates whose
     crossfade would strain the mesh (`strained`) come last: only taken when nothing else
     keeps enough of the clip.
 
-    blends_for(sources, targets) gives the blend length of each accepted transition.
+    blends and strained: per candidate, its blend length and whether it comes last.
     """
-    if strained is None:
-        strained = np.zeros(candidates.costs.size, dtype=bool)
     order = np.lexsort((candidates.costs, strained))
     candidates = Candidates(
         candidates.sources[order],
@@ -108,7 +106,7 @@ def build_graph(
         candidates.costs[order],
         candidates.natural_cost,
     )
-    strained = strained[order]
+    strained, blends = strained[order], blends[order]
     cheap = int(
         np.count_nonzero(
             ~strained & (candidates.costs <= RELATIVE_THRESHOLD * candidates.natural_cost)
@@ -120,6 +118,7 @@ def build_graph(
     inside = kept[sources] & kept[targets]
     sources, targets = sources[inside], targets[inside]
     costs = candidates.costs[:count][inside]
+    blends = blends[:count][inside]
     natural = candidates.natural_cost
     threshold = RELATIVE_THRESHOLD
     if count > cheap and natural > 0:  # raised to keep enough of the clip
@@ -130,7 +129,7 @@ def build_graph(
         sources=sources.astype(np.int32),
         targets=targets.astype(np.int32),
         costs=(costs / natural if natural > 0 else costs).astype(np.float32),
-        blends=blends_for(sources, targets),
+        blends=blends.astype(np.int32),
         threshold=threshold,
     )
 

@@ -22,7 +22,7 @@ POSITION_WEIGHT = 1.0  # alpha
 VELOCITY_WEIGHT = 1.0  # beta
 MINIMUM_FOOTPRINT = (1, 3)  # local minima along each row: every source frame's best targets
 MAX_HALF_BLEND = 8  # a blend spans at most 2 * 8 + 1 frames
-ACCELERATION_BUDGET = 0.5  # a blend may add this share of the group's largest acceleration
+ACCELERATION_BUDGET = 0.25  # a blend may add this share of the group's largest acceleration
 
 
 @dataclass(frozen=True)
@@ -97,8 +97,11 @@ def find_candidates(points: np.ndarray, window: int, min_jump: int) -> Candidate
     )
 
 
-def blend_lengths(points: np.ndarray, sources: np.ndarray, targets: np.ndarray) -> np.ndarray:
-    """Frames of crossfade (odd, centred on the jump) for each transition.
+def blend_lengths(
+    points: np.ndarray, sources: np.ndarray, targets: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Frames of crossfade (odd, centred on the jump) for each transition, and whether that
+    blend keeps within the acceleration budget (it may not, near the clip's ends).
 
     The blend mixes the old timeline (i + 1 + u) into the new one (t + u), u in [-h, h],
     with a smoothstep weight over 2h + 2 steps. The acceleration it adds is about
@@ -127,16 +130,19 @@ def blend_lengths(points: np.ndarray, sources: np.ndarray, targets: np.ndarray) 
         velocity[:, column] = _largest_norm(steps[t] - steps[o])
 
     half = np.full(sources.size, -1)
+    within = np.zeros(sources.size, dtype=bool)
     for h in range(MAX_HALF_BLEND + 1):
         span = slice(MAX_HALF_BLEND - h, MAX_HALF_BLEND + h + 1)
         steps = 2 * h + 2
         added = (
             6 * position[:, span].max(axis=1) / steps**2 + 3 * velocity[:, span].max(axis=1) / steps
         )
-        fits = (half < 0) & ((added <= budget) | (h >= room))
+        quiet = added <= budget
+        fits = (half < 0) & (quiet | (h >= room))
         half[fits] = h
+        within[fits] = quiet[fits]
     half[half < 0] = room[half < 0]
-    return (2 * np.minimum(half, room) + 1).astype(np.int32)
+    return (2 * np.minimum(half, room) + 1).astype(np.int32), within
 
 
 def _largest_norm(vectors: np.ndarray) -> np.ndarray:
