@@ -23,7 +23,7 @@ from motiongraph.analyze_stage import analyze_templates
 from motiongraph.errors import ContractError, ParameterError
 from motiongraph.scene import DefaultForceArrow, Instance, design_scene
 from motiongraph.stage_data import Template
-from motiongraph.synthesis.playback import play, rig
+from motiongraph.synthesis.playback import Rig, play, rig
 from motiongraph.synthesis.synthesize import GroupPlan, Settings, plan_template
 from motiongraph.usd.read import open_stage, read_stage
 from motiongraph.usd.write import OutputFiles, template_prim_types, write_chunk, write_root
@@ -49,6 +49,7 @@ class ChunkJob:
     plans: list[list[GroupPlan]]
     templates: dict[str, Template]
     layers: dict[str, MotionGraphLayer]
+    rigs: dict[str, Rig]
     template_types: dict[str, str]
     times: np.ndarray
     up_axis: str
@@ -123,6 +124,8 @@ def compose_stage(
         "transitionWeight": settings.transition_weight,
     }
     inputs_hash = _inputs_hash([layer.realPath for layer in stage.GetUsedLayers()], used_settings)
+    # One rig per template, shared by its chunks (in this process, its cache of crossfades).
+    rigs = {p: rig(data.templates[p], layers[p]) for p in {i.template for i in instances}}
     total = 0
     with OutputFiles(output, stage, inputs_hash) as files:
         jobs = []
@@ -136,6 +139,7 @@ def compose_stage(
                     plans=[plans[inst.name] for inst in chunk],
                     templates={p: data.templates[p] for p in used},
                     layers={p: layers[p] for p in used},
+                    rigs={p: rigs[p] for p in used},
                     template_types=types,
                     times=times,
                     up_axis=data.up_axis,
@@ -172,7 +176,7 @@ def _run(jobs: list[ChunkJob], workers: int):
 
 def write_job(job: ChunkJob) -> int:
     """Play back one chunk's instances and write its layer; returns its bytes."""
-    rigs = {p: rig(job.templates[p], job.layers[p]) for p in job.templates}
+    rigs = job.rigs
     motions = [
         play(
             inst.name,

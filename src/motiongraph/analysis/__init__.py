@@ -10,13 +10,14 @@ from scipy import sparse
 
 from motiongraph.analysis.graph import GroupGraph, MotionGraphLayer, build_graph, static_graph
 from motiongraph.analysis.segment import merge_inseparable, segment_vertices, vertex_adjacency
-from motiongraph.analysis.transitions import blend_lengths, crossfade_strain, find_candidates
+from motiongraph.analysis.transitions import blend_lengths, find_candidates
 from motiongraph.analysis.velocity import windowed_speed_matrix
 from motiongraph.stage_data import Template
 
 # Bump when a change to the analysis makes earlier cached results wrong.
 ANALYSIS_VERSION = 4
-STRAIN_SLACK = 10.0  # a crossfade may stretch an edge 5% beyond what the clip ever does
+CANDIDATES_PER_FRAME = 4  # the cheapest candidates examined, per frame of the clip
+PROBE_VERTICES = 1500  # vertices on which blends and strain are judged
 ANALYSIS_SEED = 0  # analysis is a property of the template, not of a scene's seed
 
 __all__ = ["ANALYSIS_VERSION", "GroupGraph", "MotionGraphLayer", "analyze", "data_hash"]
@@ -78,12 +79,16 @@ def analyze(template: Template, timings: dict[str, float] | None = None) -> Moti
             groups.append(static_graph(vertices, frames))
             continue
         candidates = find_candidates(group_points, template.window, min_jump(template.window))
-        strain = crossfade_strain(
-            group_points, candidates.sources, candidates.targets, _group_edges(edges, vertices)
+        candidates = candidates.cheapest(CANDIDATES_PER_FRAME * frames)
+        # Blends are hardest where the motion is largest: on a big group, judge them on its
+        # most moving vertices, which keeps the cost independent of the mesh size.
+        probe = _most_moving(group_points, PROBE_VERTICES)
+        blends, quiet = blend_lengths(
+            group_points[:, probe], candidates.sources, candidates.targets
         )
-        blends, quiet = blend_lengths(group_points, candidates.sources, candidates.targets)
-        # A transition whose crossfade strains the mesh or cannot be made smooth comes last.
-        graph = build_graph(vertices, frames, candidates, blends, (strain > STRAIN_SLACK) | ~quiet)
+        # A transition whose crossfade cannot be made smooth comes last. (Edges a crossfade
+        # stretches are pulled back by playback's edge projection.)
+        graph = build_graph(vertices, frames, candidates, blends, ~quiet)
         groups.append(graph)
     if timings is not None:
         timings["segment"] = segmented - clock
@@ -98,12 +103,9 @@ def analyze(template: Template, timings: dict[str, float] | None = None) -> Moti
     )
 
 
-def _group_edges(edges: np.ndarray, vertices: np.ndarray) -> np.ndarray:
-    """The mesh edges inside a group, in the group's own vertex numbering."""
-    local = np.full(int(edges.max(initial=-1)) + 1 if edges.size else 0, -1)
-    inside = vertices[vertices < local.size]
-    local[inside] = np.searchsorted(vertices, inside)
-    if edges.size == 0:
-        return edges
-    mapped = local[edges]
-    return mapped[(mapped >= 0).all(axis=1)]
+def _most_moving(points: np.ndarray, count: int) -> np.ndarray:
+    """Indices (sorted) of the `count` vertices whose positions range the most."""
+    if points.shape[1] <= count:
+        return np.arange(points.shape[1])
+    reach = np.ptp(points, axis=0).max(axis=1)
+    return np.sort(np.argsort(reach, kind="stable")[-count:])

@@ -22,7 +22,7 @@ POSITION_WEIGHT = 1.0  # alpha
 VELOCITY_WEIGHT = 1.0  # beta
 MINIMUM_FOOTPRINT = (1, 3)  # local minima along each row: every source frame's best targets
 MAX_HALF_BLEND = 8  # a blend spans at most 2 * 8 + 1 frames
-ACCELERATION_BUDGET = 0.25  # a blend may add this share of the group's largest acceleration
+ACCELERATION_BUDGET = 0.5  # a blend may add this share of the group's largest acceleration
 
 
 @dataclass(frozen=True)
@@ -33,6 +33,11 @@ class Candidates:
     targets: np.ndarray  # (C,) int, frame t played next
     costs: np.ndarray  # (C,) relative cost D(i + 1, t)
     natural_cost: float  # median D(f, f + 1): the cost of skipping one frame
+
+    def cheapest(self, count: int) -> Candidates:
+        return Candidates(
+            self.sources[:count], self.targets[:count], self.costs[:count], self.natural_cost
+        )
 
 
 def squared_distances(rows: np.ndarray) -> np.ndarray:
@@ -148,33 +153,3 @@ def blend_lengths(
 def _largest_norm(vectors: np.ndarray) -> np.ndarray:
     """max over vertices of |v|, for (..., V, 3) arrays."""
     return np.sqrt(np.einsum("...vc,...vc->...v", vectors, vectors).max(axis=-1))
-
-
-def crossfade_strain(
-    points: np.ndarray,
-    sources: np.ndarray,
-    targets: np.ndarray,
-    edges: np.ndarray,
-    reach: int = 4,
-) -> np.ndarray:
-    """How far each transition's crossfade stretches or shrinks an edge beyond the range
-    that edge ever has in the clip, relative to that range: 0 when it stays inside.
-
-    The halfway pose of the two timelines is measured at each offset within `reach` frames
-    of the jump. edges: (E, 2) vertex indices (of this group's points).
-    """
-    if edges.size == 0 or sources.size == 0:
-        return np.zeros(sources.size)
-    frames = points.shape[0]
-    pts = points.astype(np.float32)
-    lengths = np.linalg.norm(pts[:, edges[:, 0]] - pts[:, edges[:, 1]], axis=2)  # (F, E)
-    low, high = lengths.min(axis=0), lengths.max(axis=0)
-    worst = np.zeros(sources.size)
-    for u in range(-reach, reach + 1):
-        o = np.clip(sources + 1 + u, 0, frames - 1)
-        t = np.clip(targets + u, 0, frames - 1)
-        half = 0.5 * (pts[o] + pts[t])  # (C, Vg, 3)
-        length = np.linalg.norm(half[:, edges[:, 0]] - half[:, edges[:, 1]], axis=2)
-        beyond = np.maximum((low - length) / np.maximum(low, 1e-12), (length - high) / high)
-        worst = np.maximum(worst, beyond.max(axis=1))
-    return np.maximum(worst, 0.0)

@@ -12,7 +12,7 @@ edge back inside the range of lengths it has in the source clip.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import sparse
@@ -24,7 +24,8 @@ from motiongraph.synthesis.motion import Motion
 from motiongraph.synthesis.synthesize import GroupPlan
 
 BORDER_RINGS = 3  # rings of mesh neighbours over which adjacent groups mix
-PROJECTION_PASSES = 8  # Jacobi passes of edge-length projection on blended frames
+PROJECTION_PASSES = 24  # Jacobi passes of edge-length projection on blended frames
+PROJECTION_SLACK = 0.01  # projection keeps edges within 1% of their range in the clip
 
 
 @dataclass(frozen=True)
@@ -33,9 +34,14 @@ class Rig:
 
     weights: np.ndarray  # (V, G) how much each group's pose moves each vertex
     edges: np.ndarray  # (E, 2) mesh edges
-    shortest: np.ndarray  # (E,) each edge's shortest length in the clip
-    longest: np.ndarray  # (E,) and its longest
+    shortest: np.ndarray  # (E,) the shortest length projection allows each edge
+    longest: np.ndarray  # (E,) and the longest
     movable: np.ndarray  # (V,) 1 for vertices that move in the clip, 0 for pinned ones
+    ends: sparse.csr_matrix  # (V, E) +1 at an edge's first vertex, -1 at its second
+    share: np.ndarray  # (E,) the part of an edge's correction each movable end takes
+    # Projected crossfade poses of a one-group template, by (from, toward, weight): every
+    # duplicate that takes the same transition shares them.
+    crossfades: dict = field(default_factory=dict, compare=False)
 
 
 def rig(template: Template, layer: MotionGraphLayer) -> Rig:
@@ -50,14 +56,30 @@ def rig(template: Template, layer: MotionGraphLayer) -> Rig:
         upper = sparse.triu(adjacency, k=1).tocoo()
         edges = np.stack([upper.row, upper.col], axis=1).astype(np.int64)
     points = template.points
-    lengths = np.linalg.norm(points[:, edges[:, 0]] - points[:, edges[:, 1]], axis=2)
+    a, b = edges[:, 0], edges[:, 1]
+    lengths = np.linalg.norm(points[:, a] - points[:, b], axis=2)
     movable = (np.ptp(points, axis=0).max(axis=1) > 0).astype(np.float32)
+    ends = _incidence(a, b, template.vertex_count)
+    movers = movable[a] + movable[b]
     return Rig(
-        group_weights(template, layer),
-        edges,
-        lengths.min(axis=0) if edges.size else np.zeros(0),
-        lengths.max(axis=0) if edges.size else np.zeros(0),
-        movable,
+        weights=group_weights(template, layer),
+        edges=edges,
+        shortest=(lengths.min(axis=0) if a.size else np.zeros(0)) * (1 - PROJECTION_SLACK),
+        longest=(lengths.max(axis=0) if a.size else np.zeros(0)) * (1 + PROJECTION_SLACK),
+        movable=movable,
+        ends=ends,
+        share=np.where(movers > 0, 1.0 / np.maximum(movers, 1), 0.0).astype(np.float32),
+    )
+
+
+def _incidence(a: np.ndarray, b: np.ndarray, vertices: int) -> sparse.csr_matrix:
+    edge = np.arange(a.size)
+    return sparse.csr_matrix(
+        (
+            np.r_[np.ones(a.size), -np.ones(b.size)].astype(np.float32),
+            (np.r_[a, b], np.r_[edge, edge]),
+        ),
+        shape=(vertices, a.size),
     )
 
 
@@ -139,7 +161,10 @@ def play(
             lengths = np.linalg.norm(extra[data.name], axis=-1, keepdims=True)
             extra[data.name] /= np.where(lengths > 0, lengths, 1.0)
     if mixed.any() and rig.edges.size:
-        points[mixed] = project_edges(points[mixed], rig)
+        if len(plans) == 1:
+            _project_crossfades(points, np.flatnonzero(mixed), timelines(plans[0]), rig)
+        else:
+            points[mixed] = project_edges(points[mixed], rig)
     extents = np.stack([points.min(axis=1), points.max(axis=1)], axis=1)
     return Motion(name, points, extents, extra, source_frames)
 
@@ -165,28 +190,36 @@ def _mix_into(out, values, element_weights, source, toward, w) -> None:
         out[:, support] += played
 
 
+def _project_crossfades(points, frames, lines, rig: Rig) -> None:
+    """Project the crossfade frames of a one-group instance, through the rig's cache."""
+    source, toward, weight = lines
+    keys = [(int(source[u]), int(toward[u]), round(float(weight[u]), 6)) for u in frames]
+    missing = {key: u for key, u in zip(keys, frames, strict=True) if key not in rig.crossfades}
+    if missing:
+        done = project_edges(points[list(missing.values())], rig)
+        rig.crossfades.update(zip(missing, done, strict=True))
+    points[frames] = np.stack([rig.crossfades[key] for key in keys])
+
+
 def project_edges(points: np.ndarray, rig: Rig) -> np.ndarray:
-    """Move vertices so that every edge's length lies within its range in the source clip:
-    Jacobi passes, each edge correcting both ends (pinned vertices stay), for (K, V, 3)."""
+    """Move vertices so that every edge's length lies within its range in the source clip
+    (PROJECTION_SLACK inside the crack limit): Jacobi passes over the frames that still
+    break it, each edge correcting both ends (pinned vertices stay). points: (K, V, 3)."""
     a, b = rig.edges[:, 0], rig.edges[:, 1]
-    count = points.shape[1]
-    edge = np.arange(a.size)
-    ends = sparse.csr_matrix(  # +1 at an edge's first vertex, -1 at its second
-        (np.r_[np.ones(a.size), -np.ones(b.size)], (np.r_[a, b], np.r_[edge, edge])),
-        shape=(count, a.size),
-    )
-    share = rig.movable[a] + rig.movable[b]
-    share = np.where(share > 0, 1.0 / np.maximum(share, 1), 0.0)
-    moved = np.moveaxis(points.astype(np.float64), 1, 0).reshape(count, -1)  # (V, K*3)
-    frames = points.shape[0]
+    out = points.copy()
+    active = np.arange(points.shape[0])
     for _ in range(PROJECTION_PASSES):
-        p = moved.reshape(count, frames, 3)
-        d = p[b] - p[a]  # (E, K, 3)
+        p = out[active]  # (K, V, 3)
+        d = p[:, b] - p[:, a]  # (K, E, 3)
         length = np.linalg.norm(d, axis=2)
-        target = np.clip(length, rig.shortest[:, None], rig.longest[:, None])
-        excess = np.where(length > 0, (length - target) / np.maximum(length, 1e-12), 0.0)
-        if np.abs(excess).max() < 1e-4:
+        target = np.clip(length, rig.shortest, rig.longest)
+        excess = (length - target) / np.maximum(length, 1e-12)
+        broken = np.abs(excess).max(axis=1) > 1e-5
+        if not broken.any():
             break
-        fix = (excess * share[:, None])[:, :, None] * d  # pull a toward b, b toward a
-        moved += (ends @ fix.reshape(a.size, -1)) * rig.movable[:, None]
-    return np.moveaxis(moved.reshape(count, frames, 3), 0, 1).astype(np.float32)
+        active, p, d, excess = active[broken], p[broken], d[broken], excess[broken]
+        fix = (excess * rig.share)[:, :, None] * d  # pull a toward b and b toward a
+        flat = np.moveaxis(fix, 1, 0).reshape(a.size, -1)  # (E, K*3)
+        moves = (rig.ends @ flat).reshape(-1, active.size, 3)  # (V, K, 3)
+        out[active] = p + np.moveaxis(moves, 1, 0) * rig.movable[None, :, None]
+    return out
