@@ -241,10 +241,11 @@ def _replace(walks, jumps, members, lo, hi, base, edges, jump_costs, neighbours,
 
 def _feature_distance(constraint: np.ndarray, features: np.ndarray) -> np.ndarray:
     """|feature(f) - c(u)| for every instance, output frame and template frame: (N, L, F)."""
-    c2 = np.einsum("nlk,nlk->nl", constraint, constraint)
-    f2 = np.einsum("fk,fk->f", features, features)
-    cross = np.einsum("nlk,fk->nlf", constraint, features)
-    return np.sqrt(np.maximum(c2[:, :, None] + f2[None, None] - 2 * cross, 0.0))
+    c = constraint.astype(np.float32)
+    f = features.astype(np.float32)
+    squared = (c * c).sum(axis=2)[:, :, None] + (f * f).sum(axis=1)[None, None]
+    squared -= 2 * (c.reshape(-1, 3) @ f.T).reshape(squared.shape)  # one BLAS product
+    return np.sqrt(np.maximum(squared, 0.0))
 
 
 def _neighbour_penalty(walks, chunk, neighbours, a, b, frames) -> np.ndarray:
@@ -262,20 +263,15 @@ def _neighbour_penalty(walks, chunk, neighbours, a, b, frames) -> np.ndarray:
 
 
 def _repeat_penalty(walks: np.ndarray, a: int, b: int, frames: int, far: int) -> np.ndarray:
-    """Per output frame in [a, b): how often the walk plays frame f at least `far` output
-    frames away (outside [a, b), where the walk stays as it is)."""
-    count, length = walks.shape
-    usage = np.zeros((count, length + 1, frames))
-    np.put_along_axis(usage[:, 1:], walks[:, :, None], 1.0, axis=2)
-    usage = np.cumsum(usage, axis=1)  # usage[:, u] = plays of f in output frames [0, u)
-    outside = usage[:, -1] - (usage[:, b] - usage[:, a])
-    times = np.arange(a, b)
-    near_lo = np.clip(times - far + 1, 0, length)
-    near_hi = np.clip(times + far, 0, length)
-    near_outside = (usage[:, near_hi] - usage[:, near_lo]) - (
-        usage[:, np.clip(near_hi, a, b)] - usage[:, np.clip(near_lo, a, b)]
-    )
-    return REPEAT_PENALTY * (outside[:, None] - near_outside)
+    """REPEAT_PENALTY per play of frame f by the walk at least `far` output frames outside
+    [a, b) (where the walk stays as it is): (C, 1, F), the same for every frame inside."""
+    length = walks.shape[1]
+    outside = np.ones(length, dtype=bool)
+    outside[max(0, a - far) : b + far] = False
+    rows = np.repeat(np.arange(walks.shape[0]), np.count_nonzero(outside))
+    counts = np.zeros((walks.shape[0], frames), dtype=np.float32)
+    np.add.at(counts, (rows, walks[:, outside].ravel()), 1.0)
+    return REPEAT_PENALTY * counts[:, None, :]
 
 
 def _neighbours(instances: list[Instance]) -> np.ndarray:
