@@ -147,6 +147,8 @@ def play(
     mixed = np.zeros(length, dtype=bool)  # frames that are not one source frame
     for g, plan in enumerate(plans):
         source, toward, w = timelines(plan)
+        # A still group's loop (last frame -> first) blends from past the clip's end: hold.
+        np.minimum(source, template.frame_count - 1, out=source)
         mixed |= w < 1
         if g:
             mixed |= plan.frames != plans[0].frames
