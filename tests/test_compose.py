@@ -4,7 +4,7 @@ import os
 
 import numpy as np
 from pxr import Gf, Usd, UsdGeom, Vt
-from stages import make_stage
+from stages import define_template, make_stage
 
 from motiongraph import metrics
 from motiongraph.cli import main
@@ -183,3 +183,37 @@ def test_neighbours_play_different_frames(tmp_path):
         for j in range(i + 1, len(played))
     ]
     assert np.mean(shares) < 0.1
+
+
+def test_path_instances_travel_the_route_at_their_speed(tmp_path):
+    file = tmp_path / "flight.usda"
+    stage = Usd.Stage.CreateNew(str(file))
+    UsdGeom.SetStageUpAxis(stage, "Y")
+    stage.SetStartTimeCode(1)
+    stage.SetEndTimeCode(60)
+    bird = define_template(stage, "/Templates/Bird", frames=60, feature_keys={1: (0, 0, 0.5)})
+    bird.GetPrim().GetAttribute("motionGraph:motionType").Set("dynamic")
+    bird.GetPrim().GetAttribute("motionGraph:maxSpeed").Set(2.0)
+    route = UsdGeom.BasisCurves.Define(stage, "/World/Route")
+    route.CreatePointsAttr([(0, 1, 0), (20, 1, 0)])
+    route.CreateCurveVertexCountsAttr([2])
+    path = stage.DefinePrim("/World/Flight", "MotionGraphPath")
+    path.GetRelationship("motionGraph:curve").SetTargets(["/World/Route"])
+    path.GetRelationship("motionGraph:template").SetTargets(["/Templates/Bird"])
+    path.GetAttribute("motionGraph:count").Set(2)
+    path.GetAttribute("motionGraph:speed").Set(0.6)
+    stage.Save()
+    out = tmp_path / "out.usda"
+    compose_stage(file, out)
+    result = Usd.Stage.Open(str(out))
+    prims = instance_prims(result)
+    assert len(prims) == 2
+    for prim in prims:
+        xform = UsdGeom.Xformable(prim)
+        positions = np.array(
+            [xform.ComputeLocalToWorldTransform(t).ExtractTranslation() for t in range(1, 61)]
+        )
+        np.testing.assert_allclose(positions[:, 1:], np.tile([1, 0], (60, 1)), atol=1e-6)
+        steps = np.diff(positions[:, 0])
+        moving = steps > 0
+        np.testing.assert_allclose(steps[moving], 0.6 * 2.0 / 24, rtol=1e-4)
