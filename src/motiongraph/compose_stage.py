@@ -41,19 +41,25 @@ class ComposeResult:
 
 
 @dataclass(frozen=True)
-class ChunkJob:
-    """Everything a worker needs to play back and write one chunk: plain data only."""
+class Playback:
+    """What every chunk shares: plain data, sent once to each worker process."""
 
-    path: str
-    instances: list[Instance]
-    plans: list[list[GroupPlan]]
     templates: dict[str, Template]
     layers: dict[str, MotionGraphLayer]
-    rigs: dict[str, Rig]
+    rigs: dict[str, Rig]  # with their caches of crossfades, filled as chunks play
     template_types: dict[str, str]
     times: np.ndarray
     up_axis: str
     time_codes_per_second: float
+
+
+@dataclass(frozen=True)
+class ChunkJob:
+    """One chunk to play back and write: plain data only."""
+
+    path: str
+    instances: list[Instance]
+    plans: list[list[GroupPlan]]
 
 
 def compose_stage(
@@ -124,29 +130,27 @@ def compose_stage(
         "transitionWeight": settings.transition_weight,
     }
     inputs_hash = _inputs_hash([layer.realPath for layer in stage.GetUsedLayers()], used_settings)
-    # One rig per template, shared by its chunks (in this process, its cache of crossfades).
-    rigs = {p: rig(data.templates[p], layers[p]) for p in {i.template for i in instances}}
+    used = sorted({inst.template for inst in instances})
+    shared = Playback(
+        templates={p: data.templates[p] for p in used},
+        layers={p: layers[p] for p in used},
+        rigs={p: rig(data.templates[p], layers[p]) for p in used},
+        template_types=types,
+        times=times,
+        up_axis=data.up_axis,
+        time_codes_per_second=data.time_codes_per_second,
+    )
     total = 0
     with OutputFiles(output, stage, inputs_hash) as files:
-        jobs = []
-        for index, start in enumerate(range(0, len(instances), CHUNK_INSTANCES)):
-            chunk = instances[start : start + CHUNK_INSTANCES]
-            used = {inst.template for inst in chunk}
-            jobs.append(
-                ChunkJob(
-                    path=files.chunk_path(index),
-                    instances=chunk,
-                    plans=[plans[inst.name] for inst in chunk],
-                    templates={p: data.templates[p] for p in used},
-                    layers={p: layers[p] for p in used},
-                    rigs={p: rigs[p] for p in used},
-                    template_types=types,
-                    times=times,
-                    up_axis=data.up_axis,
-                    time_codes_per_second=data.time_codes_per_second,
-                )
+        jobs = [
+            ChunkJob(
+                files.chunk_path(index),
+                instances[start : start + CHUNK_INSTANCES],
+                [plans[inst.name] for inst in instances[start : start + CHUNK_INSTANCES]],
             )
-        for done, size in enumerate(_run(jobs, workers), start=1):
+            for index, start in enumerate(range(0, len(instances), CHUNK_INSTANCES))
+        ]
+        for done, size in enumerate(_run(jobs, shared, workers), start=1):
             total += size
             progress(f"wrote chunk {done}/{len(jobs)} ({total / 1e6:.1f} MB)")
         write_root(
@@ -165,25 +169,37 @@ def compose_stage(
     return ComposeResult(len(instances), length, len(jobs) + 1, total, seconds)
 
 
-def _run(jobs: list[ChunkJob], workers: int):
+def _run(jobs: list[ChunkJob], shared: Playback, workers: int):
     """Chunk sizes in order, from this process or from spawned workers."""
     if workers == 1 or len(jobs) == 1:
+        _share(shared)
         yield from map(write_job, jobs)
         return
-    with ProcessPoolExecutor(min(workers, len(jobs)), mp_context=get_context("spawn")) as pool:
+    context = get_context("spawn")
+    with ProcessPoolExecutor(
+        min(workers, len(jobs)), mp_context=context, initializer=_share, initargs=(shared,)
+    ) as pool:
         yield from pool.map(write_job, jobs)
+
+
+_shared: Playback | None = None  # this process's shared playback data (see _run)
+
+
+def _share(shared: Playback) -> None:
+    global _shared
+    _shared = shared
 
 
 def write_job(job: ChunkJob) -> int:
     """Play back one chunk's instances and write its layer; returns its bytes."""
-    rigs = job.rigs
+    shared = _shared
     motions = [
         play(
             inst.name,
-            job.templates[inst.template],
-            job.layers[inst.template],
+            shared.templates[inst.template],
+            shared.layers[inst.template],
             plan,
-            rigs[inst.template],
+            shared.rigs[inst.template],
         )
         for inst, plan in zip(job.instances, job.plans, strict=True)
     ]
@@ -191,11 +207,11 @@ def write_job(job: ChunkJob) -> int:
         job.path,
         job.instances,
         motions,
-        job.templates,
-        job.times,
-        job.up_axis,
-        time_codes_per_second=job.time_codes_per_second,
-        template_types=job.template_types,
+        shared.templates,
+        shared.times,
+        shared.up_axis,
+        time_codes_per_second=shared.time_codes_per_second,
+        template_types=shared.template_types,
     )
 
 

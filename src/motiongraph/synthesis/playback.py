@@ -19,12 +19,16 @@ from scipy import sparse
 
 from motiongraph.analysis import MotionGraphLayer
 from motiongraph.analysis.segment import vertex_adjacency
+from motiongraph.metrics import largest_acceleration
 from motiongraph.stage_data import Template
 from motiongraph.synthesis.motion import Motion
 from motiongraph.synthesis.synthesize import GroupPlan
 
 BORDER_RINGS = 3  # rings of mesh neighbours over which adjacent groups mix
-PROJECTION_PASSES = 24  # Jacobi passes of edge-length projection on blended frames
+PROJECTION_PASSES = 60  # Jacobi passes of edge-length projection on blended frames
+POP_GUARD = 1.4  # smooth where a vertex accelerates past 1.4x the clip's largest
+POP_PASSES = 4
+KERNEL = np.array([1, 4, 6, 4, 1], dtype=np.float32) / 16
 PROJECTION_SLACK = 0.01  # projection keeps edges within 1% of their range in the clip
 
 
@@ -37,6 +41,7 @@ class Rig:
     shortest: np.ndarray  # (E,) the shortest length projection allows each edge
     longest: np.ndarray  # (E,) and the longest
     movable: np.ndarray  # (V,) 1 for vertices that move in the clip, 0 for pinned ones
+    largest_acceleration: float  # the clip's largest per-vertex acceleration
     ends: sparse.csr_matrix  # (V, E) +1 at an edge's first vertex, -1 at its second
     share: np.ndarray  # (E,) the part of an edge's correction each movable end takes
     # Projected crossfade poses of a one-group template, by (from, toward, weight): every
@@ -67,6 +72,7 @@ def rig(template: Template, layer: MotionGraphLayer) -> Rig:
         shortest=(lengths.min(axis=0) if a.size else np.zeros(0)) * (1 - PROJECTION_SLACK),
         longest=(lengths.max(axis=0) if a.size else np.zeros(0)) * (1 + PROJECTION_SLACK),
         movable=movable,
+        largest_acceleration=largest_acceleration(points),
         ends=ends,
         share=np.where(movers > 0, 1.0 / np.maximum(movers, 1), 0.0).astype(np.float32),
     )
@@ -159,14 +165,17 @@ def play(
             element_weights = weights[:, g] if mapping is None else weights[mapping, g]
             _mix_into(extra[data.name], data.values, element_weights, source, toward, w)
     for data in template.per_point:
-        if data.type_name.startswith("normal"):
-            lengths = np.linalg.norm(extra[data.name], axis=-1, keepdims=True)
-            extra[data.name] /= np.where(lengths > 0, lengths, 1.0)
+        if data.type_name.startswith("normal") and mixed.any():  # mixes are not unit length
+            values = extra[data.name][mixed]
+            lengths = np.linalg.norm(values, axis=-1, keepdims=True)
+            extra[data.name][mixed] = values / np.where(lengths > 0, lengths, 1.0)
     if mixed.any() and rig.edges.size:
         if len(plans) == 1:
             _project_crossfades(points, np.flatnonzero(mixed), timelines(plans[0]), rig)
         else:
             points[mixed] = project_edges(points[mixed], rig)
+    if mixed.any():
+        smooth_pops(points, rig.largest_acceleration)
     extents = np.stack([points.min(axis=1), points.max(axis=1)], axis=1)
     return Motion(name, points, extents, extra, source_frames)
 
@@ -225,3 +234,19 @@ def project_edges(points: np.ndarray, rig: Rig) -> np.ndarray:
         moves = (rig.ends @ flat).reshape(-1, active.size, 3)  # (V, K, 3)
         out[active] = p + np.moveaxis(moves, 1, 0) * rig.movable[None, :, None]
     return out
+
+
+def smooth_pops(points: np.ndarray, largest: float) -> None:
+    """Where a vertex still accelerates harder than POP_GUARD x the clip's largest (a blend
+    between timelines that move apart fast), smooth its path over the frames around, in
+    place: a local binomial filter, a few passes at most."""
+    limit = POP_GUARD * largest
+    for _ in range(POP_PASSES):
+        accel = np.linalg.norm(points[2:] - 2 * points[1:-1] + points[:-2], axis=2)  # (L-2, V)
+        frames, vertices = np.nonzero(accel > limit)
+        if frames.size == 0:
+            return
+        centre = frames + 1
+        around = np.clip(centre[:, None] + np.arange(-2, 3), 0, len(points) - 1)  # (P, 5)
+        window = points[around, vertices[:, None]]  # (P, 5, 3)
+        points[centre, vertices] = (KERNEL[None, :, None] * window).sum(axis=1)
