@@ -32,7 +32,7 @@ from motiongraph.scene.instance import Instance
 from motiongraph.stage_data import Template
 from motiongraph.synthesis.search import BLOCKED, Edges, best_walks, make_edges
 
-START_TOLERANCE = 0.05  # start frames within this feature distance of the best are drawn from
+START_TOLERANCE = 0.2  # start frames within this feature distance of the best are drawn from
 COST_SPREAD = 0.3  # log-normal spread of each instance's transition costs
 NEIGHBOURS = 4  # nearest duplicates of the same template compared in the global pass
 NEAR_FRAMES = 2  # playing within this many frames of a neighbour counts as the same frame
