@@ -54,14 +54,14 @@ def overlap_share(a: np.ndarray, b: np.ndarray, stretch: int) -> float:
     return float(runs[runs >= stretch].sum() / same.size)
 
 
-def repeat_share(frames: np.ndarray, stretch: int) -> float:
-    """Share of output frames that lie in a `stretch`-long run of frames the instance
+def repeated_mask(frames: np.ndarray, stretch: int) -> np.ndarray:
+    """(L,) the output frames that lie in a `stretch`-long run of frames the instance
     already played, frame for frame (every group), earlier and not overlapping."""
     frames = np.atleast_2d(frames.T).T
     length = frames.shape[0]
-    if length < 2 * stretch:
-        return 0.0
     repeated = np.zeros(length, dtype=bool)
+    if length < 2 * stretch:
+        return repeated
     first: dict[bytes, int] = {}
     rows = np.ascontiguousarray(frames)
     for u in range(length - stretch + 1):
@@ -69,7 +69,12 @@ def repeat_share(frames: np.ndarray, stretch: int) -> float:
         seen = first.setdefault(key, u)
         if seen <= u - stretch:
             repeated[u : u + stretch] = True
-    return float(repeated.mean())
+    return repeated
+
+
+def repeat_share(frames: np.ndarray, stretch: int) -> float:
+    """Share of output frames in a repeat of an earlier `stretch`-long run (repeated_mask)."""
+    return float(repeated_mask(frames, stretch).mean())
 
 
 def constraint_error(features: np.ndarray, frames: np.ndarray, constraint: np.ndarray) -> float:

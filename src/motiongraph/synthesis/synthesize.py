@@ -28,6 +28,7 @@ from scipy.spatial import cKDTree
 
 from motiongraph.analysis import GroupGraph, MotionGraphLayer
 from motiongraph.analysis.segment import border_mismatch, vertex_adjacency
+from motiongraph.metrics import repeated_mask
 from motiongraph.scene.instance import Instance
 from motiongraph.stage_data import Template
 from motiongraph.synthesis.search import BLOCKED, Edges, best_walks, make_edges
@@ -38,6 +39,7 @@ NEIGHBOURS = 4  # nearest duplicates of the same template compared in the global
 NEAR_FRAMES = 2  # playing within this many frames of a neighbour counts as the same frame
 NEIGHBOUR_PENALTY = 0.3  # per output frame and neighbour playing the same frame
 REPEAT_PENALTY = 0.05  # per output frame replaying a frame played far away in time
+REPEAT_BREAKING = 3.0  # how much dearer a repeat is in the pass that breaks up long ones
 REPEAT_SECONDS = 2.0  # "far away": a repeat of a stretch at least this long is visible
 WINDOW_SECONDS = 8.0  # the length of a replaced subsequence
 SWEEPS = 1  # global passes over every window
@@ -189,6 +191,27 @@ def _plan_group(
                 _replace(
                     walks, jumps, members, lo, hi, base, edges, jump_costs, neighbours, settings
                 )
+    # Then break up what still replays a long stretch, with a much dearer repeat.
+    stretch = int(REPEAT_SECONDS * settings.fps)
+    repeats = np.stack([repeated_mask(walk, stretch) for walk in walks])
+    for start in range(0, length, window // 2):
+        lo, hi = start, min(length, start + window)
+        for members in classes:
+            members = members[repeats[members, lo:hi].any(axis=1)]
+            if members.size:
+                _replace(
+                    walks,
+                    jumps,
+                    members,
+                    lo,
+                    hi,
+                    base,
+                    edges,
+                    jump_costs,
+                    neighbours,
+                    settings,
+                    repeat_weight=REPEAT_PENALTY * REPEAT_BREAKING,
+                )
     blend_of = {
         (int(a), int(b)): int(c)
         for a, b, c in zip(group.sources, group.targets, group.blends, strict=True)
@@ -206,7 +229,19 @@ def _plan_group(
     ]
 
 
-def _replace(walks, jumps, members, lo, hi, base, edges, jump_costs, neighbours, settings) -> None:
+def _replace(
+    walks,
+    jumps,
+    members,
+    lo,
+    hi,
+    base,
+    edges,
+    jump_costs,
+    neighbours,
+    settings,
+    repeat_weight: float = REPEAT_PENALTY,
+) -> None:
     """Re-solve output frames [lo, hi) of these instances with the rest of their walks
     pinned, against what their neighbours and their own walks play elsewhere.
 
@@ -221,7 +256,8 @@ def _replace(walks, jumps, members, lo, hi, base, edges, jump_costs, neighbours,
             continue
         costs = base[chunk, a:b].copy()
         costs += _neighbour_penalty(walks, chunk, neighbours, a, b, frames)
-        costs += _repeat_penalty(walks[chunk], a, b, frames, int(REPEAT_SECONDS * settings.fps))
+        far = int(REPEAT_SECONDS * settings.fps)
+        costs += repeat_weight * _plays_outside(walks[chunk], a, b, frames, far)
         # Pin the walk outside the window: only its own frame is playable there.
         times = np.r_[np.arange(a, lo), np.arange(hi, b)] - a
         pinned = np.full((chunk.size, times.size, frames), BLOCKED)
@@ -262,16 +298,16 @@ def _neighbour_penalty(walks, chunk, neighbours, a, b, frames) -> np.ndarray:
     return penalty
 
 
-def _repeat_penalty(walks: np.ndarray, a: int, b: int, frames: int, far: int) -> np.ndarray:
-    """REPEAT_PENALTY per play of frame f by the walk at least `far` output frames outside
-    [a, b) (where the walk stays as it is): (C, 1, F), the same for every frame inside."""
+def _plays_outside(walks: np.ndarray, a: int, b: int, frames: int, far: int) -> np.ndarray:
+    """How often the walk plays frame f at least `far` output frames outside [a, b) (where
+    the walk stays as it is): (C, 1, F), the same for every frame inside."""
     length = walks.shape[1]
     outside = np.ones(length, dtype=bool)
     outside[max(0, a - far) : b + far] = False
     rows = np.repeat(np.arange(walks.shape[0]), np.count_nonzero(outside))
     counts = np.zeros((walks.shape[0], frames), dtype=np.float32)
     np.add.at(counts, (rows, walks[:, outside].ravel()), 1.0)
-    return REPEAT_PENALTY * counts[:, None, :]
+    return counts[:, None, :]
 
 
 def _neighbours(instances: list[Instance]) -> np.ndarray:
