@@ -109,17 +109,15 @@ def compose_stage(
         used_seed,
         data.time_codes_per_second,
     )
+    tasks = [
+        (layers[path], template, [inst for inst in instances if inst.template == path], settings)
+        for path, template in data.templates.items()
+        if any(inst.template == path for inst in instances)
+    ]
     plans: dict[str, list[GroupPlan]] = {}
-    for path, template in data.templates.items():
-        members = [inst for inst in instances if inst.template == path]
-        if members:
-            for inst, plan in zip(
-                members,
-                plan_template(layers[path], template, members, settings),
-                strict=True,
-            ):
-                plans[inst.name] = plan
-            progress(f"{path}: planned {len(members)} instances x {length} frames")
+    for (_, template, members, _), planned in zip(tasks, _plan(tasks, workers), strict=True):
+        plans.update((inst.name, plan) for inst, plan in zip(members, planned, strict=True))
+        progress(f"{template.path}: planned {len(members)} instances x {length} frames")
     phase("synthesize")
 
     types = template_prim_types(stage, list(data.templates))
@@ -167,6 +165,19 @@ def compose_stage(
     total += os.path.getsize(output)
     phase("write")
     return ComposeResult(len(instances), length, len(jobs) + 1, total, seconds)
+
+
+def _plan(tasks: list[tuple], workers: int):
+    """Each template's plans (templates are independent), in spawned workers if asked."""
+    if workers == 1 or len(tasks) == 1:
+        yield from (plan_template(*task) for task in tasks)
+        return
+    with ProcessPoolExecutor(min(workers, len(tasks)), mp_context=get_context("spawn")) as pool:
+        yield from pool.map(_plan_task, tasks)
+
+
+def _plan_task(task: tuple) -> list[list[GroupPlan]]:
+    return plan_template(*task)
 
 
 def _run(jobs: list[ChunkJob], shared: Playback, workers: int):
