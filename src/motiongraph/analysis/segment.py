@@ -15,6 +15,8 @@ from sklearn.decomposition import FastICA
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.metrics import silhouette_score
 
+from motiongraph.analysis.transitions import squared_distances
+
 # Automatic choices (the paper leaves them open):
 EXPLAINED_VARIANCE = 0.9  # components: fewest that explain this share of V^'s variance
 MAX_COMPONENTS = 10
@@ -228,8 +230,6 @@ def border_mismatch(
     in squared edge lengths, between the border vertices' pose at frame f and at frame f'
     (what the border suffers when g plays f while h plays f'), and the number of border
     vertices."""
-    from motiongraph.analysis.transitions import squared_distances
-
     if edges.size == 0:
         return {}
     a, b = edges[:, 0], edges[:, 1]

@@ -31,7 +31,7 @@ from motiongraph.analysis.segment import border_mismatch, vertex_adjacency
 from motiongraph.metrics import repeated_mask
 from motiongraph.scene.instance import Instance
 from motiongraph.stage_data import Template
-from motiongraph.synthesis.search import BLOCKED, Edges, best_walks, make_edges
+from motiongraph.synthesis.search import BLOCKED, best_walks, make_edges
 
 START_TOLERANCE = 0.2  # start frames within this feature distance of the best are drawn from
 COST_SPREAD = 0.3  # log-normal spread of each instance's transition costs
@@ -119,7 +119,7 @@ def plan_template(
     return [[per_group[g][n] for g in range(len(layer.groups))] for n in range(len(instances))]
 
 
-def _partner(borders: dict[tuple[int, int], np.ndarray], g: int) -> int | None:
+def _partner(borders: dict[tuple[int, int], tuple[np.ndarray, int]], g: int) -> int | None:
     """The earlier group that group g shares the most border with."""
     touching = [h for (a, h) in borders if a == g]
     return min(touching, key=lambda h: (-borders[g, h][1], h)) if touching else None
@@ -334,4 +334,4 @@ def _colour_classes(neighbours: np.ndarray) -> list[np.ndarray]:
     return [np.flatnonzero(colour == c) for c in range(colour.max() + 1)]
 
 
-__all__ = ["Edges", "GroupPlan", "Settings", "instance_rng", "plan_template"]
+__all__ = ["GroupPlan", "Settings", "instance_rng", "plan_template"]
