@@ -11,7 +11,7 @@ from scipy.sparse import csgraph
 
 from motiongraph.analysis.transitions import Candidates
 
-RELATIVE_THRESHOLD = 10.0  # accept jumps up to 10x the cost of skipping one frame...
+RELATIVE_THRESHOLD = 30.0  # accept jumps up to 30x the cost of skipping one frame...
 MIN_KEPT_SHARE = 0.5  # ...or more, until the pruned graph keeps half of the clip
 
 

@@ -175,7 +175,9 @@ def play(
         else:
             points[mixed] = project_edges(points[mixed], rig)
     if mixed.any():
-        smooth_pops(points, rig.largest_acceleration)
+        smoothed = smooth_pops(points, rig.largest_acceleration)
+        if smoothed.size and rig.edges.size:  # smoothing may bend an edge out of range again
+            points[smoothed] = project_edges(points[smoothed], rig)
     extents = np.stack([points.min(axis=1), points.max(axis=1)], axis=1)
     return Motion(name, points, extents, extra, source_frames)
 
@@ -236,17 +238,20 @@ def project_edges(points: np.ndarray, rig: Rig) -> np.ndarray:
     return out
 
 
-def smooth_pops(points: np.ndarray, largest: float) -> None:
+def smooth_pops(points: np.ndarray, largest: float) -> np.ndarray:
     """Where a vertex still accelerates harder than POP_GUARD x the clip's largest (a blend
     between timelines that move apart fast), smooth its path over the frames around, in
-    place: a local binomial filter, a few passes at most."""
+    place: a local binomial filter, a few passes at most. Returns the frames it changed."""
     limit = POP_GUARD * largest
+    changed = []
     for _ in range(POP_PASSES):
         accel = np.linalg.norm(points[2:] - 2 * points[1:-1] + points[:-2], axis=2)  # (L-2, V)
         frames, vertices = np.nonzero(accel > limit)
         if frames.size == 0:
-            return
+            break
         centre = frames + 1
+        changed.append(centre)
         around = np.clip(centre[:, None] + np.arange(-2, 3), 0, len(points) - 1)  # (P, 5)
         window = points[around, vertices[:, None]]  # (P, 5, 3)
         points[centre, vertices] = (KERNEL[None, :, None] * window).sum(axis=1)
+    return np.unique(np.concatenate(changed)) if changed else np.zeros(0, dtype=np.int64)
