@@ -44,14 +44,24 @@ def same_frames(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return (np.abs(a - b) <= NEAR_FRAMES).all(axis=1)
 
 
+def long_runs(mask: np.ndarray, stretch: int) -> np.ndarray:
+    """(..., L) where `mask` is true for at least `stretch` frames in a row, along the last
+    axis."""
+    if stretch <= 1:
+        return mask.astype(bool)
+    length = mask.shape[-1]
+    counts = np.cumsum(np.concatenate([np.zeros(mask.shape[:-1] + (1,)), mask], -1), -1)
+    full = counts[..., stretch:] - counts[..., :-stretch] == stretch  # window [v, v + s)
+    starts = np.cumsum(np.concatenate([np.zeros(mask.shape[:-1] + (1,)), full], -1), -1)
+    u = np.arange(length)
+    lo, hi = np.clip(u - stretch + 1, 0, full.shape[-1]), np.clip(u + 1, 0, full.shape[-1])
+    return (starts[..., hi] - starts[..., lo]) > 0
+
+
 def overlap_share(a: np.ndarray, b: np.ndarray, stretch: int) -> float:
     """Share of output frames in which two instances play the same frames for at least
     `stretch` frames in a row (a short coincidence is not visible)."""
-    same = same_frames(a, b).astype(np.int8)
-    edges = np.diff(np.r_[0, same, 0])
-    starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
-    runs = stops - starts
-    return float(runs[runs >= stretch].sum() / same.size)
+    return float(long_runs(same_frames(a, b), stretch).mean())
 
 
 def repeated_mask(frames: np.ndarray, stretch: int) -> np.ndarray:

@@ -71,38 +71,39 @@ def best_walks(
     diagonal[:, 0, 1:] = frame_costs[:, 0]
     for u in range(1, length):
         diagonal[:, u, 1:] = frame_costs[:, u] + diagonal[:, u - 1, :-1]
-    # Arrivals grouped by the frame their hold ends on, padded into a rectangle.
-    ends, order = np.unique(edges.ends, return_inverse=True)
-    slots = np.argsort(order, kind="stable")
-    rank = np.arange(slots.size) - np.searchsorted(order[slots], order[slots])
-    table = np.full((ends.size, int(rank.max(initial=-1)) + 1), -1)
-    table[order[slots], rank] = slots
-    padded = np.where(table >= 0, table, 0)
+    # Transitions sorted by the frame their hold ends on: one segment per arrival frame.
+    order = np.argsort(edges.ends, kind="stable")
+    sources, targets, ends = edges.sources[order], edges.targets[order], edges.ends[order]
+    costs = np.ascontiguousarray(jumps[:, order])
+    starts = np.flatnonzero(np.diff(np.r_[-1, ends]))
+    arrival = ends[starts]  # the distinct frames a hold ends on
+    segment = np.repeat(np.arange(starts.size), np.diff(np.r_[starts, ends.size]))
+    position = np.arange(ends.size)
 
     value = np.empty((count, length, frames))
     back = np.full((count, length, frames), -1, dtype=np.int32)
     value[:, 0] = frame_costs[:, 0] + start_costs
-    rows = np.arange(count)[:, None, None]
+    step = np.full((count, frames), BLOCKED * 2)
     for u in range(1, length):
-        step = np.full((count, frames), BLOCKED * 2)
         step[:, 1:] = value[:, u - 1, :-1] + edges.natural[1:]
         value[:, u] = step + frame_costs[:, u]
         if u < hold or ends.size == 0:
             continue
         depart = u - hold
         arrive = (
-            value[:, depart][:, edges.sources[padded]]
-            + jumps[rows, padded[None]]
-            + diagonal[:, u, ends + 1][:, :, None]
-            - diagonal[:, depart, edges.targets[padded]][:, :, :]
+            value[:, depart, sources]
+            + costs
+            + diagonal[:, u, ends + 1]
+            - diagonal[:, depart, targets]
+        )  # (N, J)
+        best = np.minimum.reduceat(arrive, starts, axis=1)  # (N, arrivals)
+        first = np.minimum.reduceat(
+            np.where(arrive == best[:, segment], position, ends.size), starts, axis=1
         )
-        arrive = np.where(table[None] >= 0, arrive, np.inf)
-        pick = arrive.argmin(axis=2)
-        best = np.take_along_axis(arrive, pick[:, :, None], axis=2)[:, :, 0]
-        better = best < value[:, u, ends]
-        current = value[:, u, ends]
-        value[:, u, ends] = np.where(better, best, current)
-        back[:, u, ends] = np.where(better, table[np.arange(ends.size), pick], back[:, u, ends])
+        current = value[:, u, arrival]
+        better = best < current
+        value[:, u, arrival] = np.where(better, best, current)
+        back[:, u, arrival] = np.where(better, order[first], back[:, u, arrival])
     return _trace(value, back, edges)
 
 

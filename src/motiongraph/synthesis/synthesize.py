@@ -28,7 +28,7 @@ from scipy.spatial import cKDTree
 
 from motiongraph.analysis import GroupGraph, MotionGraphLayer
 from motiongraph.analysis.segment import border_mismatch, vertex_adjacency
-from motiongraph.metrics import repeated_mask
+from motiongraph.metrics import long_runs, repeated_mask
 from motiongraph.scene.instance import Instance
 from motiongraph.stage_data import Template
 from motiongraph.synthesis.search import BLOCKED, best_walks, make_edges
@@ -42,7 +42,7 @@ REPEAT_PENALTY = 0.05  # per output frame replaying a frame played far away in t
 REPEAT_BREAKING = 3.0  # how much dearer a repeat is in the pass that breaks up long ones
 REPEAT_SECONDS = 2.0  # "far away": a repeat of a stretch at least this long is visible
 WINDOW_SECONDS = 8.0  # the length of a replaced subsequence
-SWEEPS = 1  # global passes over every window
+OVERLAP_SECONDS = 0.5  # playing a neighbour's frames this long is visible
 COUPLING_WEIGHT = 10.0  # per output frame, per squared edge length of border mismatch
 COUPLING_LIMIT = 0.1  # mean coupling cost above which a group plays its partner's frames
 MEMORY_ELEMENTS = 6_000_000  # instances solved per batch: about this many cost entries
@@ -184,34 +184,36 @@ def _plan_group(
         walks[part], jumps[part] = best_walks(base[part], edges, starts[part], jump_costs[part])
 
     window = max(int(WINDOW_SECONDS * settings.fps), 2 * edges.hold + 1)
-    for _ in range(SWEEPS):
+    # Global pass: re-solve the windows where an instance plays what a neighbour plays for
+    # more than OVERLAP_SECONDS, or replays a REPEAT_SECONDS stretch; then once more for what
+    # still repeats, with repeats dearer.
+    overlap, stretch = int(OVERLAP_SECONDS * settings.fps), int(REPEAT_SECONDS * settings.fps)
+    for weight, with_neighbours in (
+        (REPEAT_PENALTY, True),
+        (REPEAT_PENALTY * REPEAT_BREAKING, False),
+    ):
+        conflicts = np.stack([repeated_mask(walk, stretch) for walk in walks])
+        if with_neighbours and neighbours.shape[1]:
+            same = np.abs(walks[:, None, :] - walks[neighbours]) <= NEAR_FRAMES  # (N, K, L)
+            conflicts |= long_runs(same, overlap).any(axis=1)
         for start in range(0, length, window // 2):
             lo, hi = start, min(length, start + window)
             for members in classes:
-                _replace(
-                    walks, jumps, members, lo, hi, base, edges, jump_costs, neighbours, settings
-                )
-    # Then break up what still replays a long stretch, with a much dearer repeat.
-    stretch = int(REPEAT_SECONDS * settings.fps)
-    repeats = np.stack([repeated_mask(walk, stretch) for walk in walks])
-    for start in range(0, length, window // 2):
-        lo, hi = start, min(length, start + window)
-        for members in classes:
-            members = members[repeats[members, lo:hi].any(axis=1)]
-            if members.size:
-                _replace(
-                    walks,
-                    jumps,
-                    members,
-                    lo,
-                    hi,
-                    base,
-                    edges,
-                    jump_costs,
-                    neighbours,
-                    settings,
-                    repeat_weight=REPEAT_PENALTY * REPEAT_BREAKING,
-                )
+                members = members[conflicts[members, lo:hi].any(axis=1)]
+                if members.size:
+                    _replace(
+                        walks,
+                        jumps,
+                        members,
+                        lo,
+                        hi,
+                        base,
+                        edges,
+                        jump_costs,
+                        neighbours,
+                        settings,
+                        repeat_weight=weight,
+                    )
     blend_of = {
         (int(a), int(b)): int(c)
         for a, b, c in zip(group.sources, group.targets, group.blends, strict=True)
