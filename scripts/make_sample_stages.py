@@ -123,10 +123,11 @@ class Wind:
     1 and whose direction swings about +X, plus turbulence: a few smooth travelling waves
     that make neighbouring parts of the cloth move differently.
 
-    The mean wind holds a level for a while, then moves smoothly to the next (a few levels
-    of strength and direction over the clip): within a level the cloth flaps steadily and
-    revisits its poses, which gives the motion graph transitions, and the levels give it a
-    range of features to follow a constraint with."""
+    The mean wind holds a state for a while, then moves smoothly to the next (three states
+    of strength and direction, each held twice): within a state the cloth flaps steadily and
+    revisits its poses, which gives the motion graph transitions, returning states link the
+    clip's parts both ways, and the states and ramps between them give it a range of
+    features to follow a constraint with."""
 
     rng: np.random.Generator
     clip_seconds: float
@@ -143,9 +144,13 @@ class Wind:
         self.wavenumbers = wavenumbers * self.rng.uniform(2.0, 5.0, (self.modes, 1))
         self.omegas = 2 * np.pi * self.rng.uniform(0.4, 1.4, self.modes)
         # Levels of strength (in [low, 1]) and angle, one per hold, in a shuffled order.
-        self.holds = max(3, int(round(self.clip_seconds / 2.4)))
-        self.levels = self.rng.permutation(np.linspace(self.low, 1.0, self.holds))
-        self.angles = self.rng.permutation(np.linspace(-self.swing, self.swing, self.holds))
+        # Three wind states (strength, angle), each held twice, in an order that moves
+        # between every pair in both directions: the clip can come back to any state.
+        states = self.rng.permutation(3)
+        order = states[[0, 1, 2, 0, 2, 1]]
+        self.holds = order.size
+        self.levels = np.linspace(self.low + 0.1, 1.0, 3)[order]
+        self.angles = self.rng.permutation(np.linspace(-self.swing, self.swing, 3))[order]
         self.mode_phases = self.rng.uniform(0, 2 * np.pi, self.modes)
 
     def _held(self, t: np.ndarray, levels: np.ndarray) -> np.ndarray:

@@ -30,6 +30,7 @@ POP_GUARD = 1.4  # smooth where a vertex accelerates past 1.4x the clip's larges
 POP_PASSES = 4
 KERNEL = np.array([1, 4, 6, 4, 1], dtype=np.float32) / 16
 PROJECTION_SLACK = 0.01  # projection keeps edges within 1% of their range in the clip
+PROJECTION_TOLERANCE = 0.002  # an edge this close to its range counts as inside it
 
 
 @dataclass(frozen=True)
@@ -227,7 +228,7 @@ def project_edges(points: np.ndarray, rig: Rig) -> np.ndarray:
         length = np.linalg.norm(d, axis=2)
         target = np.clip(length, rig.shortest, rig.longest)
         excess = (length - target) / np.maximum(length, 1e-12)
-        broken = np.abs(excess).max(axis=1) > 1e-5
+        broken = np.abs(excess).max(axis=1) > PROJECTION_TOLERANCE
         if not broken.any():
             break
         active, p, d, excess = active[broken], p[broken], d[broken], excess[broken]

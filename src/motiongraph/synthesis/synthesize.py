@@ -37,7 +37,7 @@ START_TOLERANCE = 0.2  # start frames within this feature distance of the best a
 COST_SPREAD = 0.3  # log-normal spread of each instance's transition costs
 NEIGHBOURS = 4  # nearest duplicates of the same template compared in the global pass
 NEAR_FRAMES = 2  # playing within this many frames of a neighbour counts as the same frame
-NEIGHBOUR_PENALTY = 0.3  # per output frame and neighbour playing the same frame
+NEIGHBOUR_PENALTY = 0.6  # per output frame and neighbour playing the same frame
 REPEAT_PENALTY = 0.05  # per output frame replaying a frame played far away in time
 REPEAT_BREAKING = 3.0  # how much dearer a repeat is in the pass that breaks up long ones
 REPEAT_SECONDS = 2.0  # "far away": a repeat of a stretch at least this long is visible
@@ -170,9 +170,11 @@ def _plan_group(
     first = _feature_distance(constraint[:, :1], features)[:, 0]  # (N, F)
     first[:, ~group.kept] = np.inf
     starts = np.full((count, frames), BLOCKED)
+    open_starts = np.full((count, frames), BLOCKED)  # every frame a walk may start on
     coupled = coupling.any()
     for n, rng in enumerate(rngs):
         allowed = np.flatnonzero(first[n] <= first[n].min() + START_TOLERANCE)
+        open_starts[n, allowed] = 0.0
         # The first group draws its start; later ones start where their border agrees.
         starts[n, allowed if coupled else rng.choice(allowed)] = 0.0
 
@@ -184,11 +186,13 @@ def _plan_group(
         walks[part], jumps[part] = best_walks(base[part], edges, starts[part], jump_costs[part])
 
     window = max(int(WINDOW_SECONDS * settings.fps), 2 * edges.hold + 1)
-    # Global pass: re-solve the windows where an instance plays what a neighbour plays for
-    # more than OVERLAP_SECONDS, or replays a REPEAT_SECONDS stretch; then once more for what
-    # still repeats, with repeats dearer.
+    # Global passes: re-solve the windows where an instance plays what a neighbour plays for
+    # more than OVERLAP_SECONDS, or replays a REPEAT_SECONDS stretch (twice: solving one
+    # instance can make a new overlap for a neighbour already passed); then once more for
+    # what still repeats, with repeats dearer.
     overlap, stretch = int(OVERLAP_SECONDS * settings.fps), int(REPEAT_SECONDS * settings.fps)
     for weight, with_neighbours in (
+        (REPEAT_PENALTY, True),
         (REPEAT_PENALTY, True),
         (REPEAT_PENALTY * REPEAT_BREAKING, False),
     ):
@@ -212,6 +216,7 @@ def _plan_group(
                         jump_costs,
                         neighbours,
                         settings,
+                        open_starts,
                         repeat_weight=weight,
                     )
     blend_of = {
@@ -242,10 +247,12 @@ def _replace(
     jump_costs,
     neighbours,
     settings,
+    open_starts,
     repeat_weight: float = REPEAT_PENALTY,
 ) -> None:
     """Re-solve output frames [lo, hi) of these instances with the rest of their walks
-    pinned, against what their neighbours and their own walks play elsewhere.
+    pinned, against what their neighbours and their own walks play elsewhere. A window at
+    the start of the output may also move the walk's first frame, within open_starts.
 
     A hold before the window keeps new transitions clear of the blends of old ones; two
     holds after it let the new walk rejoin through an old transition there."""
@@ -266,8 +273,11 @@ def _replace(
         rows, columns = np.arange(chunk.size)[:, None], np.arange(times.size)[None]
         pinned[rows, columns, walks[chunk][:, times + a]] = 0.0
         costs[:, times] += pinned
-        starts = np.full((chunk.size, frames), BLOCKED)
-        starts[np.arange(chunk.size), walks[chunk, a]] = 0.0
+        if a == 0:  # a window at the start may choose another start too
+            starts = open_starts[chunk]
+        else:
+            starts = np.full((chunk.size, frames), BLOCKED)
+            starts[np.arange(chunk.size), walks[chunk, a]] = 0.0
         new, new_jumps = best_walks(costs, edges, starts, jump_costs[chunk])
         for i, n in enumerate(chunk):
             if (new[i, times] != walks[n, times + a]).any():
