@@ -173,16 +173,21 @@ def test_neighbours_play_different_frames(tmp_path):
     out = tmp_path / "out.usda"
     compose_stage(file, out)
     result = Usd.Stage.Open(str(out))
+    prims = instance_prims(result)
     played = [
         np.array([p.GetAttribute("motionGraph:sourceFrames").Get(t) for t in range(1, 101)])
-        for p in instance_prims(result)
+        for p in prims
     ]
+    where = np.array(
+        [UsdGeom.Xformable(p).ComputeLocalToWorldTransform(1).ExtractTranslation() for p in prims]
+    )
+    distance = np.linalg.norm(where[:, None] - where[None], axis=2)
     shares = [
         metrics.overlap_share(played[i], played[j], stretch=12)
-        for i in range(len(played))
-        for j in range(i + 1, len(played))
+        for i in range(len(prims))
+        for j in np.argsort(distance[i])[1:5]  # its 4 nearest duplicates
     ]
-    assert np.mean(shares) < 0.1
+    assert np.mean(shares) < 0.05
 
 
 def test_path_instances_travel_the_route_at_their_speed(tmp_path):
