@@ -221,21 +221,22 @@ def project_edges(points: np.ndarray, rig: Rig) -> np.ndarray:
     break it, each edge correcting both ends (pinned vertices stay). points: (K, V, 3)."""
     a, b = rig.edges[:, 0], rig.edges[:, 1]
     out = points.copy()
-    active = np.arange(points.shape[0])
+    work, active = out.copy(), np.arange(points.shape[0])  # the frames still being fixed
     for _ in range(PROJECTION_PASSES):
-        p = out[active]  # (K, V, 3)
-        d = p[:, b] - p[:, a]  # (K, E, 3)
-        length = np.linalg.norm(d, axis=2)
+        d = work[:, b] - work[:, a]  # (K, E, 3)
+        length = np.sqrt(np.einsum("kec,kec->ke", d, d))
         target = np.clip(length, rig.shortest, rig.longest)
         excess = (length - target) / np.maximum(length, 1e-12)
         broken = np.abs(excess).max(axis=1) > PROJECTION_TOLERANCE
-        if not broken.any():
-            break
-        active, p, d, excess = active[broken], p[broken], d[broken], excess[broken]
+        if not broken.all():
+            out[active[~broken]] = work[~broken]
+            work, active, d, excess = work[broken], active[broken], d[broken], excess[broken]
+        if active.size == 0:
+            return out
         fix = (excess * rig.share)[:, :, None] * d  # pull a toward b and b toward a
-        flat = np.moveaxis(fix, 1, 0).reshape(a.size, -1)  # (E, K*3)
-        moves = (rig.ends @ flat).reshape(-1, active.size, 3)  # (V, K, 3)
-        out[active] = p + np.moveaxis(moves, 1, 0) * rig.movable[None, :, None]
+        moves = rig.ends @ np.moveaxis(fix, 1, 0).reshape(a.size, -1)  # (V, K*3)
+        work += np.moveaxis(moves.reshape(-1, active.size, 3), 1, 0) * rig.movable[:, None]
+    out[active] = work
     return out
 
 
