@@ -17,6 +17,7 @@ from motiongraph.stage_data import Template
 # Bump when a change to the analysis makes earlier cached results wrong.
 ANALYSIS_VERSION = 4
 CANDIDATES_PER_FRAME = 4  # the cheapest candidates examined, per frame of the clip
+TRANSITIONS_PER_FRAME = 3  # at most this many leave any one frame: the cheapest
 PROBE_VERTICES = 1500  # vertices on which blends and strain are judged
 ANALYSIS_SEED = 0  # analysis is a property of the template, not of a scene's seed
 
@@ -79,7 +80,7 @@ def analyze(template: Template, timings: dict[str, float] | None = None) -> Moti
             groups.append(static_graph(vertices, frames))
             continue
         candidates = find_candidates(group_points, template.window, min_jump(template.window))
-        candidates = candidates.cheapest(CANDIDATES_PER_FRAME * frames)
+        candidates = candidates.cheapest(CANDIDATES_PER_FRAME * frames, TRANSITIONS_PER_FRAME)
         # Blends are hardest where the motion is largest: on a big group, judge them on its
         # most moving vertices, which keeps the cost independent of the mesh size.
         probe = _most_moving(group_points, PROBE_VERTICES)

@@ -34,9 +34,15 @@ class Candidates:
     costs: np.ndarray  # (C,) relative cost D(i + 1, t)
     natural_cost: float  # median D(f, f + 1): the cost of skipping one frame
 
-    def cheapest(self, count: int) -> Candidates:
+    def cheapest(self, count: int, per_source: int) -> Candidates:
+        """The `count` cheapest, with at most `per_source` leaving any one frame."""
+        order = np.argsort(self.sources, kind="stable")  # by source, cheapest first within
+        first = np.searchsorted(self.sources[order], self.sources[order])
+        rank = np.empty(self.sources.size, dtype=np.int64)
+        rank[order] = np.arange(order.size) - first
+        keep = np.flatnonzero(rank < per_source)[:count]
         return Candidates(
-            self.sources[:count], self.targets[:count], self.costs[:count], self.natural_cost
+            self.sources[keep], self.targets[keep], self.costs[keep], self.natural_cost
         )
 
 
