@@ -6,12 +6,18 @@ For every group of a template, all its instances are solved together:
    its constraint at the first frame, and walks the graph at least cost
    E = C_T + alpha C_C + beta N_T (transition cost, constraint cost, transitions), with its
    own small random spread of transition costs so that duplicates choose differently;
-2. global pass, by repeated subsequence replacement: windows of the output are re-solved in
-   turn with everything outside pinned, adding penalties for playing what a neighbour plays
-   at the same time (within a couple of frames) and for replaying a frame this instance
-   already played more than a few seconds away. Instances are updated in colour classes of
-   the neighbour graph, so neighbours never move at the same time and cannot chase each
-   other.
+2. global passes, by repeated subsequence replacement: the windows of the output where an
+   instance plays what a neighbour plays (within a couple of frames, for half a second or
+   more) or replays a 2-second stretch of its own are re-solved, with everything outside
+   pinned, adding penalties for playing what a neighbour plays at the same time and for
+   replaying a frame this instance already played more than a few seconds away; a last
+   pass does the same for what still repeats, with repeats dearer. Instances are updated in
+   colour classes of the neighbour graph, so neighbours never move at the same time and
+   cannot chase each other.
+
+Groups are planned in order. A later group also pays, per frame, for the mismatch along its
+border with the groups planned before it; an instance whose group still cannot agree with
+its neighbour group plays that group's frames (the source motion itself, which never tears).
 
 Random streams are seeded from the scene seed and the instance's name, so results do not
 depend on order or on the number of workers.
@@ -28,7 +34,7 @@ from scipy.spatial import cKDTree
 
 from motiongraph.analysis import GroupGraph, MotionGraphLayer
 from motiongraph.analysis.segment import border_mismatch, vertex_adjacency
-from motiongraph.metrics import long_runs, repeated_mask
+from motiongraph.metrics import NEAR_FRAMES, long_runs, repeated_mask
 from motiongraph.scene.instance import Instance
 from motiongraph.stage_data import Template
 from motiongraph.synthesis.search import BLOCKED, best_walks, make_edges
@@ -36,7 +42,6 @@ from motiongraph.synthesis.search import BLOCKED, best_walks, make_edges
 START_TOLERANCE = 0.2  # start frames within this feature distance of the best are drawn from
 COST_SPREAD = 0.3  # log-normal spread of each instance's transition costs
 NEIGHBOURS = 4  # nearest duplicates of the same template compared in the global pass
-NEAR_FRAMES = 2  # playing within this many frames of a neighbour counts as the same frame
 NEIGHBOUR_PENALTY = 0.6  # per output frame and neighbour playing the same frame
 REPEAT_PENALTY = 0.05  # per output frame replaying a frame played far away in time
 REPEAT_BREAKING = 3.0  # how much dearer a repeat is in the pass that breaks up long ones
