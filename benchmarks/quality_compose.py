@@ -17,11 +17,10 @@ from pathlib import Path
 
 import numpy as np
 from pxr import Usd
-from scipy import sparse
 from scipy.spatial import cKDTree
 
 from motiongraph import metrics
-from motiongraph.analysis.segment import vertex_adjacency
+from motiongraph.analysis.segment import mesh_edges
 from motiongraph.compose_stage import compose_stage
 from motiongraph.scene import design_scene
 from motiongraph.usd.read import read_stage
@@ -57,18 +56,7 @@ def report(stage, template, members, times, fps) -> None:
         source = prim.GetAttribute("motionGraph:sourceFrames")
         played.append(np.array([source.Get(t) for t in times], dtype=np.int64) - int(first))
         points.append(np.array([prim.GetAttribute("points").Get(t) for t in times]))
-    edges = np.zeros((0, 2), dtype=np.int64)
-    if template.face_vertex_counts is not None:
-        upper = sparse.triu(
-            vertex_adjacency(
-                template.vertex_count,
-                template.face_vertex_counts,
-                template.face_vertex_indices,
-                template.points[0],
-            ),
-            k=1,
-        ).tocoo()
-        edges = np.stack([upper.row, upper.col], axis=1)
+    edges = mesh_edges(template)
     pops = np.mean([metrics.pop_share(p, template.points) for p in points])
     cracks = np.mean([metrics.crack_share(p, template.points, edges) for p in points])
     features = template.features

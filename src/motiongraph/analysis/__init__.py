@@ -6,10 +6,14 @@ import hashlib
 import time
 
 import numpy as np
-from scipy import sparse
 
 from motiongraph.analysis.graph import GroupGraph, MotionGraphLayer, build_graph, static_graph
-from motiongraph.analysis.segment import merge_inseparable, segment_vertices, vertex_adjacency
+from motiongraph.analysis.segment import (
+    merge_inseparable,
+    mesh_edges,
+    segment_vertices,
+    vertex_adjacency,
+)
 from motiongraph.analysis.transitions import blend_lengths, find_candidates
 from motiongraph.analysis.velocity import windowed_speed_matrix
 from motiongraph.stage_data import Template
@@ -56,10 +60,7 @@ def analyze(template: Template, timings: dict[str, float] | None = None) -> Moti
     adjacency = vertex_adjacency(
         vertex_count, template.face_vertex_counts, template.face_vertex_indices, points[0]
     )
-    edges = np.zeros((0, 2), dtype=np.int64)  # mesh edges; a point cloud has none to strain
-    if template.face_vertex_counts is not None:
-        upper = sparse.triu(adjacency, k=1).tocoo()
-        edges = np.stack([upper.row, upper.col], axis=1).astype(np.int64)
+    edges = mesh_edges(template)
     segmentation = segment_vertices(
         windowed_speed_matrix(points, template.window),
         adjacency,

@@ -223,6 +223,20 @@ def vertex_adjacency(
     return matrix.tocsr()
 
 
+def mesh_edges(template) -> np.ndarray:
+    """(E, 2) the template's mesh edges, each once; none for a point cloud."""
+    if template.face_vertex_counts is None:
+        return np.zeros((0, 2), dtype=np.int64)
+    adjacency = vertex_adjacency(
+        template.vertex_count,
+        template.face_vertex_counts,
+        template.face_vertex_indices,
+        template.points[0],
+    )
+    upper = sparse.triu(adjacency, k=1).tocoo()
+    return np.stack([upper.row, upper.col], axis=1).astype(np.int64)
+
+
 def border_mismatch(
     points: np.ndarray, labels: np.ndarray, edges: np.ndarray
 ) -> dict[tuple[int, int], tuple[np.ndarray, int]]:

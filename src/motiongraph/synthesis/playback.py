@@ -18,7 +18,7 @@ import numpy as np
 from scipy import sparse
 
 from motiongraph.analysis import MotionGraphLayer
-from motiongraph.analysis.segment import vertex_adjacency
+from motiongraph.analysis.segment import mesh_edges, vertex_adjacency
 from motiongraph.metrics import largest_acceleration
 from motiongraph.stage_data import Template
 from motiongraph.synthesis.motion import Motion
@@ -51,16 +51,7 @@ class Rig:
 
 
 def rig(template: Template, layer: MotionGraphLayer) -> Rig:
-    edges = np.zeros((0, 2), dtype=np.int64)
-    if template.face_vertex_counts is not None:
-        adjacency = vertex_adjacency(
-            template.vertex_count,
-            template.face_vertex_counts,
-            template.face_vertex_indices,
-            template.points[0],
-        )
-        upper = sparse.triu(adjacency, k=1).tocoo()
-        edges = np.stack([upper.row, upper.col], axis=1).astype(np.int64)
+    edges = mesh_edges(template)
     points = template.points
     a, b = edges[:, 0], edges[:, 1]
     lengths = np.linalg.norm(points[:, a] - points[:, b], axis=2)

@@ -29,11 +29,10 @@ import hashlib
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import sparse
 from scipy.spatial import cKDTree
 
 from motiongraph.analysis import GroupGraph, MotionGraphLayer
-from motiongraph.analysis.segment import border_mismatch, vertex_adjacency
+from motiongraph.analysis.segment import border_mismatch, mesh_edges
 from motiongraph.metrics import NEAR_FRAMES, long_runs, repeated_mask
 from motiongraph.scene.instance import Instance
 from motiongraph.stage_data import Template
@@ -138,14 +137,7 @@ def border_costs(
     edge lengths), and the number of border vertices."""
     if layer.group_count < 2 or template.face_vertex_counts is None:
         return {}
-    adjacency = vertex_adjacency(
-        template.vertex_count,
-        template.face_vertex_counts,
-        template.face_vertex_indices,
-        template.points[0],
-    )
-    upper = sparse.triu(adjacency, k=1).tocoo()
-    edges = np.stack([upper.row, upper.col], axis=1)
+    edges = mesh_edges(template)
     return {
         pair: (COUPLING_WEIGHT * mismatch, size)
         for pair, (mismatch, size) in border_mismatch(template.points, layer.labels, edges).items()
