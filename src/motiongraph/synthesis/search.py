@@ -66,11 +66,6 @@ def best_walks(
     hold = edges.hold
     jumps = edges.costs[None, :] if jump_costs is None else jump_costs
     jumps = np.broadcast_to(jumps, (count, edges.sources.size))
-    # Diagonal running sums of frame costs: the cost of a hold is one difference.
-    diagonal = np.zeros((count, length, frames + 1))
-    diagonal[:, 0, 1:] = frame_costs[:, 0]
-    for u in range(1, length):
-        diagonal[:, u, 1:] = frame_costs[:, u] + diagonal[:, u - 1, :-1]
     # Transitions sorted by the frame their hold ends on: one segment per arrival frame.
     order = np.argsort(edges.ends, kind="stable")
     sources, targets, ends = edges.sources[order], edges.targets[order], edges.ends[order]
@@ -80,40 +75,47 @@ def best_walks(
     segment = np.repeat(np.arange(starts.size), np.diff(np.r_[starts, ends.size]))
     position = np.arange(ends.size)
 
-    value = np.empty((count, length, frames))
-    back = np.full((count, length, frames), -1, dtype=np.int32)
-    value[:, 0] = frame_costs[:, 0] + start_costs
+    # Only the last hold + 1 output frames of values and of diagonal running sums of frame
+    # costs (the cost of a hold is one difference of those) are ever looked at again.
+    ring = hold + 1
+    value = np.empty((ring, count, frames))
+    diagonal = np.zeros((ring, count, frames + 1))
+    back = np.full((count, length, frames), -1, dtype=np.int16 if order.size < 32767 else np.int32)
+    value[0] = frame_costs[:, 0] + start_costs
+    diagonal[0, :, 1:] = frame_costs[:, 0]
     step = np.full((count, frames), BLOCKED * 2)
     for u in range(1, length):
-        step[:, 1:] = value[:, u - 1, :-1] + edges.natural[1:]
-        value[:, u] = step + frame_costs[:, u]
+        now, before = u % ring, (u - 1) % ring
+        diagonal[now, :, 1:] = frame_costs[:, u] + diagonal[before, :, :-1]
+        step[:, 1:] = value[before, :, :-1] + edges.natural[1:]
+        value[now] = step + frame_costs[:, u]
         if u < hold or ends.size == 0:
             continue
-        depart = u - hold
+        depart = (u - hold) % ring
         arrive = (
-            value[:, depart, sources]
+            value[depart][:, sources]
             + costs
-            + diagonal[:, u, ends + 1]
-            - diagonal[:, depart, targets]
+            + diagonal[now][:, ends + 1]
+            - diagonal[depart][:, targets]
         )  # (N, J)
         best = np.minimum.reduceat(arrive, starts, axis=1)  # (N, arrivals)
         first = np.minimum.reduceat(
             np.where(arrive == best[:, segment], position, ends.size), starts, axis=1
         )
-        current = value[:, u, arrival]
+        current = value[now][:, arrival]
         better = best < current
-        value[:, u, arrival] = np.where(better, best, current)
+        value[now][:, arrival] = np.where(better, best, current)
         back[:, u, arrival] = np.where(better, order[first], back[:, u, arrival])
-    return _trace(value, back, edges)
+    return _trace(value[(length - 1) % ring], back, edges)
 
 
-def _trace(value: np.ndarray, back: np.ndarray, edges: Edges) -> tuple[np.ndarray, list]:
-    """Follow the back pointers from each instance's cheapest last frame."""
-    count, length, _ = value.shape
+def _trace(last: np.ndarray, back: np.ndarray, edges: Edges) -> tuple[np.ndarray, list]:
+    """Follow the back pointers from each instance's cheapest last frame (last: (N, F))."""
+    count, length, _ = back.shape
     hold = edges.hold
     walks = np.zeros((count, length), dtype=np.int64)
     times = np.full(count, length - 1)
-    frame = value[:, -1].argmin(axis=1)
+    frame = last.argmin(axis=1)
     jump_times: list[list[int]] = [[] for _ in range(count)]
     offsets = np.arange(hold)
     while (times >= 0).any():

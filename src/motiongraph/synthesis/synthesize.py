@@ -49,7 +49,7 @@ WINDOW_SECONDS = 8.0  # the length of a replaced subsequence
 OVERLAP_SECONDS = 0.5  # playing a neighbour's frames this long is visible
 COUPLING_WEIGHT = 10.0  # per output frame, per squared edge length of border mismatch
 COUPLING_LIMIT = 0.1  # mean coupling cost above which a group plays its partner's frames
-MEMORY_ELEMENTS = 6_000_000  # instances solved per batch: about this many cost entries
+MEMORY_ELEMENTS = 3_000_000  # instances solved per batch: about this many cost entries
 
 
 @dataclass(frozen=True)
@@ -94,7 +94,7 @@ def plan_template(
     walks: list[np.ndarray] = []
     per_group = []
     for g, group in enumerate(layer.groups):
-        coupling = np.zeros((len(instances), constraint.shape[1], template.frame_count))
+        coupling = np.zeros((len(instances), constraint.shape[1], template.frame_count), np.float32)
         for h in range(g):
             if (g, h) in borders:
                 coupling += np.moveaxis(borders[g, h][0][:, walks[h]], 0, -1)
