@@ -98,6 +98,19 @@ def compose_command(stage: str, output: str, frames, seed, workers: int, quiet: 
     )
 
 
+@cli.command("evaluate")
+@click.argument("output", type=click.Path(dir_okay=False))
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON document.")
+def evaluate_command(output: str, as_json: bool) -> None:
+    """Measure OUTPUT, a stage made by `motiongraph compose`, per template and overall:
+    pops, cracks, constraint error, transitions, coverage, neighbour overlap and
+    self-repetition, beside a loop from a random offset and a one-group motion graph."""
+    from motiongraph.evaluate import evaluate, format_table
+
+    report = evaluate(output)
+    click.echo(json.dumps(report, indent=2) if as_json else format_table(report))
+
+
 @cli.command("plugin-path")
 def plugin_path_command() -> None:
     """Print the folder of the motionGraph schema plugin, for PXR_PLUGINPATH_NAME."""

@@ -127,7 +127,7 @@ def compose_stage(
         "constraintWeight": settings.constraint_weight,
         "transitionWeight": settings.transition_weight,
     }
-    inputs_hash = _inputs_hash([layer.realPath for layer in stage.GetUsedLayers()], used_settings)
+    run_hash = inputs_hash([layer.realPath for layer in stage.GetUsedLayers()], used_settings)
     used = sorted({inst.template for inst in instances})
     shared = Playback(
         templates={p: data.templates[p] for p in used},
@@ -139,7 +139,7 @@ def compose_stage(
         time_codes_per_second=data.time_codes_per_second,
     )
     total = 0
-    with OutputFiles(output, stage, inputs_hash) as files:
+    with OutputFiles(output, stage, run_hash) as files:
         jobs = [
             ChunkJob(
                 files.chunk_path(index),
@@ -160,7 +160,7 @@ def compose_stage(
             [a for a in arrows if isinstance(a, DefaultForceArrow)],
             used_settings,
             command,
-            inputs_hash,
+            run_hash,
         )
     total += os.path.getsize(output)
     phase("write")
@@ -226,7 +226,7 @@ def write_job(job: ChunkJob) -> int:
     )
 
 
-def _inputs_hash(files: list[str], settings: dict) -> str:
+def inputs_hash(files: list[str], settings: dict) -> str:
     """A hash of every file the input stage uses and of the settings used."""
     digest = hashlib.sha256(repr(sorted(settings.items())).encode())
     for path in sorted(f for f in files if f and os.path.isfile(f)):

@@ -1,0 +1,429 @@
+"""Library call behind `motiongraph evaluate`: how good an output of `compose` is, beside
+two baselines computed on the same placements.
+
+The output is read back from USD: its root layer's customLayerData gives the seed, frames
+and weights the run used, its last subLayer is the input stage, from which the placements
+and constraints are recomputed (design_scene is deterministic: its instance names are the
+output's prims). Every instance's `points` and `motionGraph:sourceFrames` are read at every
+output time code.
+
+Figures, per template and overall (the mean over instances, unless said otherwise):
+
+- pops: share of frames where some vertex accelerates more than 1.5x the source clip's
+  largest acceleration (metrics.pop_share);
+- cracks: share of frames where some edge is more than 5% outside the range of lengths it
+  has in the clip (metrics.crack_share);
+- constraintError: mean distance between the features of the frames played and the
+  constraint, over the output frames and the vertex groups (every group pays for its own
+  frame, as synthesis does);
+- transitionsPerMinute: per vertex group, an output frame whose source frame is not the
+  previous output frame's + 1 is a transition; the count, averaged over the groups, per
+  minute of output at the stage's timeCodesPerSecond;
+- coverage: share of the template's frames that some group of some instance plays at least
+  once (overall: of all templates' frames together);
+- overlap: share of frames in which an instance and one of its 4 nearest duplicates of the
+  same template play the same frames (every group within 2) for half a second or more,
+  averaged over those pairs (metrics.overlap_share);
+- repetition: share of frames that replay, frame for frame, an earlier 2-second stretch of
+  the same instance (metrics.repeat_share).
+
+Baselines on the same placements and constraints:
+
+- loop: the template played in a loop from a random offset per instance (offsets from a
+  numpy Generator seeded with the output's seed, drawn per template in stage order);
+- oneGroup: a traditional motion graph, one vertex group: the template analysed with
+  vertex_groups = 1, planned with the output's settings and played back as compose does.
+
+Better is lower for every figure but coverage (higher) and transitionsPerMinute (no
+direction: it says how often the motion changes course). The report's notes name every
+figure on which the method does not beat a baseline; a tie at the ideal value (no pops on
+either side, full coverage on both) is not a case.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from motiongraph import metrics
+from motiongraph.analysis import analyze
+from motiongraph.analysis.segment import mesh_edges
+from motiongraph.compose_stage import inputs_hash
+from motiongraph.errors import ContractError
+from motiongraph.scene import Instance, design_scene
+from motiongraph.stage_data import StageData, Template
+from motiongraph.synthesis.playback import play, rig
+from motiongraph.synthesis.synthesize import (
+    NEIGHBOURS,
+    OVERLAP_SECONDS,
+    REPEAT_SECONDS,
+    Settings,
+    plan_template,
+)
+from motiongraph.usd.output import OutputStage
+from motiongraph.usd.read import read_stage
+from motiongraph.usd.write import INSTANCES_SCOPE, ROOT_PRIM
+
+VARIANTS = ("method", "loop", "oneGroup")
+BASELINES = {"loop": "the loop from a random offset", "oneGroup": "the one-group motion graph"}
+# key, label in the table, which way is better (None: neither), format
+FIGURES = (
+    ("pops", "pop frames", "lower", "{:.2%}"),
+    ("cracks", "crack frames", "lower", "{:.2%}"),
+    ("constraintError", "constraint error", "lower", "{:.3f}"),
+    ("transitionsPerMinute", "transitions per minute", None, "{:.1f}"),
+    ("coverage", "coverage of the clip", "higher", "{:.1%}"),
+    ("overlap", "neighbour overlap", "lower", "{:.2%}"),
+    ("repetition", "self-repetition", "lower", "{:.2%}"),
+)
+PER_INSTANCE = (
+    "pops",
+    "cracks",
+    "constraintError",
+    "transitionsPerMinute",
+    "overlap",
+    "repetition",
+)
+RECORDED = ("seed", "frames", "constraintWeight", "transitionWeight")
+
+
+@dataclass(frozen=True)
+class ComposeOutput:
+    """An output of compose, read back: what it was made from and with."""
+
+    file: str
+    reader: OutputStage
+    input_file: str
+    data: StageData
+    instances: list[Instance]
+    settings: Settings
+    frames: int
+    times: np.ndarray
+    input_changed: bool
+
+
+@dataclass
+class Played:
+    """What one variant plays for one instance: (L, G) 0-based template frames, and the
+    pop and crack shares of its points (measured as they are made, then dropped)."""
+
+    frames: np.ndarray
+    pops: float
+    cracks: float
+
+
+def read_output(output: str | os.PathLike) -> ComposeOutput:
+    """Open an output of compose and recompute its instances from its input."""
+    reader = OutputStage(output, RECORDED)
+    file, recorded, input_file = reader.file, reader.recorded, reader.input_file
+    data = read_stage(input_file)
+    frames = int(recorded["motiongraph:frames"])
+    seed = int(recorded["motiongraph:seed"])
+    settings = Settings(
+        float(recorded["motiongraph:constraintWeight"]),
+        float(recorded["motiongraph:transitionWeight"]),
+        seed,
+        data.time_codes_per_second,
+    )
+    instances, _ = design_scene(data, frames, data.start_time_code)
+    names = {inst.name for inst in instances}
+    written = set(reader.instance_names)
+    if names != written:
+        raise ContractError(
+            f"{file}: has {len(written)} instances under {ROOT_PRIM}/{INSTANCES_SCOPE} but its "
+            f"input {input_file} places {len(names)}"
+            + (f" ({sorted(written - names)[0]} is not one of them)" if written - names else "")
+            + "; the input changed since compose: compose it again"
+        )
+    used = {key: recorded[f"motiongraph:{key}"] for key in RECORDED}
+    changed = recorded.get("motiongraph:inputsHash") != inputs_hash(reader.input_files, used)
+    times = data.start_time_code + np.arange(frames, dtype=np.float64)
+    return ComposeOutput(
+        file, reader, input_file, data, instances, settings, frames, times, changed
+    )
+
+
+def evaluate(output: str | os.PathLike) -> dict:
+    """A JSON-ready report of the output's figures per template and overall, with the same
+    figures for the loop and one-group baselines, and notes where the method is not better.
+    """
+    out = read_output(output)
+    fps = out.data.time_codes_per_second
+    rng = np.random.default_rng(out.settings.seed)
+    templates, everyone = [], {variant: [] for variant in VARIANTS}
+    for path, template in out.data.templates.items():
+        members = [inst for inst in out.instances if inst.template == path]
+        if not members:
+            continue
+        offsets = rng.integers(0, template.frame_count, size=len(members))
+        played = {
+            "method": [_read_played(out, inst, template) for inst in members],
+            "loop": _loop(template, offsets, out.frames),
+            "oneGroup": _one_group(template, members, out.settings),
+        }
+        entry = {
+            "path": path,
+            "instances": len(members),
+            "vertexGroups": int(played["method"][0].frames.shape[1]),
+            "templateFrames": template.frame_count,
+            "bestConstraintError": float(
+                np.mean([metrics.best_error(template.features, i.constraint) for i in members])
+            ),
+        }
+        per_instance = {}
+        for variant, runs in played.items():
+            figures, rows = _figures(template, members, runs, fps)
+            entry[variant] = figures
+            per_instance[variant] = rows
+            everyone[variant].append((template.frame_count, figures, rows))
+        entry["perInstance"] = [
+            {
+                "name": inst.name,
+                "loopOffset": int(offsets[n]),
+                **{variant: per_instance[variant][n] for variant in VARIANTS},
+            }
+            for n, inst in enumerate(members)
+        ]
+        templates.append(entry)
+    overall = {"instances": len(out.instances)}
+    overall.update({variant: _overall(everyone[variant]) for variant in VARIANTS})
+    report = {
+        "file": out.file,
+        "input": out.input_file,
+        "inputChanged": out.input_changed,
+        "frames": out.frames,
+        "timeCodesPerSecond": fps,
+        "seed": out.settings.seed,
+        "constraintWeight": out.settings.constraint_weight,
+        "transitionWeight": out.settings.transition_weight,
+        "templates": templates,
+        "overall": overall,
+    }
+    report["notes"] = _notes(report)
+    return report
+
+
+# ---------------------------------------------------------------------------- variants
+
+
+def _read_played(out: ComposeOutput, inst: Instance, template: Template) -> Played:
+    points, source = out.reader.samples(inst.name, out.times)
+    frames = source.reshape(len(out.times), -1) - int(template.times[0])
+    if points.shape[1:] != template.points.shape[1:]:
+        raise ContractError(
+            f"{out.file}: {inst.name} has {points.shape[1]} points but {template.path} has "
+            f"{template.vertex_count}; the input changed since compose: compose it again"
+        )
+    if frames.size == 0 or frames.min() < 0 or frames.max() >= template.frame_count:
+        raise ContractError(
+            f"{out.file}: {inst.name} plays time codes outside {template.path}'s frames "
+            f"{template.times[0]:g}..{template.times[-1]:g}"
+        )
+    return _played(frames, points, template)
+
+
+def _played(frames: np.ndarray, points: np.ndarray, template: Template) -> Played:
+    edges = mesh_edges(template)
+    return Played(
+        frames=frames,
+        pops=metrics.pop_share(points, template.points),
+        cracks=metrics.crack_share(points, template.points, edges),
+    )
+
+
+def loop_frames(offset: int, length: int, count: int) -> np.ndarray:
+    """(L,) the template frames a loop of `count` frames plays from `offset`."""
+    return (np.arange(length) + int(offset)) % count
+
+
+def _loop(template: Template, offsets: np.ndarray, length: int) -> list[Played]:
+    runs = []
+    for offset in offsets:
+        frames = loop_frames(offset, length, template.frame_count)
+        runs.append(_played(frames[:, None], template.points[frames], template))
+    return runs
+
+
+def _one_group(template: Template, members: list[Instance], settings: Settings) -> list[Played]:
+    single = dataclasses.replace(template, vertex_groups=1)
+    layer = analyze(single)
+    plans = plan_template(layer, single, members, settings)
+    shared = rig(single, layer)
+    runs = []
+    for inst, plan in zip(members, plans, strict=True):
+        motion = play(inst.name, single, layer, plan, shared)
+        frames = motion.source_frames.astype(np.int64) - int(template.times[0])
+        runs.append(_played(frames, motion.points, template))
+    return runs
+
+
+# ---------------------------------------------------------------------------- figures
+
+
+def transitions_per_minute(frames: np.ndarray, fps: float) -> float:
+    """Output frames whose source frame is not the previous one's + 1, per group, averaged
+    over the groups, per minute of output. frames: (L,) or (L, G)."""
+    frames = np.atleast_2d(np.asarray(frames).T).T
+    jumps = (frames[1:] != frames[:-1] + 1).sum(axis=0).mean()
+    minutes = frames.shape[0] / fps / 60.0
+    return float(jumps / minutes)
+
+
+def coverage(runs: list[np.ndarray], count: int) -> float:
+    """Share of a template's `count` frames that some group of some run plays."""
+    played = np.zeros(count, dtype=bool)
+    for frames in runs:
+        played[np.asarray(frames).ravel()] = True
+    return float(played.mean())
+
+
+def group_constraint_error(
+    features: np.ndarray, frames: np.ndarray, constraint: np.ndarray
+) -> float:
+    """metrics.constraint_error of each group's frames, averaged over the groups."""
+    frames = np.atleast_2d(np.asarray(frames).T).T
+    return float(np.mean([metrics.constraint_error(features, f, constraint) for f in frames.T]))
+
+
+def nearest_duplicates(members: list[Instance]) -> list[np.ndarray]:
+    """For each instance, its NEIGHBOURS nearest duplicates (by position at the first frame),
+    as indices into members."""
+    if len(members) < 2:
+        return [np.zeros(0, dtype=np.int64) for _ in members]
+    positions = np.stack([inst.translations[0] for inst in members])
+    k = min(NEIGHBOURS + 1, len(members))
+    _, nearest = cKDTree(positions).query(positions, k=k)
+    nearest = np.asarray(nearest).reshape(len(members), k)
+    return [row[row != n][: k - 1] for n, row in enumerate(nearest)]
+
+
+def _figures(
+    template: Template, members: list[Instance], runs: list[Played], fps: float
+) -> tuple[dict, list[dict]]:
+    """A variant's figures for one template, and per instance."""
+    overlap_frames, repeat_frames = int(OVERLAP_SECONDS * fps), int(REPEAT_SECONDS * fps)
+    nearest = nearest_duplicates(members)
+    rows = []
+    for n, (inst, run) in enumerate(zip(members, runs, strict=True)):
+        pairs = [
+            metrics.overlap_share(run.frames, runs[m].frames, overlap_frames) for m in nearest[n]
+        ]
+        rows.append(
+            {
+                "pops": run.pops,
+                "cracks": run.cracks,
+                "constraintError": group_constraint_error(
+                    template.features, run.frames, inst.constraint
+                ),
+                "transitionsPerMinute": transitions_per_minute(run.frames, fps),
+                "overlap": float(np.mean(pairs)) if pairs else None,
+                "repetition": metrics.repeat_share(run.frames, repeat_frames),
+            }
+        )
+    figures = _mean_rows(rows)
+    figures["coverage"] = coverage([run.frames for run in runs], template.frame_count)
+    return {key: figures[key] for key, *_ in FIGURES}, rows
+
+
+def _mean_rows(rows: list[dict]) -> dict:
+    result = {}
+    for key in PER_INSTANCE:
+        values = [row[key] for row in rows if row[key] is not None]
+        result[key] = float(np.mean(values)) if values else None
+    return result
+
+
+def _overall(parts: list[tuple[int, dict, list[dict]]]) -> dict:
+    """Over every instance of every template; coverage over all templates' frames."""
+    figures = _mean_rows([row for _, _, rows in parts for row in rows])
+    total = sum(count for count, _, _ in parts)
+    covered = sum(count * part["coverage"] for count, part, _ in parts)
+    figures["coverage"] = covered / total if total else None
+    return {key: figures[key] for key, *_ in FIGURES}
+
+
+def _notes(report: dict) -> list[str]:
+    """One line per template (or overall) and figure on which the method does not beat a
+    baseline. When the method plays one vertex group and the one-group baseline gives the
+    same figures, one line says so instead."""
+    notes = []
+    if report["inputChanged"]:
+        notes.append(
+            f"the input {report['input']} changed since compose; placements and constraints "
+            "are those of the input as it is now"
+        )
+    entries = [(t["path"], t, t["vertexGroups"]) for t in report["templates"]]
+    groups = {t["vertexGroups"] for t in report["templates"]}
+    entries.append(("overall", report["overall"], 1 if groups == {1} else None))
+    for name, entry, groups in entries:
+        for baseline, label in BASELINES.items():
+            same = all(entry["method"][key] == entry[baseline][key] for key, *_ in FIGURES)
+            if baseline == "oneGroup" and same and groups == 1:
+                who = "every template plays" if name == "overall" else f"{name} plays"
+                notes.append(
+                    f"{who} one vertex group, so the one-group motion graph is the method "
+                    "itself (same figures)"
+                )
+                continue
+            for key, title, better, form in FIGURES:
+                ours, theirs = entry["method"][key], entry[baseline][key]
+                if better is None or ours is None or theirs is None:
+                    continue
+                ideal = 0.0 if better == "lower" else 1.0
+                beats = ours < theirs if better == "lower" else ours > theirs
+                if beats or ours == theirs == ideal:
+                    continue
+                notes.append(
+                    f"{name} {title} {form.format(ours)} is not better than {label}'s "
+                    f"{form.format(theirs)}"
+                )
+    return notes
+
+
+# ---------------------------------------------------------------------------- text
+
+
+def format_table(report: dict) -> str:
+    """The report as text: a table per template and overall, then the notes."""
+    lines = [
+        f"{report['file']}: {report['overall']['instances']} instances x {report['frames']} "
+        f"frames at {report['timeCodesPerSecond']:g} fps, seed {report['seed']} "
+        f"(input {report['input']})"
+    ]
+    width = max(len(title) for _, title, *_ in FIGURES)
+    header = f"  {'':<{width}}  {'method':>9}  {'loop':>9}  {'one group':>9}"
+    sections = [
+        (
+            f"{t['path']}: {t['instances']} instances, {t['vertexGroups']} vertex group"
+            f"{'s' if t['vertexGroups'] != 1 else ''}, {t['templateFrames']} template frames",
+            t,
+        )
+        for t in report["templates"]
+    ]
+    sections.append((f"overall: {report['overall']['instances']} instances", report["overall"]))
+    for title_line, entry in sections:
+        lines += ["", title_line, header]
+        for key, title, _, form in FIGURES:
+            cells = ["-" if entry[v][key] is None else form.format(entry[v][key]) for v in VARIANTS]
+            lines.append(f"  {title:<{width}}  " + "  ".join(f"{c:>9}" for c in cells))
+        if "bestConstraintError" in entry:
+            lines.append(_gap_line(entry))
+    lines.append("")
+    lines.append(
+        "lower is better, except for coverage (higher); transitions per minute has no better side"
+    )
+    lines += [f"note: {note}" for note in report["notes"]]
+    return "\n".join(lines)
+
+
+def _gap_line(entry: dict) -> str:
+    best, loop = entry["bestConstraintError"], entry["loop"]["constraintError"]
+    ours = entry["method"]["constraintError"]
+    line = f"  best frame-by-frame constraint error {best:.3f}"
+    if loop > best:
+        line += f"; the method closes {(loop - ours) / (loop - best):.0%} of the gap from the loop"
+    return line

@@ -1,0 +1,53 @@
+"""Reading an output of `motiongraph compose` back: its record and its instances' samples."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from motiongraph.errors import ContractError, StageFileError
+from motiongraph.usd.read import open_stage
+from motiongraph.usd.write import INSTANCES_SCOPE, ROOT_PRIM, SOURCE_FRAMES, instance_path
+
+
+class OutputStage:
+    """An output of compose, open for reading. Plain data out: dicts and numpy arrays."""
+
+    def __init__(self, file: str | os.PathLike, recorded_keys: tuple[str, ...]) -> None:
+        self.file = os.fspath(file)
+        self._stage = open_stage(self.file)
+        root = self._stage.GetRootLayer()
+        self.recorded = dict(root.customLayerData or {})
+        missing = [key for key in recorded_keys if f"motiongraph:{key}" not in self.recorded]
+        scope = self._stage.GetPrimAtPath(f"{ROOT_PRIM}/{INSTANCES_SCOPE}")
+        if not scope or missing or not root.subLayerPaths:
+            what = (
+                f"no {ROOT_PRIM}/{INSTANCES_SCOPE}"
+                if not scope
+                else f"no motiongraph:{missing[0]} in its customLayerData"
+                if missing
+                else "no subLayers"
+            )
+            raise StageFileError(
+                f"{self.file}: has {what}; it must be an output of `motiongraph compose`"
+            )
+        self.input_file = root.ComputeAbsolutePath(root.subLayerPaths[-1])
+        self.instance_names = frozenset(prim.GetName() for prim in scope.GetChildren())
+        inputs = open_stage(self.input_file)  # held while its layers are read
+        self.input_files = [layer.realPath for layer in inputs.GetUsedLayers()]
+
+    def samples(self, name: str, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """An instance's points (L, V, 3) and source frames (L, G) at the output times."""
+        prim = self._stage.GetPrimAtPath(instance_path(name))
+        points, source = prim.GetAttribute("points"), prim.GetAttribute(SOURCE_FRAMES)
+        if not points or not source:
+            raise ContractError(
+                f"{self.file}: {prim.GetPath()} has no "
+                f"{'points' if not points else SOURCE_FRAMES}; it must be an output of "
+                "`motiongraph compose`"
+            )
+        return (
+            np.stack([np.asarray(points.Get(t), dtype=np.float32) for t in times]),
+            np.stack([np.asarray(source.Get(t), dtype=np.int64) for t in times]),
+        )
