@@ -1,0 +1,52 @@
+"""The quality measures on small arrays with known answers."""
+
+import numpy as np
+
+from motiongraph import metrics
+
+
+def test_long_runs_keeps_only_runs_of_the_stretch():
+    mask = np.array([1, 1, 0, 1, 1, 1, 0, 1, 1, 1, 1], dtype=bool)
+    np.testing.assert_array_equal(metrics.long_runs(mask, 3), [0, 0, 0, 1, 1, 1, 0, 1, 1, 1, 1])
+    rows = np.stack([mask, ~mask])
+    np.testing.assert_array_equal(metrics.long_runs(rows, 3)[1], np.zeros(11, dtype=bool))
+
+
+def test_overlap_counts_long_shared_stretches_only():
+    a = np.arange(100)
+    b = a.copy()
+    b[:50] += 10  # differs for the first half, the same for the second
+    assert metrics.overlap_share(a, b, stretch=12) == 0.5
+    c = a + np.where(np.arange(100) % 10 < 5, 0, 10)  # shares runs of 5 frames only
+    assert metrics.overlap_share(a, c, stretch=12) == 0.0
+
+
+def test_repeats_of_an_earlier_stretch_are_found():
+    frames = np.r_[np.arange(0, 30), np.arange(100, 110), np.arange(0, 30)]
+    mask = metrics.repeated_mask(frames, stretch=20)
+    assert not mask[:40].any() and mask[40:].all()
+    assert metrics.repeat_share(np.arange(70), stretch=20) == 0.0
+
+
+def test_pops_and_cracks_against_the_clip():
+    t = np.linspace(0, 2 * np.pi, 50)
+    clip = np.stack([np.cos(t), np.sin(t), 0 * t], axis=1)[:, None, :] * [[1], [2]]
+    out = clip.copy()
+    assert metrics.pop_share(out, clip) == 0.0
+    out[25, :, 2] += 5.0  # a jump at one frame: three frames accelerate
+    assert metrics.pop_share(out, clip) == 3 / 48
+    edges = np.array([[0, 1]])
+    assert metrics.crack_share(clip, clip, edges) == 0.0
+    stretched = clip.copy()
+    stretched[10, 1] *= 3
+    assert metrics.crack_share(stretched, clip, edges) == 1 / 50
+
+
+def test_constraint_errors_of_loop_and_best():
+    features = np.stack([np.linspace(0, 1, 10), np.zeros(10), np.zeros(10)], axis=1)
+    constraint = np.tile([0.5, 0, 0], (20, 1))
+    assert metrics.best_error(features, constraint) < 0.06
+    assert metrics.constraint_error(features, np.full(20, 0), constraint) == 0.5
+    assert metrics.loop_error(features, constraint, np.array([0])) > metrics.best_error(
+        features, constraint
+    )
