@@ -49,6 +49,7 @@ WINDOW_SECONDS = 8.0  # the length of a replaced subsequence
 OVERLAP_SECONDS = 0.5  # playing a neighbour's frames this long is visible
 COUPLING_WEIGHT = 10.0  # per output frame, per squared edge length of border mismatch
 COUPLING_LIMIT = 0.1  # mean coupling cost above which a group plays its partner's frames
+UNSOLVED = -1_000_000  # the frame of a walk not solved yet: no frame is near it
 MEMORY_ELEMENTS = 3_000_000  # instances solved per batch: about this many cost entries
 
 
@@ -175,12 +176,17 @@ def _plan_group(
         # The first group draws its start; later ones start where their border agrees.
         starts[n, allowed if coupled else rng.choice(allowed)] = 0.0
 
-    walks = np.zeros((count, length), dtype=np.int64)
+    # First pass, one colour class after another: each class already avoids what the
+    # neighbours solved before it play (an unsolved walk is far from every frame).
+    walks = np.full((count, length), UNSOLVED, dtype=np.int64)
     jumps: list[np.ndarray] = [np.zeros(0, dtype=np.int64)] * count
     batch = max(1, MEMORY_ELEMENTS // (length * frames))
-    for lo in range(0, count, batch):
-        part = slice(lo, lo + batch)
-        walks[part], jumps[part] = best_walks(base[part], edges, starts[part], jump_costs[part])
+    for members in classes:
+        for chunk in np.array_split(members, max(1, -(-members.size // batch))):
+            costs = base[chunk] + _neighbour_penalty(walks, chunk, neighbours, 0, length, frames)
+            walks[chunk], found = best_walks(costs, edges, starts[chunk], jump_costs[chunk])
+            for n, times in zip(chunk, found, strict=True):
+                jumps[n] = times
 
     window = max(int(WINDOW_SECONDS * settings.fps), 2 * edges.hold + 1)
     # Global passes: re-solve the windows where an instance plays what a neighbour plays for
