@@ -111,6 +111,71 @@ def evaluate_command(output: str, as_json: bool) -> None:
     click.echo(json.dumps(report, indent=2) if as_json else format_table(report))
 
 
+@cli.command("preview")
+@click.argument("output", type=click.Path(dir_okay=False))
+@click.option(
+    "-o",
+    "--file",
+    "file",
+    required=True,
+    type=click.Path(dir_okay=False),
+    help="The image to write: .png (one frame, or a contact sheet of several) or .gif "
+    "(an animation of the frames).",
+)
+@click.option("--frame", type=int, help="The time code to render (default: the first).")
+@click.option(
+    "--frames",
+    "frame_range",
+    metavar="A:B[:STEP]",
+    help="Time codes A to B (included) every STEP frames.",
+)
+@click.option("--camera", metavar="PRIM", help="A Camera prim to look through.")
+@click.option(
+    "--size", default="960x540", show_default=True, metavar="WxH", help="Pixels per frame."
+)
+@click.option("--no-guides", is_flag=True, help="Leave out the force arrows and routes.")
+@click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
+def preview_command(
+    output: str,
+    file: str,
+    frame,
+    frame_range,
+    camera,
+    size: str,
+    no_guides: bool,
+    quiet: bool,
+) -> None:
+    """Render OUTPUT, a stage made by `motiongraph compose`, to an image: its instances
+    shaded in their display colours, with the force arrows and path routes on top."""
+    from motiongraph.errors import ParameterError
+    from motiongraph.preview import parse_frames, parse_size, preview
+
+    if frame is not None and frame_range is not None:
+        raise ParameterError("give --frame or --frames, not both")
+    frames = parse_frames(frame_range) if frame_range is not None else frame
+    result = preview(
+        output,
+        file,
+        frames,
+        camera=camera,
+        size=parse_size(size),
+        guides=not no_guides,
+        progress=_progress(quiet),
+    )
+    width, height = result["imageSize"]
+    what = {
+        "frame": "1 frame",
+        "contactSheet": "a contact sheet of",
+        "animation": "an animation of",
+    }
+    count = "" if result["kind"] == "frame" else f" {len(result['frames'])} frames"
+    click.echo(
+        f"wrote {file}: {what[result['kind']]}{count}, {width}x{height}, "
+        f"{result['instances']} instances, {result['triangles']} triangles per frame, "
+        f"{result['secondsPerFrame']:.2f} s per frame ({result['seconds']['total']:.2f} s)"
+    )
+
+
 @cli.command("plugin-path")
 def plugin_path_command() -> None:
     """Print the folder of the motionGraph schema plugin, for PXR_PLUGINPATH_NAME."""
