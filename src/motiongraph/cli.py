@@ -74,7 +74,7 @@ def inspect_command(stage: str, as_json: bool) -> None:
     type=click.IntRange(min=1),
     default=1,
     show_default=True,
-    help="Worker processes that play back and write chunks.",
+    help="Worker processes: templates are planned and chunks written in parallel.",
 )
 @click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
 def compose_command(stage: str, output: str, frames, seed, workers: int, quiet: bool) -> None:

@@ -37,6 +37,11 @@ class OutputStage:
         inputs = open_stage(self.input_file)  # held while its layers are read
         self.input_files = [layer.realPath for layer in inputs.GetUsedLayers()]
 
+    @property
+    def stage(self):
+        """The output stage itself, for other readers in motiongraph.usd."""
+        return self._stage
+
     def samples(self, name: str, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """An instance's points (L, V, 3) and source frames (L, G) at the output times."""
         prim = self._stage.GetPrimAtPath(instance_path(name))

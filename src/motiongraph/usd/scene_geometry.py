@@ -18,7 +18,7 @@ from pxr import Gf, Sdf, Usd, UsdGeom
 
 from motiongraph.errors import ContractError, ParameterError
 from motiongraph.usd.output import OutputStage
-from motiongraph.usd.read import ARROW_TYPE, PATH_TYPE, open_stage
+from motiongraph.usd.read import ARROW_TYPE, PATH_TYPE
 from motiongraph.usd.write import INSTANCES_SCOPE, ROOT_PRIM
 
 FALLBACK_COLOUR = (0.5, 0.5, 0.5)  # mid grey, for a mesh without a usable displayColor
@@ -92,7 +92,7 @@ class SceneGeometry:
     def __init__(self, output: str | os.PathLike) -> None:
         reader = OutputStage(output, ("seed",))
         self.file = reader.file
-        self._stage = open_stage(self.file)  # layers are shared with the reader's: cheap
+        self._stage = reader.stage
         stage = self._stage
         self.up_axis = str(UsdGeom.GetStageUpAxis(stage))
         self.start = float(stage.GetStartTimeCode())
