@@ -176,6 +176,30 @@ def preview_command(
     )
 
 
+@cli.command("report")
+@click.argument("output", type=click.Path(dir_okay=False))
+@click.option(
+    "-o",
+    "--file",
+    "file",
+    required=True,
+    type=click.Path(dir_okay=False),
+    help="The HTML page to write (self-contained: images embedded).",
+)
+def report_command(output: str, file: str) -> None:
+    """Write one self-contained HTML page about OUTPUT, a stage made by `motiongraph
+    compose`: vertex groups, cost matrices, source frames and constraints of a few
+    instances, the evaluate table and preview frames."""
+    from motiongraph.report import report
+
+    result = report(output, file)
+    click.echo(
+        f"wrote {file}: {result['templates']} templates, {result['groups']} vertex groups, "
+        f"{result['images']} images, {result['bytes'] / 1e6:.1f} MB "
+        f"({result['seconds']:.2f} s)"
+    )
+
+
 @cli.command("plugin-path")
 def plugin_path_command() -> None:
     """Print the folder of the motionGraph schema plugin, for PXR_PLUGINPATH_NAME."""

@@ -109,34 +109,10 @@ def preview(
                 f"a contact sheet of {len(times)} frames at {size[0]}x{size[1]} would be "
                 f"{width}x{height} pixels; give fewer frames (a larger STEP) or a smaller size"
             )
-    fixed = None
-    if camera is not None:
-        geometry.camera(camera, times[0])  # a bad prim fails before any work
-    bounds = geometry.bounds(times)
-    if bounds is None:  # nothing visible: frame the guides' neighbourhood
-        bounds = (np.full(3, -1.0), np.full(3, 1.0))
-    lo, hi = bounds
-    arrow_length = ARROW_SHARE * max(float(np.linalg.norm(hi - lo)), 1e-6)
-    if camera is None:
-        fixed = render.frame_bounds(lo, hi, geometry.up_axis, size)
-    light = render.key_light(geometry.up_axis)
-    seconds = {"read": time.perf_counter() - clock, "render": 0.0}
-
-    images, cameras, counts = [], [], []
-    for n, t in enumerate(times):
-        start = time.perf_counter()
-        triangles, colours, instances = geometry.triangles(t)
-        segments, segment_colours = (
-            geometry.guide_lines(t, arrow_length) if guides else (None, None)
-        )
-        view = fixed or render.camera_from_prim(geometry.camera(camera, t), size)
-        middle = time.perf_counter()
-        images.append(render.render(view, triangles, colours, segments, segment_colours, light))
-        seconds["read"] += middle - start
-        seconds["render"] += time.perf_counter() - middle
-        cameras.append(view.to_dict())
-        counts.append((instances, len(triangles)))
-        progress(f"frame {t:g} ({n + 1}/{len(times)}): {len(triangles)} triangles")
+    rendered = _render(geometry, times, camera, size, guides, progress)
+    images, cameras, counts = rendered["images"], rendered["cameras"], rendered["counts"]
+    arrow_length, seconds = rendered["arrowLength"], rendered["seconds"]
+    seconds["read"] += time.perf_counter() - clock - rendered["elapsed"]
 
     start = time.perf_counter()
     if extension == ".gif":
@@ -181,6 +157,84 @@ def preview(
         "arrowLength": arrow_length,
         "seconds": {**seconds, "total": total},
         "secondsPerFrame": (seconds["read"] + seconds["render"]) / len(times),
+    }
+
+
+def render_frames(
+    output: str | os.PathLike,
+    frames: int | Sequence[int] | None = None,
+    camera: str | None = None,
+    size: tuple[int, int] = DEFAULT_SIZE,
+    *,
+    guides: bool = True,
+    progress: Callable[[str], None] = lambda message: None,
+) -> tuple[list[np.ndarray], dict]:
+    """Render frames of `output` (a compose output) as preview does, without writing a file:
+    the (H, W, 3) uint8 images, one per frame, and a summary: frames, size, upAxis,
+    cameras (render.Camera.to_dict() each), instances and triangles (most in one frame)."""
+    size = _check_size(size)
+    geometry = SceneGeometry(output)
+    times = _check_times(frames, geometry)
+    rendered = _render(geometry, times, camera, size, guides, progress)
+    counts = rendered["counts"]
+    return rendered["images"], {
+        "output": geometry.file,
+        "frames": [float(t) for t in times],
+        "size": list(size),
+        "upAxis": geometry.up_axis,
+        "cameras": rendered["cameras"],
+        "instances": max(c[0] for c in counts),
+        "triangles": max(c[1] for c in counts),
+    }
+
+
+def _render(
+    geometry: SceneGeometry,
+    times: list[float],
+    camera: str | None,
+    size: tuple[int, int],
+    guides: bool,
+    progress: Callable[[str], None],
+) -> dict:
+    """The frames at `times`: images, cameras, (instances, triangles) per frame, the arrow
+    length, seconds (read, render) and the elapsed seconds in all."""
+    clock = time.perf_counter()
+    fixed = None
+    if camera is not None:
+        geometry.camera(camera, times[0])  # a bad prim fails before any work
+    bounds = geometry.bounds(times)
+    if bounds is None:  # nothing visible: frame the guides' neighbourhood
+        bounds = (np.full(3, -1.0), np.full(3, 1.0))
+    lo, hi = bounds
+    arrow_length = ARROW_SHARE * max(float(np.linalg.norm(hi - lo)), 1e-6)
+    if camera is None:
+        fixed = render.frame_bounds(lo, hi, geometry.up_axis, size)
+    light = render.key_light(geometry.up_axis)
+    seconds = {"read": time.perf_counter() - clock, "render": 0.0}
+
+    images, cameras, counts = [], [], []
+    for n, t in enumerate(times):
+        start = time.perf_counter()
+        triangles, colours, instances = geometry.triangles(t)
+        segments, segment_colours = (
+            geometry.guide_lines(t, arrow_length) if guides else (None, None)
+        )
+        view = fixed or render.camera_from_prim(geometry.camera(camera, t), size)
+        middle = time.perf_counter()
+        images.append(render.render(view, triangles, colours, segments, segment_colours, light))
+        seconds["read"] += middle - start
+        seconds["render"] += time.perf_counter() - middle
+        cameras.append(view.to_dict())
+        counts.append((instances, len(triangles)))
+        progress(f"frame {t:g} ({n + 1}/{len(times)}): {len(triangles)} triangles")
+
+    return {
+        "images": images,
+        "cameras": cameras,
+        "counts": counts,
+        "arrowLength": arrow_length,
+        "seconds": seconds,
+        "elapsed": time.perf_counter() - clock,
     }
 
 

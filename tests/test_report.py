@@ -1,0 +1,148 @@
+"""`motiongraph report`: one self-contained HTML page, its images valid PNGs, checked in
+headless Chromium when one is available (or can be installed)."""
+
+import base64
+import io
+import os
+import re
+import shutil
+import subprocess
+
+import pytest
+from PIL import Image
+from stages import make_stage
+
+from motiongraph.cli import main
+from motiongraph.compose_stage import compose_stage
+from motiongraph.report import plot, report
+
+CHROMIUM_INSTALL_SECONDS = 300
+
+
+@pytest.fixture(scope="module")
+def made(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("report")
+    compose_stage(make_stage(folder, frames=60), folder / "out.usda", seed=5)
+    summary = report(folder / "out.usda", folder / "report.html")
+    return folder / "report.html", summary
+
+
+@pytest.fixture(scope="session")
+def chromium():
+    """The path of a Chromium binary, installed with apt-get once if need be; None when
+    there is none."""
+    for name in ("/usr/bin/chromium", "chromium", "chromium-browser"):
+        found = shutil.which(name)
+        if found:
+            return found
+    if shutil.which("apt-get"):
+        try:
+            subprocess.run(
+                ["apt-get", "update"],
+                capture_output=True,
+                timeout=CHROMIUM_INSTALL_SECONDS,
+                check=False,
+            )
+            subprocess.run(
+                ["apt-get", "install", "-y", "chromium"],
+                capture_output=True,
+                timeout=CHROMIUM_INSTALL_SECONDS,
+                check=False,
+                env={**os.environ, "DEBIAN_FRONTEND": "noninteractive"},
+            )
+        except (OSError, subprocess.TimeoutExpired):
+            return None
+    return shutil.which("/usr/bin/chromium") or shutil.which("chromium")
+
+
+def image_sources(text):
+    return re.findall(r'<img\b[^>]*\bsrc="([^"]*)"', text)
+
+
+def test_report_is_self_contained(made):
+    file, summary = made
+    assert file.exists() and summary["file"] == str(file)
+    text = file.read_text(encoding="utf-8")
+    sources = image_sources(text)
+    assert len(sources) == summary["images"] > 0
+    for source in sources:
+        prefix = "data:image/png;base64,"
+        assert source.startswith(prefix)
+        picture = Image.open(io.BytesIO(base64.b64decode(source[len(prefix) :], validate=True)))
+        assert picture.format == "PNG"
+        picture.verify()
+    # no external resources
+    assert not re.search(r'\b(?:src|href)="(?!data:)', text)
+    assert "<link" not in text
+    # the evaluate table
+    assert 'class="evaluate"' in text
+    for title in ("pop frames", "coverage of the clip", "method", "loop", "one group"):
+        assert title in text
+    assert text.count("<script") == 1
+
+
+def test_report_cli(made, tmp_path, capsys):
+    out = made[0].parent / "out.usda"
+    target = tmp_path / "sub" / "page.html"
+    assert main(["report", str(out), "-o", str(target)]) == 0
+    line = capsys.readouterr().out.strip()
+    assert line.startswith(f"wrote {target}:") and "images" in line
+    assert target.exists()
+    assert [p.name for p in target.parent.iterdir()] == ["page.html"]  # no temporary left
+
+
+def test_report_errors(made, tmp_path, capsys):
+    assert main(["report", str(tmp_path / "missing.usda"), "-o", str(tmp_path / "r.html")]) == 1
+    out = made[0].parent / "out.usda"
+    assert main(["report", str(out), "-o", str(tmp_path / "r.png")]) == 1
+    assert "html" in capsys.readouterr().err
+
+
+def test_plot_draws_lines_and_axes():
+    image, (y0, y1) = plot([([0, 1, 2], [0.0, 1.0, float("nan")], (255, 0, 0))], size=(100, 50))
+    assert image.shape == (50, 100, 3) and (y0, y1) == (0.0, 1.0)
+    red = (image[..., 0] == 255) & (image[..., 1] == 0)
+    assert red.sum() > 50  # the first segment, 2 pixels thick
+    assert red[:, 60:].sum() == 0  # the NaN breaks the second one
+    assert (image[8:40, 7] != 255).all()  # the left axis
+
+
+def test_report_in_chromium(made, chromium, tmp_path):
+    if chromium is None:
+        pytest.skip("no Chromium binary: /usr/bin/chromium is absent and apt-get install failed")
+    file = made[0]
+    result = subprocess.run(
+        [
+            chromium,
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-quic",
+            "--no-first-run",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            f"--user-data-dir={tmp_path / 'profile'}",
+            "--enable-logging=stderr",
+            "--v=0",
+            "--dump-dom",
+            file.as_uri(),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert result.returncode == 0, result.stderr[-2000:]
+    body = re.search(r"<body\b[^>]*>", result.stdout)
+    assert body, result.stdout[:500]
+    images = re.search(r'data-images="(\d+)"', body.group(0))
+    total = re.search(r'data-total="(\d+)"', body.group(0))
+    assert images and total, body.group(0)
+    assert int(images.group(1)) == int(total.group(1)) == made[1]["images"] > 0
+    errors = [
+        line
+        for line in result.stderr.splitlines()
+        if ("Uncaught" in line or "ERROR:CONSOLE" in line) and file.name in line
+    ]
+    assert not errors, errors
