@@ -346,6 +346,12 @@ def _overall(parts: list[tuple[int, dict, list[dict]]]) -> dict:
     return {key: figures[key] for key, *_ in FIGURES}
 
 
+def _shown(value: float, form: str) -> float:
+    """The value as the table prints it (in the value's own units)."""
+    text = form.format(value)
+    return float(text.rstrip("%")) / 100 if text.endswith("%") else float(text)
+
+
 def _notes(report: dict) -> list[str]:
     """One line per template (or overall) and figure on which the method does not beat a
     baseline. When the method plays one vertex group and the one-group baseline gives the
@@ -373,6 +379,8 @@ def _notes(report: dict) -> list[str]:
                 ours, theirs = entry["method"][key], entry[baseline][key]
                 if better is None or ours is None or theirs is None:
                     continue
+                # Compare what the table shows: a difference below its precision is a tie.
+                ours, theirs = _shown(ours, form), _shown(theirs, form)
                 ideal = 0.0 if better == "lower" else 1.0
                 beats = ours < theirs if better == "lower" else ours > theirs
                 if beats or ours == theirs == ideal:
