@@ -65,6 +65,10 @@ def analyze_templates(
         layers[path] = analyze(template)
         progress(
             f"{path}: {template.vertex_count} vertices x {template.frame_count} frames -> "
-            f"{layers[path].group_count} vertex groups in {time.perf_counter() - began:.2f} s"
+            f"{_groups(layers[path].group_count)} in {time.perf_counter() - began:.2f} s"
         )
     return layers, frozenset(reused)
+
+
+def _groups(count: int) -> str:
+    return f"{count} vertex group{'' if count == 1 else 's'}"

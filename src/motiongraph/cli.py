@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import shlex
 import sys
 
@@ -11,9 +12,33 @@ import click
 from motiongraph import PLUGIN_DIR, __version__
 from motiongraph.errors import MotionGraphError
 
+COUNTED = re.compile(r"^(?P<label>.*?)\(?(?P<done>\d+)/(?P<total>\d+)\)?(?P<rest>.*)$")
+
 
 def _progress(quiet: bool):
-    return (lambda message: None) if quiet else (lambda message: click.echo(message, err=True))
+    """Progress on stderr: on a terminal, counted steps ("... 3/16 ...") redraw one bar line;
+    elsewhere (logs, CI) every message is a line of its own."""
+    if quiet:
+        return lambda message: None
+    terminal = sys.stderr.isatty()
+    state = {"bar": False}
+
+    def show(message: str) -> None:
+        counted = COUNTED.match(message) if terminal else None
+        if counted:
+            done, total = int(counted["done"]), max(int(counted["total"]), 1)
+            filled = round(24 * done / total)
+            bar = "#" * filled + "-" * (24 - filled)
+            line = f"{counted['label'].rstrip()} [{bar}] {done}/{total}{counted['rest']}"
+            click.echo(f"\r\033[K{line}", err=True, nl=done >= total)
+            state["bar"] = done < total
+            return
+        if state["bar"]:
+            click.echo("", err=True)
+            state["bar"] = False
+        click.echo(message, err=True)
+
+    return show
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})

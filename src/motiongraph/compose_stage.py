@@ -150,7 +150,7 @@ def compose_stage(
         ]
         for done, size in enumerate(_run(jobs, shared, workers), start=1):
             total += size
-            progress(f"wrote chunk {done}/{len(jobs)} ({total / 1e6:.1f} MB)")
+            progress(f"writing chunks {done}/{len(jobs)} ({total / 1e6:.1f} MB)")
         write_root(
             output,
             stage,

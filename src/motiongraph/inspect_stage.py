@@ -120,7 +120,8 @@ def format_text(report: dict) -> str:
             f"template {t['path']} ({t['motionType']}): {t['vertices']} vertices, "
             f"{t['frames']} frames ({t['frameRange'][0]:g}..{t['frameRange'][1]:g}) at "
             f"{t['frameRate']:g} fps, window {t['window']}, {t['components']} ICA components, "
-            f"{len(t['vertexGroups'])} vertex groups (analysis {t['analysis']})"
+            f"{len(t['vertexGroups'])} vertex group{'' if len(t['vertexGroups']) == 1 else 's'} "
+            f"(analysis {t['analysis']})"
         )
         lines.append("  group  vertices  transitions  out-degree  kept   threshold")
         for g in t["vertexGroups"]:
