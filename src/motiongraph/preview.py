@@ -19,14 +19,14 @@ from __future__ import annotations
 
 import os
 import re
-import secrets
 import time
 from collections.abc import Callable, Sequence
 
 import numpy as np
 
 from motiongraph import render
-from motiongraph.errors import MotionGraphError, ParameterError, StageFileError
+from motiongraph.atomic import atomic_file
+from motiongraph.errors import MotionGraphError, ParameterError
 from motiongraph.usd.scene_geometry import SceneGeometry
 
 FORMATS = {".png": "PNG", ".gif": "GIF"}
@@ -298,19 +298,5 @@ def _label(sheet: np.ndarray, times: list[float], size: tuple[int, int]) -> np.n
 
 
 def _write(file: str, picture, image_format: str, **options) -> None:
-    """Save under a temporary name in the file's folder, then rename over `file`."""
-    folder = os.path.dirname(os.path.abspath(file))
-    try:
-        os.makedirs(folder, exist_ok=True)
-    except OSError as error:
-        raise StageFileError(f"{file}: cannot be written ({error.strerror})") from None
-    base, extension = os.path.splitext(os.path.basename(file))
-    temporary = os.path.join(folder, f".{base}.{secrets.token_hex(4)}{extension}")
-    try:
+    with atomic_file(file) as temporary:
         picture.save(temporary, format=image_format, **options)
-        os.replace(temporary, file)
-    except OSError as error:
-        raise StageFileError(f"{file}: cannot be written ({error.strerror or error})") from None
-    finally:
-        if os.path.exists(temporary):
-            os.remove(temporary)

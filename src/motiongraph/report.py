@@ -18,7 +18,6 @@ import base64
 import html
 import io
 import os
-import secrets
 import time
 
 import numpy as np
@@ -26,7 +25,8 @@ import numpy as np
 from motiongraph import render
 from motiongraph.analysis import analyze
 from motiongraph.analysis.transitions import cost_matrix
-from motiongraph.errors import ParameterError, StageFileError
+from motiongraph.atomic import atomic_file
+from motiongraph.errors import ParameterError
 from motiongraph.evaluate import FIGURES, VARIANTS, evaluate, read_output
 from motiongraph.preview import _pillow, render_frames
 from motiongraph.usd.scene_geometry import fan_triangles
@@ -397,17 +397,5 @@ def _e(text) -> str:
 
 
 def _write(file: str, text: str) -> None:
-    """Write under a temporary name in the file's folder, then rename over `file`."""
-    folder = os.path.dirname(os.path.abspath(file))
-    base = os.path.basename(file)
-    temporary = os.path.join(folder, f".{base}.{secrets.token_hex(4)}.tmp")
-    try:
-        os.makedirs(folder, exist_ok=True)
-        with open(temporary, "w", encoding="utf-8") as stream:
-            stream.write(text)
-        os.replace(temporary, file)
-    except OSError as error:
-        raise StageFileError(f"{file}: cannot be written ({error.strerror or error})") from None
-    finally:
-        if os.path.exists(temporary):
-            os.remove(temporary)
+    with atomic_file(file) as temporary, open(temporary, "w", encoding="utf-8") as stream:
+        stream.write(text)

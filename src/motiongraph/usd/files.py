@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import contextlib
 import os
-import secrets
 import sys
 from collections.abc import Iterator
 
 from pxr import Sdf, Usd
 
+from motiongraph.atomic import atomic_file
 from motiongraph.errors import StageFileError
 
 
@@ -32,41 +32,16 @@ def atomic_layer(output: str) -> Iterator[Sdf.Layer]:
     from the extension; the folder is made if needed) and renamed over `output`; on any
     error the temporary file is removed and an existing `output` is left as it was.
     """
-    folder = os.path.dirname(os.path.abspath(output))
     extension = os.path.splitext(output)[1]
     if Sdf.FileFormat.FindByExtension(extension.lstrip(".")) is None:
         raise StageFileError(
             f"{output}: not a USD file name; valid extensions are .usd, .usda and .usdc"
         )
-    created = not os.path.isdir(folder)
-    try:
-        os.makedirs(folder, exist_ok=True)
-        temporary = _new_file(folder, f".{os.path.basename(output)}.", extension)
-    except OSError as error:
-        raise StageFileError(f"{output}: cannot be written ({error.strerror})") from None
-    try:
+    with atomic_file(output) as temporary:
         layer = Sdf.Layer.CreateAnonymous(extension)
         yield layer
         if not layer.Export(temporary):
             raise StageFileError(f"{output}: could not be written")
-        os.replace(temporary, output)
-    finally:
-        if os.path.exists(temporary):
-            os.remove(temporary)
-        if created and not os.listdir(folder):  # a folder made for a failed run goes too
-            os.rmdir(folder)
-
-
-def _new_file(folder: str, prefix: str, suffix: str) -> str:
-    """Create an empty file with a fresh name, with the permissions of any new file (the
-    umask's; tempfile.mkstemp would give 0600, and the rename would keep them)."""
-    while True:
-        path = os.path.join(folder, prefix + secrets.token_hex(4) + suffix)
-        try:
-            os.close(os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
-        except FileExistsError:
-            continue
-        return path
 
 
 def provenance(command: str, stage: Usd.Stage, **extra: object) -> dict:
