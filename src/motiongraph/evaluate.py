@@ -395,6 +395,19 @@ def _notes(report: dict) -> list[str]:
 # ---------------------------------------------------------------------------- text
 
 
+def sections(report: dict) -> list[tuple[str, dict]]:
+    """(title, figures) per template, then overall: the parts every view of a report has."""
+    parts = [
+        (
+            f"{t['path']}: {t['instances']} instances, {t['vertexGroups']} vertex group"
+            f"{'s' if t['vertexGroups'] != 1 else ''}, {t['templateFrames']} template frames",
+            t,
+        )
+        for t in report["templates"]
+    ]
+    return [*parts, (f"overall: {report['overall']['instances']} instances", report["overall"])]
+
+
 def format_table(report: dict) -> str:
     """The report as text: a table per template and overall, then the notes."""
     lines = [
@@ -404,16 +417,7 @@ def format_table(report: dict) -> str:
     ]
     width = max(len(title) for _, title, *_ in FIGURES)
     header = f"  {'':<{width}}  {'method':>9}  {'loop':>9}  {'one group':>9}"
-    sections = [
-        (
-            f"{t['path']}: {t['instances']} instances, {t['vertexGroups']} vertex group"
-            f"{'s' if t['vertexGroups'] != 1 else ''}, {t['templateFrames']} template frames",
-            t,
-        )
-        for t in report["templates"]
-    ]
-    sections.append((f"overall: {report['overall']['instances']} instances", report["overall"]))
-    for title_line, entry in sections:
+    for title_line, entry in sections(report):
         lines += ["", title_line, header]
         for key, title, _, form in FIGURES:
             cells = ["-" if entry[v][key] is None else form.format(entry[v][key]) for v in VARIANTS]

@@ -27,7 +27,7 @@ from motiongraph.analysis import analyze
 from motiongraph.analysis.transitions import cost_matrix
 from motiongraph.atomic import atomic_file
 from motiongraph.errors import ParameterError
-from motiongraph.evaluate import FIGURES, VARIANTS, evaluate, read_output
+from motiongraph.evaluate import FIGURES, VARIANTS, evaluate, read_output, sections
 from motiongraph.preview import _pillow, render_frames
 from motiongraph.usd.scene_geometry import fan_triangles
 
@@ -332,16 +332,7 @@ def _evaluation(result: dict) -> str:
         "<p>Lower is better, except for coverage (higher); transitions per minute has no "
         "better side.</p>"
     ]
-    sections = [
-        (
-            f"{t['path']}: {t['instances']} instances, {t['vertexGroups']} vertex group"
-            f"{'s' if t['vertexGroups'] != 1 else ''}",
-            t,
-        )
-        for t in result["templates"]
-    ]
-    sections.append((f"overall: {result['overall']['instances']} instances", result["overall"]))
-    for title, entry in sections:
+    for title, entry in sections(result):
         rows = [
             f"<h3>{_e(title)}</h3>",
             '<table class="evaluate"><tr><th>figure</th>'
