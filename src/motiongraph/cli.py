@@ -41,6 +41,17 @@ def _progress(quiet: bool):
     return show
 
 
+QUIET = click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
+AS_JSON = click.option("--json", "as_json", is_flag=True, help="Print one JSON document.")
+
+
+def _written(name: str, what: str):
+    """The required -o option naming the file a command writes."""
+    return click.option(
+        "-o", f"--{name}", name, required=True, type=click.Path(dir_okay=False), help=what
+    )
+
+
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="motiongraph")
 def cli() -> None:
@@ -50,14 +61,8 @@ def cli() -> None:
 
 @cli.command("analyze")
 @click.argument("stage", type=click.Path(dir_okay=False))
-@click.option(
-    "-o",
-    "--output",
-    required=True,
-    type=click.Path(dir_okay=False),
-    help="The analysis layer to write (.usdc or .usda).",
-)
-@click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
+@_written("output", "The analysis layer to write (.usdc or .usda).")
+@QUIET
 def analyze_command(stage: str, output: str, quiet: bool) -> None:
     """Segment each template of STAGE into vertex groups and build one motion graph per
     group; write them as a layer over STAGE that usdview can open."""
@@ -73,7 +78,7 @@ def analyze_command(stage: str, output: str, quiet: bool) -> None:
 
 @cli.command("inspect")
 @click.argument("stage", type=click.Path(dir_okay=False))
-@click.option("--json", "as_json", is_flag=True, help="Print one JSON document.")
+@AS_JSON
 def inspect_command(stage: str, as_json: bool) -> None:
     """Describe the templates (vertex groups, motion graphs), arrows, paths and scatters of
     STAGE, an input stage or an analysis layer."""
@@ -85,13 +90,7 @@ def inspect_command(stage: str, as_json: bool) -> None:
 
 @cli.command("compose")
 @click.argument("stage", type=click.Path(dir_okay=False))
-@click.option(
-    "-o",
-    "--output",
-    required=True,
-    type=click.Path(dir_okay=False),
-    help="The root layer to write (.usda); chunk layers go in OUTPUT.motiongraph/.",
-)
+@_written("output", "The root layer to write (.usda); chunk layers go in OUTPUT.motiongraph/.")
 @click.option("--frames", type=click.IntRange(min=1), help="Output length in frames.")
 @click.option("--seed", type=int, help="Synthesis seed (overrides the scene prim's).")
 @click.option(
@@ -101,7 +100,7 @@ def inspect_command(stage: str, as_json: bool) -> None:
     show_default=True,
     help="Worker processes: templates are planned and chunks written in parallel.",
 )
-@click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
+@QUIET
 def compose_command(stage: str, output: str, frames, seed, workers: int, quiet: bool) -> None:
     """Compose STAGE into a layered output stage in which every duplicate plays its own
     long motion that follows the force arrows and paths authored in STAGE."""
@@ -125,7 +124,7 @@ def compose_command(stage: str, output: str, frames, seed, workers: int, quiet: 
 
 @cli.command("evaluate")
 @click.argument("output", type=click.Path(dir_okay=False))
-@click.option("--json", "as_json", is_flag=True, help="Print one JSON document.")
+@AS_JSON
 def evaluate_command(output: str, as_json: bool) -> None:
     """Measure OUTPUT, a stage made by `motiongraph compose`, per template and overall:
     pops, cracks, constraint error, transitions, coverage, neighbour overlap and
@@ -138,13 +137,9 @@ def evaluate_command(output: str, as_json: bool) -> None:
 
 @cli.command("preview")
 @click.argument("output", type=click.Path(dir_okay=False))
-@click.option(
-    "-o",
-    "--file",
+@_written(
     "file",
-    required=True,
-    type=click.Path(dir_okay=False),
-    help="The image to write: .png (one frame, or a contact sheet of several) or .gif "
+    "The image to write: .png (one frame, or a contact sheet of several) or .gif "
     "(an animation of the frames).",
 )
 @click.option("--frame", type=int, help="The time code to render (default: the first).")
@@ -159,7 +154,7 @@ def evaluate_command(output: str, as_json: bool) -> None:
     "--size", default="960x540", show_default=True, metavar="WxH", help="Pixels per frame."
 )
 @click.option("--no-guides", is_flag=True, help="Leave out the force arrows and routes.")
-@click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
+@QUIET
 def preview_command(
     output: str,
     file: str,
@@ -203,14 +198,7 @@ def preview_command(
 
 @cli.command("report")
 @click.argument("output", type=click.Path(dir_okay=False))
-@click.option(
-    "-o",
-    "--file",
-    "file",
-    required=True,
-    type=click.Path(dir_okay=False),
-    help="The HTML page to write (self-contained: images embedded).",
-)
+@_written("file", "The HTML page to write (self-contained: images embedded).")
 def report_command(output: str, file: str) -> None:
     """Write one self-contained HTML page about OUTPUT, a stage made by `motiongraph
     compose`: vertex groups, cost matrices, source frames and constraints of a few
