@@ -49,13 +49,20 @@ def analyze_stage(
 
 
 def analyze_templates(
-    stage: Usd.Stage, data: StageData, progress: Callable[[str], None]
+    stage: Usd.Stage,
+    data: StageData,
+    progress: Callable[[str], None],
+    known: dict[str, MotionGraphLayer] | None = None,
 ) -> tuple[dict[str, MotionGraphLayer], frozenset[str]]:
-    """Each template's analysis: the one stored on the stage when current, else computed."""
+    """Each template's analysis: a known one (an earlier run's) or the one stored on the
+    stage when current, else computed."""
     layers: dict[str, MotionGraphLayer] = {}
     reused = set()
     for path, template in data.templates.items():
-        stored = read_analysis(stage.GetPrimAtPath(path), template.times, data_hash(template))
+        current = data_hash(template)
+        stored = (known or {}).get(path)
+        if stored is None or stored.data_hash != current:
+            stored = read_analysis(stage.GetPrimAtPath(path), template.times, current)
         if stored is not None:
             layers[path] = stored
             reused.add(path)

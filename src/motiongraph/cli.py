@@ -100,10 +100,21 @@ def inspect_command(stage: str, as_json: bool) -> None:
     show_default=True,
     help="Worker processes: templates are planned and chunks written in parallel.",
 )
+@click.option(
+    "--fresh",
+    is_flag=True,
+    help="Compose everything anew, ignoring an earlier result at OUTPUT.",
+)
 @QUIET
-def compose_command(stage: str, output: str, frames, seed, workers: int, quiet: bool) -> None:
+def compose_command(
+    stage: str, output: str, frames, seed, workers: int, fresh: bool, quiet: bool
+) -> None:
     """Compose STAGE into a layered output stage in which every duplicate plays its own
-    long motion that follows the force arrows and paths authored in STAGE."""
+    long motion that follows the force arrows and paths authored in STAGE.
+
+    When OUTPUT holds an earlier result of STAGE, only what changed since is re-synthesized
+    and rewritten: the frames an arrow edit touched, the instances of an edited template,
+    the instances a scatter added."""
     from motiongraph.compose_stage import compose_stage
 
     result = compose_stage(
@@ -112,13 +123,19 @@ def compose_command(stage: str, output: str, frames, seed, workers: int, quiet: 
         frames=frames,
         seed=seed,
         workers=workers,
+        fresh=fresh,
         command=_command_line(),
         progress=_progress(quiet),
     )
+    click.echo(_compose_summary(output, result))
+
+
+def _compose_summary(output: str, result) -> str:
     phases = ", ".join(f"{name} {value:.2f} s" for name, value in result.seconds.items())
-    click.echo(
+    return (
         f"wrote {output}: {result.instances} instances x {result.frames} frames in "
-        f"{result.layers} layers, {result.bytes_written / 1e6:.1f} MB ({phases})"
+        f"{result.layers} layers, {result.bytes_written / 1e6:.1f} MB ({phases}); "
+        f"{result.redone}"
     )
 
 

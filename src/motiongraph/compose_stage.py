@@ -4,6 +4,11 @@ Phases: read and analyse (reusing stored analysis), design the scene (placements
 constraints), plan every instance's walks (all instances of a template together, since the
 global pass compares neighbours), then play back and write the instances in chunks, in
 spawned worker processes when asked, and last the root layer.
+
+An edit: when OUT holds an earlier result of the same stage, its run folder's RunState
+says what each instance was; edits.find_edit sorts the new instances into kept, edited and
+new; only the edited frames and the new instances are planned and played, and a chunk
+whose instances are all kept is linked from the earlier run, not written.
 """
 
 from __future__ import annotations
@@ -20,13 +25,22 @@ import numpy as np
 
 from motiongraph.analysis import MotionGraphLayer
 from motiongraph.analyze_stage import analyze_templates
+from motiongraph.edits import find_edit, fresh_reason
 from motiongraph.errors import ContractError, ParameterError
+from motiongraph.run_state import STATE_NAME, Record, RunState, load_state, save_state
 from motiongraph.scene import DefaultForceArrow, Instance, design_scene
 from motiongraph.stage_data import Template
 from motiongraph.synthesis.playback import Rig, play, rig
 from motiongraph.synthesis.synthesize import GroupPlan, Settings, plan_template
 from motiongraph.usd.read import open_stage, read_stage
-from motiongraph.usd.write import OutputFiles, template_prim_types, write_chunk, write_root
+from motiongraph.usd.write import (
+    OutputFiles,
+    earlier_run,
+    link_file,
+    template_prim_types,
+    write_chunk,
+    write_root,
+)
 
 CHUNK_INSTANCES = 25  # instances per chunk layer: the unit a worker writes
 
@@ -38,6 +52,7 @@ class ComposeResult:
     layers: int
     bytes_written: int
     seconds: dict[str, float] = field(default_factory=dict)
+    redone: str = ""  # what was composed afresh, or what an edit reused and redid
 
 
 @dataclass(frozen=True)
@@ -60,6 +75,12 @@ class ChunkJob:
     path: str
     instances: list[Instance]
     plans: list[list[GroupPlan]]
+    # For an edit: instances copied from an earlier chunk (name -> (its file, first frame
+    # replayed)), the frames each edited one replays, and an earlier chunk file that holds
+    # exactly this chunk (then it is linked, not written).
+    copies: dict[str, tuple[str, int]] = field(default_factory=dict)
+    spans: dict[str, tuple[int, int]] = field(default_factory=dict)
+    same_as: str | None = None
 
 
 def compose_stage(
@@ -68,10 +89,14 @@ def compose_stage(
     frames: int | None = None,
     seed: int | None = None,
     workers: int = 1,
+    fresh: bool = False,
     command: str = "",
     progress: Callable[[str], None] = lambda message: None,
 ) -> ComposeResult:
-    """Compose the output stage of `file` into `output` (a .usda root over .usdc chunks)."""
+    """Compose the output stage of `file` into `output` (a .usda root over .usdc chunks).
+
+    When `output` holds an earlier result of the same stage, only what changed since is
+    re-synthesized and rewritten (see edits.py); fresh=True composes everything anew."""
     for name, value, minimum in (("frames", frames, 1), ("workers", workers, 1)):
         if value is not None and (not isinstance(value, int) or value < minimum):
             raise ParameterError(
@@ -90,7 +115,9 @@ def compose_stage(
     data = read_stage(stage)
     if not data.templates:
         raise ContractError(f"{file}: has no motion templates to compose")
-    layers, _ = analyze_templates(stage, data, progress)
+    earlier_folder = None if fresh else earlier_run(output)
+    state = load_state(os.path.join(earlier_folder, STATE_NAME)) if earlier_folder else None
+    layers, _ = analyze_templates(stage, data, progress, state.analyses if state else None)
     phase("analyze")
 
     length = frames or data.settings.frames or int(data.end_time_code - data.start_time_code + 1)
@@ -101,32 +128,43 @@ def compose_stage(
         raise ContractError(
             f"{file}: places no instances; add a MotionGraphScatter or a MotionGraphPath"
         )
-    phase("scene")
-
     settings = Settings(
         data.settings.constraint_weight,
         data.settings.transition_weight,
         used_seed,
         data.time_codes_per_second,
     )
-    tasks = [
-        (layers[path], template, [inst for inst in instances if inst.template == path], settings)
-        for path, template in data.templates.items()
-        if any(inst.template == path for inst in instances)
-    ]
-    plans: dict[str, list[GroupPlan]] = {}
-    for (_, template, members, _), planned in zip(tasks, _plan(tasks, workers), strict=True):
-        plans.update((inst.name, plan) for inst, plan in zip(members, planned, strict=True))
-        progress(f"{template.path}: planned {len(members)} instances x {length} frames")
-    phase("synthesize")
-
-    types = template_prim_types(stage, list(data.templates))
     used_settings = {
         "seed": used_seed,
         "frames": length,
         "constraintWeight": settings.constraint_weight,
         "transitionWeight": settings.transition_weight,
     }
+    state_settings = {
+        **used_settings,
+        "timeCodesPerSecond": settings.fps,
+        "start": float(data.start_time_code),
+    }
+    input_path = os.path.realpath(stage.GetRootLayer().realPath)
+    reason = "--fresh" if fresh else fresh_reason(state, input_path, state_settings)
+    edit = None if reason else find_edit(state, instances, layers, settings.fps)
+    phase("scene")
+
+    plans: dict[str, list[GroupPlan]] = {}
+    tasks = []
+    for path, template in data.templates.items():
+        members = [inst for inst in instances if inst.template == path]
+        earlier = None if edit is None else [edit.earlier.get(inst.name) for inst in members]
+        if earlier and all(e is not None and not e.active.any() for e in earlier):
+            plans.update((inst.name, e.plans) for inst, e in zip(members, earlier, strict=True))
+        elif members:
+            tasks.append((layers[path], template, members, settings, earlier))
+    for (_, template, members, *_), planned in zip(tasks, _plan(tasks, workers), strict=True):
+        plans.update((inst.name, plan) for inst, plan in zip(members, planned, strict=True))
+        progress(f"{template.path}: planned {len(members)} instances x {length} frames")
+    phase("synthesize")
+
+    types = template_prim_types(stage, list(data.templates))
     run_hash = inputs_hash([layer.realPath for layer in stage.GetUsedLayers()], used_settings)
     used = sorted({inst.template for inst in instances})
     shared = Playback(
@@ -140,17 +178,24 @@ def compose_stage(
     )
     total = 0
     with OutputFiles(output, stage, run_hash) as files:
-        jobs = [
-            ChunkJob(
-                files.chunk_path(index),
-                instances[start : start + CHUNK_INSTANCES],
-                [plans[inst.name] for inst in instances[start : start + CHUNK_INSTANCES]],
-            )
-            for index, start in enumerate(range(0, len(instances), CHUNK_INSTANCES))
-        ]
+        jobs = _jobs(files, instances, plans, edit, state, earlier_folder, length)
         for done, size in enumerate(_run(jobs, shared, workers), start=1):
             total += size
             progress(f"writing chunks {done}/{len(jobs)} ({total / 1e6:.1f} MB)")
+        save_state(
+            os.path.join(files.run_folder, STATE_NAME),
+            RunState(
+                input_path,
+                state_settings,
+                {p: layers[p] for p in used},
+                {
+                    inst.name: Record.of(inst, index, plans[inst.name])
+                    for index, job in enumerate(jobs)
+                    for inst in job.instances
+                },
+                [os.path.basename(job.path) for job in jobs],
+            ),
+        )
         write_root(
             output,
             stage,
@@ -164,7 +209,50 @@ def compose_stage(
         )
     total += os.path.getsize(output)
     phase("write")
-    return ComposeResult(len(instances), length, len(jobs) + 1, total, seconds)
+    if edit is None:
+        redone = f"composed afresh ({reason})"
+    else:
+        linked = sum(job.same_as is not None for job in jobs)
+        redone = f"edited: {edit.describe()}; {linked} of {len(jobs)} chunks reused"
+    return ComposeResult(len(instances), length, len(jobs) + 1, total, seconds, redone)
+
+
+def _jobs(files, instances, plans, edit, state, earlier_folder, length) -> list[ChunkJob]:
+    """The chunks of the output, CHUNK_INSTANCES instances each in order; for an edit, what
+    each takes from the earlier chunks."""
+    earlier_chunks: dict[int, list[str]] = {}
+    if edit is not None:
+        for name, record in state.records.items():
+            earlier_chunks.setdefault(record.chunk, []).append(name)
+    same_length = edit is not None and state.settings["frames"] == length
+    jobs = []
+    for index, start in enumerate(range(0, len(instances), CHUNK_INSTANCES)):
+        members = instances[start : start + CHUNK_INSTANCES]
+        copies, spans = {}, {}
+        for inst in members:
+            if edit is not None and inst.name in edit.earlier:
+                chunk = state.chunks[state.records[inst.name].chunk]
+                span = edit.spans.get(inst.name)
+                copies[inst.name] = (os.path.join(earlier_folder, chunk), span[0] if span else 0)
+                if span:
+                    spans[inst.name] = span
+        names = [inst.name for inst in members]
+        same_as = None
+        if same_length and len(copies) == len(members) and not spans:
+            sources = {source for source, _ in copies.values()}
+            if len(sources) == 1 and earlier_chunks.get(state.records[names[0]].chunk) == names:
+                same_as = sources.pop()
+        jobs.append(
+            ChunkJob(
+                files.chunk_path(index),
+                members,
+                [plans[name] for name in names],
+                copies,
+                spans,
+                same_as,
+            )
+        )
+    return jobs
 
 
 def _plan(tasks: list[tuple], workers: int):
@@ -203,14 +291,19 @@ def _share(shared: Playback) -> None:
 
 def write_job(job: ChunkJob) -> int:
     """Play back one chunk's instances and write its layer; returns its bytes."""
+    if job.same_as is not None:
+        return link_file(job.same_as, job.path)
     shared = _shared
     motions = [
-        play(
+        None
+        if inst.name in job.copies and inst.name not in job.spans
+        else play(
             inst.name,
             shared.templates[inst.template],
             shared.layers[inst.template],
             plan,
             shared.rigs[inst.template],
+            job.spans.get(inst.name),
         )
         for inst, plan in zip(job.instances, job.plans, strict=True)
     ]
@@ -223,6 +316,7 @@ def write_job(job: ChunkJob) -> int:
         shared.up_axis,
         time_codes_per_second=shared.time_codes_per_second,
         template_types=shared.template_types,
+        copies=job.copies,
     )
 
 

@@ -8,12 +8,15 @@ all its frames' points, times the instance's scale; two overlap when their horiz
 distance is less than the sum of their radii (touching is allowed).
 
 Scatters are placed in prim-path order, each avoiding every footprint placed before it.
-Within a scatter the larger footprints go first (they pack better). Everything random comes
-from one numpy Generator seeded by the scatter's seed, so a seed gives the same placement.
+Within a scatter, instances go in template order, then by number, and each draws from its
+own numpy Generator, seeded by the scatter's seed, the template's path and its number. So a
+seed gives the same placement, and raising a count (of a scatter's last template, or of its
+only one) adds instances without moving any placed before: an edit keeps what it can.
 """
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -116,11 +119,14 @@ def _place_scatter(
             f"{scatter.path}: the region ({', '.join(scatter.regions)}) has no area; it needs "
             "faces to place instances on"
         )
-    rng = np.random.default_rng(scatter.seed & 0xFFFF_FFFF_FFFF_FFFF)  # negative seeds too
     which = np.repeat(np.arange(len(scatter.templates)), scatter.counts)
     index = np.concatenate([np.arange(c) for c in scatter.counts])
-    scales = rng.uniform(*scatter.scale_range, size=total)
-    yaws = rng.uniform(0.0, 360.0, size=total)
+    rngs = [
+        _instance_rng(scatter, scatter.templates[t], int(i))
+        for t, i in zip(which, index, strict=True)
+    ]
+    scales = np.array([rng.uniform(*scatter.scale_range) for rng in rngs])
+    yaws = np.array([rng.uniform(0.0, 360.0) for rng in rngs])
     base = np.array([radii[t] for t in scatter.templates])
     radius = base[which] * scales
 
@@ -128,10 +134,10 @@ def _place_scatter(
     cumulative = region_cdf(triangles)
     placed: dict[int, np.ndarray] = {}
     hopeless = np.inf  # the smallest footprint radius that found no room
-    for i in np.argsort(-radius, kind="stable"):
+    for i in range(total):
         if radius[i] >= _HOPELESS_FRACTION * hopeless:
             continue
-        position = _throw(triangles, cumulative, rng, occupied, radius[i], up_axis)
+        position = _throw(triangles, cumulative, rngs[i], occupied, radius[i], up_axis)
         if position is None:
             hopeless = min(hopeless, radius[i])
             continue
@@ -151,6 +157,12 @@ def _place_scatter(
         )
         for i in range(total)  # in template order, then draw order
     ]
+
+
+def _instance_rng(scatter: Scatter, template: str, index: int) -> np.random.Generator:
+    digest = hashlib.sha256(template.encode()).digest()
+    key = int.from_bytes(digest[:8], "little")
+    return np.random.default_rng([scatter.seed & 0xFFFF_FFFF_FFFF_FFFF, key, index])
 
 
 def _throw(

@@ -28,6 +28,9 @@ BORDER_RINGS = 3  # rings of mesh neighbours over which adjacent groups mix
 PROJECTION_PASSES = 60  # Jacobi passes of edge-length projection on blended frames
 POP_GUARD = 1.4  # smooth where a vertex accelerates past 1.4x the clip's largest
 POP_PASSES = 4
+# Frames played beyond each end of a span (see play): the pop guard's passes reach about
+# three frames each, so past this margin a span plays exactly what the whole output plays.
+SPAN_MARGIN = 4 * POP_PASSES
 KERNEL = np.array([1, 4, 6, 4, 1], dtype=np.float32) / 16
 PROJECTION_SLACK = 0.01  # projection keeps edges within 1% of their range in the clip
 PROJECTION_TOLERANCE = 0.002  # an edge this close to its range counts as inside it
@@ -127,10 +130,34 @@ def play(
     layer: MotionGraphLayer,
     plans: list[GroupPlan],
     rig: Rig,
+    span: tuple[int, int] | None = None,
 ) -> Motion:
-    """The instance's points, extents, other per-point data and source frames."""
+    """The instance's points, extents, other per-point data and source frames: at every
+    output frame, or at output frames [lo, hi) of span (what the whole output plays there;
+    an edit replays only the frames it changed)."""
+    total = plans[0].frames.size
+    lo, hi = span or (0, total)
+    if not 0 <= lo < hi <= total:
+        raise ValueError(f"span {span} is not inside the {total} output frames")
+    start, stop = max(0, lo - SPAN_MARGIN), min(total, hi + SPAN_MARGIN)
+    lines = [tuple(line[start:stop] for line in timelines(plan)) for plan in plans]
+    motion = _play(name, template, layer, [p.frames[start:stop] for p in plans], lines, rig)
+    if (start, stop) == (lo, hi):
+        return motion
+    keep = slice(lo - start, hi - start)
+    return Motion(
+        name,
+        motion.points[keep],
+        motion.extents[keep],
+        {key: values[keep] for key, values in motion.per_point.items()},
+        motion.source_frames[keep],
+    )
+
+
+def _play(name, template, layer, walks, lines, rig: Rig) -> Motion:
+    """play over the frames of the walks (G of (L,)) and their timelines."""
     weights = rig.weights
-    length = plans[0].frames.size
+    length = walks[0].size
     element_vertex = {
         "vertex": None,
         "varying": None,
@@ -143,13 +170,12 @@ def play(
     }
     source_frames = np.zeros((length, layer.group_count), dtype=np.int32)
     mixed = np.zeros(length, dtype=bool)  # frames that are not one source frame
-    for g, plan in enumerate(plans):
-        source, toward, w = timelines(plan)
+    for g, (source, toward, w) in enumerate(lines):
         # A still group's loop (last frame -> first) blends from past the clip's end: hold.
-        np.minimum(source, template.frame_count - 1, out=source)
+        source = np.minimum(source, template.frame_count - 1)
         mixed |= w < 1
         if g:
-            mixed |= plan.frames != plans[0].frames
+            mixed |= walks[g] != walks[0]
         source_frames[:, g] = layer.times[toward].astype(np.int32)
         _mix_into(points, template.points, weights[:, g], source, toward, w)
         for data in template.per_point:
@@ -162,8 +188,8 @@ def play(
             lengths = np.linalg.norm(values, axis=-1, keepdims=True)
             extra[data.name][mixed] = values / np.where(lengths > 0, lengths, 1.0)
     if mixed.any() and rig.edges.size:
-        if len(plans) == 1:
-            _project_crossfades(points, np.flatnonzero(mixed), timelines(plans[0]), rig)
+        if len(walks) == 1:
+            _project_crossfades(points, np.flatnonzero(mixed), lines[0], rig)
         else:
             points[mixed] = project_edges(points[mixed], rig)
     if mixed.any():

@@ -36,7 +36,7 @@ from motiongraph.analysis.segment import border_mismatch, mesh_edges
 from motiongraph.metrics import NEAR_FRAMES, long_runs, repeated_mask
 from motiongraph.scene.instance import Instance
 from motiongraph.stage_data import Template
-from motiongraph.synthesis.search import BLOCKED, best_walks, make_edges
+from motiongraph.synthesis.search import BLOCKED, Edges, best_walks, make_edges
 
 START_TOLERANCE = 0.2  # start frames within this feature distance of the best are drawn from
 COST_SPREAD = 0.3  # log-normal spread of each instance's transition costs
@@ -75,27 +75,46 @@ def instance_rng(seed: int, name: str) -> np.random.Generator:
     return np.random.default_rng([seed, int.from_bytes(digest[:8], "little")])
 
 
+@dataclass(frozen=True)
+class Earlier:
+    """An instance's plans from an earlier run, and the output frames an edit opened."""
+
+    plans: list[GroupPlan]  # one per group, over the new output length
+    active: np.ndarray  # (L,) bool: frames that may change; the others stay as they were
+
+
 def plan_template(
     layer: MotionGraphLayer,
     template: Template,
     instances: list[Instance],
     settings: Settings,
+    earlier: list[Earlier | None] | None = None,
 ) -> list[list[GroupPlan]]:
     """Plans for every instance (outer list, in order) and group (inner list).
 
     Groups are planned in order; each later group also pays for playing frames whose pose
     at its border with an earlier group differs from what that group plays there, so the
-    groups of one instance may drift apart in time but never tear where they meet."""
+    groups of one instance may drift apart in time but never tear where they meet.
+
+    earlier (one entry per instance, None for an instance planned from scratch) turns this
+    into an edit: each earlier walk is kept outside its active frames and re-solved inside
+    them by subsequence replacement with its boundaries frozen, so its motion runs on
+    unchanged into and out of them."""
+    earlier = earlier or [None] * len(instances)
     rngs = [instance_rng(settings.seed, inst.name) for inst in instances]
     draws = [[rng.spawn(1)[0] for _ in layer.groups] for rng in rngs]
     constraint = np.stack([inst.constraint for inst in instances])  # (N, L, 3)
+    length = constraint.shape[1]
+    active = np.stack(
+        [np.ones(length, bool) if e is None else np.asarray(e.active, bool) for e in earlier]
+    )
     neighbours = _neighbours(instances)
     classes = _colour_classes(neighbours)
     borders = border_costs(template, layer)
     walks: list[np.ndarray] = []
     per_group = []
     for g, group in enumerate(layer.groups):
-        coupling = np.zeros((len(instances), constraint.shape[1], template.frame_count), np.float32)
+        coupling = np.zeros((len(instances), length, template.frame_count), np.float32)
         for h in range(g):
             if (g, h) in borders:
                 coupling += np.moveaxis(borders[g, h][0][:, walks[h]], 0, -1)
@@ -108,16 +127,25 @@ def plan_template(
             neighbours,
             classes,
             settings,
+            [None if e is None else e.plans[g] for e in earlier],
+            active,
         )
         partner = _partner(borders, g)
         if partner is not None:
             # Where the border cannot agree, play what the partner plays: the source
-            # motion itself, which never tears.
+            # motion itself, which never tears. An edited instance keeps its earlier
+            # choice, so that nothing changes outside the frames the edit opened.
             frames = np.stack([plan.frames for plan in plans])
             torn = np.take_along_axis(coupling, frames[:, :, None], axis=2).mean(axis=(1, 2))
+            follows = [
+                torn[n] > COUPLING_LIMIT
+                if e is None
+                else np.array_equal(e.plans[g].frames, e.plans[partner].frames)
+                for n, e in enumerate(earlier)
+            ]
             plans = [
-                per_group[partner][n] if torn[n] > COUPLING_LIMIT else plan
-                for n, plan in enumerate(plans)
+                per_group[partner][n] if follow else plan
+                for n, (plan, follow) in enumerate(zip(plans, follows, strict=True))
             ]
         walks.append(np.stack([plan.frames for plan in plans]))
         per_group.append(plans)
@@ -154,6 +182,8 @@ def _plan_group(
     neighbours: np.ndarray,
     classes: list[np.ndarray],
     settings: Settings,
+    earlier: list[GroupPlan | None],
+    active: np.ndarray,
 ) -> list[GroupPlan]:
     count, length = constraint.shape[:2]
     frames = features.shape[0]
@@ -175,24 +205,43 @@ def _plan_group(
         open_starts[n, allowed] = 0.0
         # The first group draws its start; later ones start where their border agrees.
         starts[n, allowed if coupled else rng.choice(allowed)] = 0.0
+    # Frames a new walk may change: the active ones, less a hold next to frozen ones, so
+    # that the blends of new transitions stay inside the active frames.
+    frozen = np.pad(~active, ((0, 0), (edges.hold, edges.hold)))
+    free = active & ~_dilate(frozen, edges.hold)[:, edges.hold : -edges.hold]
 
-    # First pass, one colour class after another: each class already avoids what the
-    # neighbours solved before it play (an unsolved walk is far from every frame).
     walks = np.full((count, length), UNSOLVED, dtype=np.int64)
     jumps: list[np.ndarray] = [np.zeros(0, dtype=np.int64)] * count
+    for n, plan in enumerate(earlier):
+        if plan is not None:
+            walks[n], jumps[n] = plan.frames, plan.jumps
+    # First pass, one colour class after another: each class already avoids what the
+    # neighbours solved before it play (an unsolved walk is far from every frame).
+    unsolved = np.array([plan is None for plan in earlier])
     batch = max(1, MEMORY_ELEMENTS // (length * frames))
     for members in classes:
+        members = members[unsolved[members]]
         for chunk in np.array_split(members, max(1, -(-members.size // batch))):
+            if chunk.size == 0:
+                continue
             costs = base[chunk] + _neighbour_penalty(walks, chunk, neighbours, 0, length, frames)
             walks[chunk], found = best_walks(costs, edges, starts[chunk], jump_costs[chunk])
             for n, times in zip(chunk, found, strict=True):
                 jumps[n] = times
+    problem = _Problem(base, edges, jump_costs, neighbours, settings, open_starts, free)
+    # An edited walk is re-solved over each stretch of its free frames, first of all.
+    edited = ~unsolved & free.any(axis=1)
+    for lo, hi, members in _stretches(free, edited):
+        for part in classes:
+            part = part[np.isin(part, members)]
+            if part.size:
+                _replace(walks, jumps, part, lo, hi, problem)
 
     window = max(int(WINDOW_SECONDS * settings.fps), 2 * edges.hold + 1)
     # Global passes: re-solve the windows where an instance plays what a neighbour plays for
     # more than OVERLAP_SECONDS, or replays a REPEAT_SECONDS stretch (twice: solving one
     # instance can make a new overlap for a neighbour already passed); then once more for
-    # what still repeats, with repeats dearer.
+    # what still repeats, with repeats dearer. Only free frames count and change.
     overlap, stretch = int(OVERLAP_SECONDS * settings.fps), int(REPEAT_SECONDS * settings.fps)
     for weight, with_neighbours in (
         (REPEAT_PENALTY, True),
@@ -203,25 +252,13 @@ def _plan_group(
         if with_neighbours and neighbours.shape[1]:
             same = np.abs(walks[:, None, :] - walks[neighbours]) <= NEAR_FRAMES  # (N, K, L)
             conflicts |= long_runs(same, overlap).any(axis=1)
+        conflicts &= free
         for start in range(0, length, window // 2):
             lo, hi = start, min(length, start + window)
             for members in classes:
                 members = members[conflicts[members, lo:hi].any(axis=1)]
                 if members.size:
-                    _replace(
-                        walks,
-                        jumps,
-                        members,
-                        lo,
-                        hi,
-                        base,
-                        edges,
-                        jump_costs,
-                        neighbours,
-                        settings,
-                        open_starts,
-                        repeat_weight=weight,
-                    )
+                    _replace(walks, jumps, members, lo, hi, problem, repeat_weight=weight)
     blend_of = {
         (int(a), int(b)): int(c)
         for a, b, c in zip(group.sources, group.targets, group.blends, strict=True)
@@ -239,51 +276,78 @@ def _plan_group(
     ]
 
 
+@dataclass(frozen=True)
+class _Problem:
+    """What re-solving a window of one group's walks needs, for all its instances."""
+
+    base: np.ndarray  # (N, L, F) per-frame costs
+    edges: Edges
+    jump_costs: np.ndarray  # (N, J)
+    neighbours: np.ndarray  # (N, K)
+    settings: Settings
+    open_starts: np.ndarray  # (N, F) the frames a walk may start on
+    free: np.ndarray  # (N, L) the frames a walk may change
+
+
+def _dilate(mask: np.ndarray, reach: int) -> np.ndarray:
+    """mask (N, L) grown by `reach` frames both ways."""
+    out = mask.copy()
+    for shift in range(1, reach + 1):
+        out[:, shift:] |= mask[:, :-shift]
+        out[:, :-shift] |= mask[:, shift:]
+    return out
+
+
+def _stretches(free: np.ndarray, members: np.ndarray):
+    """(lo, hi, instances) for every distinct run [lo, hi) of free frames of these instances."""
+    runs: dict[tuple[int, int], list[int]] = {}
+    for n in np.flatnonzero(members):
+        edges = np.flatnonzero(np.diff(np.r_[0, free[n].astype(np.int8), 0]))
+        for lo, hi in zip(edges[::2], edges[1::2], strict=True):
+            runs.setdefault((int(lo), int(hi)), []).append(int(n))
+    for (lo, hi), ns in sorted(runs.items()):
+        yield lo, hi, np.array(ns)
+
+
 def _replace(
-    walks,
-    jumps,
-    members,
-    lo,
-    hi,
-    base,
-    edges,
-    jump_costs,
-    neighbours,
-    settings,
-    open_starts,
-    repeat_weight: float = REPEAT_PENALTY,
+    walks, jumps, members, lo, hi, problem: _Problem, repeat_weight: float = REPEAT_PENALTY
 ) -> None:
     """Re-solve output frames [lo, hi) of these instances with the rest of their walks
-    pinned, against what their neighbours and their own walks play elsewhere. A window at
-    the start of the output may also move the walk's first frame, within open_starts.
+    pinned (and, inside the window, the frames that are not free), against what their
+    neighbours and their own walks play elsewhere. A window at the start of the output may
+    also move the walk's first frame, within open_starts.
 
     A hold before the window keeps new transitions clear of the blends of old ones; two
     holds after it let the new walk rejoin through an old transition there."""
+    edges, base = problem.edges, problem.base
     length = walks.shape[1]
     a, b = max(0, lo - edges.hold), min(length, hi + 2 * edges.hold)
     frames = base.shape[2]
     pieces = max(1, members.size * (b - a) * frames // MEMORY_ELEMENTS + 1)
+    inside = np.zeros(b - a, dtype=bool)
+    inside[lo - a : hi - a] = True
     for chunk in np.array_split(members, pieces):
         if chunk.size == 0:
             continue
         costs = base[chunk, a:b].copy()
-        costs += _neighbour_penalty(walks, chunk, neighbours, a, b, frames)
-        far = int(REPEAT_SECONDS * settings.fps)
+        costs += _neighbour_penalty(walks, chunk, problem.neighbours, a, b, frames)
+        far = int(REPEAT_SECONDS * problem.settings.fps)
         costs += repeat_weight * _plays_outside(walks[chunk], a, b, frames, far)
-        # Pin the walk outside the window: only its own frame is playable there.
-        times = np.r_[np.arange(a, lo), np.arange(hi, b)] - a
-        pinned = np.full((chunk.size, times.size, frames), BLOCKED)
-        rows, columns = np.arange(chunk.size)[:, None], np.arange(times.size)[None]
-        pinned[rows, columns, walks[chunk][:, times + a]] = 0.0
-        costs[:, times] += pinned
+        # Pin the walk where it may not change: only its own frame is playable there.
+        pinned = ~(inside[None] & problem.free[chunk, a:b])  # (C, b - a)
+        rows, times = np.nonzero(pinned)
+        played = walks[chunk][rows, times + a]
+        own = costs[rows, times, played]
+        costs[rows, times] += BLOCKED
+        costs[rows, times, played] = own
         if a == 0:  # a window at the start may choose another start too
-            starts = open_starts[chunk]
+            starts = problem.open_starts[chunk]
         else:
             starts = np.full((chunk.size, frames), BLOCKED)
             starts[np.arange(chunk.size), walks[chunk, a]] = 0.0
-        new, new_jumps = best_walks(costs, edges, starts, jump_costs[chunk])
+        new, new_jumps = best_walks(costs, edges, starts, problem.jump_costs[chunk])
         for i, n in enumerate(chunk):
-            if (new[i, times] != walks[n, times + a]).any():
+            if (new[i, pinned[i]] != walks[n, a:b][pinned[i]]).any():
                 continue  # could not rejoin the pinned walk: keep the old one
             walks[n, a:b] = new[i]
             kept = jumps[n][(jumps[n] < a) | (jumps[n] >= b)]
@@ -320,8 +384,10 @@ def _plays_outside(walks: np.ndarray, a: int, b: int, frames: int, far: int) -> 
     outside = np.ones(length, dtype=bool)
     outside[max(0, a - far) : b + far] = False
     rows = np.repeat(np.arange(walks.shape[0]), np.count_nonzero(outside))
+    played = walks[:, outside].ravel()
+    solved = played >= 0  # frames an extended output has not solved yet play nothing
     counts = np.zeros((walks.shape[0], frames), dtype=np.float32)
-    np.add.at(counts, (rows, walks[:, outside].ravel()), 1.0)
+    np.add.at(counts, (rows[solved], played[solved]), 1.0)
     return counts[:, None, :]
 
 
@@ -349,4 +415,4 @@ def _colour_classes(neighbours: np.ndarray) -> list[np.ndarray]:
     return [np.flatnonzero(colour == c) for c in range(colour.max() + 1)]
 
 
-__all__ = ["GroupPlan", "Settings", "instance_rng", "plan_template"]
+__all__ = ["Earlier", "GroupPlan", "Settings", "instance_rng", "plan_template"]

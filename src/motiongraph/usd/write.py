@@ -65,6 +65,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from pxr import Gf, Sdf, Tf, Usd, UsdGeom, Vt
 
+from motiongraph.atomic import atomic_file
 from motiongraph.errors import ParameterError, StageFileError
 from motiongraph.usd.files import atomic_layer, check_not_input, provenance, relative_path
 
@@ -127,10 +128,15 @@ def write_chunk(
     *,
     time_codes_per_second: float,
     template_types: Mapping[str, str] | None = None,
+    copies: Mapping[str, tuple[str, int]] | None = None,
 ) -> int:
     """Write one chunk layer (binary .usdc) holding the prims of `instances`, atomically.
 
     motions[i] is the animation of instances[i] over the output time codes `times` (L,).
+    copies, for an edit, maps an instance's name to (an earlier chunk layer holding its
+    prim, an output frame u): its prim is copied from there, samples at time codes not in
+    `times` are dropped, and its motion (None: keep the earlier one) is the animation at
+    output frames u, u + 1, ... only; its transform is written anew.
     time_codes_per_second must be the input stage's (see the module docstring).
     template_types maps template paths to their prim type names (template_prim_types());
     without it a template with faces is a "Mesh", any other gets its type from the reference.
@@ -158,6 +164,13 @@ def write_chunk(
     names = [instance.name for instance in instances]
     if len(set(names)) != len(names):
         raise ValueError("instance names must be unique in a chunk")
+    copies = copies or {}
+    earlier = {
+        source: Sdf.Layer.OpenAsAnonymous(source) for source, _ in copies.values()
+    }  # anonymous: an earlier run's file is read as it is on disk, never from a cache
+    for source, layer in earlier.items():
+        if layer is None:
+            raise StageFileError(f"{source}: the earlier chunk layer cannot be read")
     with atomic_layer(path) as layer:
         layer.timeCodesPerSecond = float(time_codes_per_second)
         with Sdf.ChangeBlock():
@@ -166,6 +179,20 @@ def write_chunk(
                 template = templates.get(instance.template)
                 if template is None:
                     raise ValueError(f"{instance.name}: no template {instance.template} given")
+                if instance.name in copies:
+                    source, first = copies[instance.name]
+                    _patch_instance(
+                        layer,
+                        earlier[source],
+                        scope,
+                        instance,
+                        motion,
+                        template,
+                        times,
+                        first,
+                        up_axis,
+                    )
+                    continue
                 type_name = (template_types or {}).get(instance.template)
                 if type_name is None:
                     type_name = "Mesh" if template.face_vertex_counts is not None else ""
@@ -173,6 +200,43 @@ def write_chunk(
                     layer, parent, instance, motion, template, type_name, times, up_axis
                 )
     return os.path.getsize(path)
+
+
+def _patch_instance(
+    layer: Sdf.Layer,
+    earlier: Sdf.Layer,
+    scope: Sdf.Path,
+    instance: Instance,
+    motion: Motion | None,
+    template: Template,
+    times: np.ndarray,
+    first: int,
+    up_axis: str,
+) -> None:
+    """An instance copied from an earlier chunk, with its motion replaced from frame
+    `first` on and its samples cut to `times` (see write_chunk's copies)."""
+    path = scope.AppendChild(instance.name)
+    if not earlier.GetPrimAtPath(path) or not Sdf.CopySpec(earlier, path, layer, path):
+        raise StageFileError(f"{earlier.identifier}: has no prim {path} to copy")
+    spec = layer.GetPrimAtPath(path)
+    stamps = [float(t) for t in times]
+    _write_transform(layer, spec, instance, stamps, up_axis)
+    if motion is not None:
+        count = motion.points.shape[0]
+        if first < 0 or first + count > len(stamps) or motion.name != instance.name:
+            raise ValueError(f"{instance.name}: its motion does not fit output frames {first} on")
+        window = stamps[first : first + count]
+        properties = spec.properties
+        _samples(layer, properties["points"], window, motion.points)
+        _samples(layer, properties["extent"], window, motion.extents)
+        for data in template.per_point:
+            _samples(layer, properties[data.name], window, motion.per_point[data.name])
+        _samples(layer, properties[SOURCE_FRAMES], window, motion.source_frames)
+    wanted = set(stamps)
+    for attr in spec.attributes:
+        for t in layer.ListTimeSamplesForPath(attr.path):
+            if t not in wanted:
+                layer.EraseTimeSample(attr.path, t)
 
 
 def _define_scopes(layer: Sdf.Layer, path: Sdf.Path) -> Sdf.PrimSpec:
@@ -205,9 +269,29 @@ def _write_instance(
     spec.SetInfo("apiSchemas", api)
     _attribute(spec, "visibility", _TYPES.Token).default = UsdGeom.Tokens.inherited
     stamps = [float(t) for t in times]
+    _write_transform(layer, spec, instance, stamps, up_axis)
 
-    # The transform: translate, rotate about up, uniform scale.
+    # The animation, one sample per output time code.
+    _samples(layer, _attribute(spec, "points", _TYPES.Point3fArray), stamps, motion.points)
+    _samples(layer, _attribute(spec, "extent", _TYPES.Float3Array), stamps, motion.extents)
+    for data in template.per_point:
+        value_type = Sdf.ValueTypeNames.Find(data.type_name)
+        attr = _attribute(spec, data.name, value_type)
+        if data.name.startswith("primvars:") or data.name == "normals":
+            attr.SetInfo("interpolation", data.interpolation)
+        _samples(layer, attr, stamps, motion.per_point[data.name])
+    source = _attribute(spec, SOURCE_FRAMES, _TYPES.IntArray, custom=True)
+    _samples(layer, source, stamps, motion.source_frames)
+
+
+def _write_transform(
+    layer: Sdf.Layer, spec: Sdf.PrimSpec, instance: Instance, stamps: list[float], up_axis: str
+) -> None:
+    """translate, rotate about up, uniform scale (replacing any earlier ones)."""
     rotate_op = ROTATE_OPS[up_axis]
+    for name in (TRANSLATE_OP, rotate_op, SCALE_OP, "xformOpOrder"):
+        if name in spec.properties:
+            spec.RemoveProperty(spec.properties[name])
     translations = np.asarray(instance.translations, dtype=np.float64)
     translate = _attribute(spec, TRANSLATE_OP, _TYPES.Double3)
     if np.ptp(translations, axis=0).max() > 0:
@@ -226,18 +310,6 @@ def _write_instance(
     _attribute(spec, SCALE_OP, _TYPES.Float3).default = Gf.Vec3f(scale, scale, scale)
     order = _attribute(spec, "xformOpOrder", _TYPES.TokenArray, uniform=True)
     order.default = Vt.TokenArray([TRANSLATE_OP, rotate_op, SCALE_OP])
-
-    # The animation, one sample per output time code.
-    _samples(layer, _attribute(spec, "points", _TYPES.Point3fArray), stamps, motion.points)
-    _samples(layer, _attribute(spec, "extent", _TYPES.Float3Array), stamps, motion.extents)
-    for data in template.per_point:
-        value_type = Sdf.ValueTypeNames.Find(data.type_name)
-        attr = _attribute(spec, data.name, value_type)
-        if data.name.startswith("primvars:") or data.name == "normals":
-            attr.SetInfo("interpolation", data.interpolation)
-        _samples(layer, attr, stamps, motion.per_point[data.name])
-    source = _attribute(spec, SOURCE_FRAMES, _TYPES.IntArray, custom=True)
-    _samples(layer, source, stamps, motion.source_frames)
 
 
 def _samples(
@@ -507,6 +579,34 @@ class OutputFiles:
             if os.path.isdir(folder) and not os.listdir(folder):
                 os.rmdir(folder)
         self._created = []
+
+
+def earlier_run(output: str | os.PathLike) -> str | None:
+    """The run folder of the result now at OUT (the folder of its chunks), or None."""
+    output = os.path.abspath(os.fspath(output))
+    if not os.path.isfile(output):
+        return None
+    try:
+        header = Sdf.Layer.OpenAsAnonymous(output, metadataOnly=True)
+    except Tf.ErrorException:
+        return None
+    inside = os.path.realpath(data_folder(output)) + os.sep
+    for path in header.subLayerPaths if header else []:
+        folder = os.path.dirname(os.path.realpath(os.path.join(os.path.dirname(output), path)))
+        if (folder + os.sep).startswith(inside) and os.path.isdir(folder):
+            return folder
+    return None
+
+
+def link_file(source: str, target: str) -> int:
+    """An earlier run's file at target as well (a hard link where the file system has them,
+    else a copy, made atomically); returns its size."""
+    try:
+        os.link(source, target)
+    except OSError:
+        with atomic_file(target) as temporary:
+            shutil.copyfile(source, temporary)
+    return os.path.getsize(target)
 
 
 def _make_folders(folder: str) -> list[str]:

@@ -1,0 +1,138 @@
+"""What an edit changed since the earlier result of the same scene, instance by instance.
+
+compose keeps a RunState beside its chunks. On the next run, every instance is one of:
+
+- kept: same template (and analysis), place, scale, and the same constraint curve and
+  transform at every frame: its motion is kept as it is;
+- edited: the same, except at some frames (an arrow's key moved, the output grew): its
+  walks are re-solved on those frames plus MARGIN_SECONDS either side, with everything else
+  frozen, and only those frames are played and written again;
+- new: not in the earlier result, moved, rescaled, or its template's data changed: it is
+  planned from scratch (against its neighbours' kept walks).
+
+A change of seed, weights, frame rate or start time changes every instance: the run is
+then composed afresh, and `fresh_reason` says why.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from motiongraph.analysis import MotionGraphLayer
+from motiongraph.run_state import Record, RunState
+from motiongraph.scene.instance import Instance
+from motiongraph.synthesis.synthesize import UNSOLVED, Earlier, GroupPlan
+
+MARGIN_SECONDS = 1.0  # re-solved beyond each end of a changed stretch, to reconnect
+# Settings whose change touches every instance (frames, a length, is an edit of its own).
+GLOBAL_SETTINGS = ("seed", "constraintWeight", "transitionWeight", "timeCodesPerSecond", "start")
+
+
+@dataclass
+class Edit:
+    """How each instance of the new run relates to the earlier result."""
+
+    earlier: dict[str, Earlier] = field(default_factory=dict)  # kept and edited instances
+    spans: dict[str, tuple[int, int]] = field(default_factory=dict)  # edited: frames redone
+    new: list[str] = field(default_factory=list)
+    removed: list[str] = field(default_factory=list)
+
+    @property
+    def kept(self) -> list[str]:
+        return [name for name in self.earlier if name not in self.spans]
+
+    def describe(self) -> str:
+        parts = [f"{len(self.kept)} kept", f"{len(self.spans)} re-synthesized"]
+        if self.spans:
+            lo = min(lo for lo, _ in self.spans.values())
+            hi = max(hi for _, hi in self.spans.values())
+            parts[-1] += f" (output frames {lo}-{hi - 1})"
+        parts.append(f"{len(self.new)} new")
+        if self.removed:
+            parts.append(f"{len(self.removed)} removed")
+        return ", ".join(parts)
+
+
+def fresh_reason(state: RunState | None, input_path: str, settings: dict) -> str | None:
+    """Why the earlier result cannot be edited (None: it can)."""
+    if state is None:
+        return "no earlier result"
+    if state.input != input_path:
+        return f"the earlier result is of {state.input}"
+    for key in GLOBAL_SETTINGS:
+        if state.settings.get(key) != settings.get(key):
+            return f"{key} changed ({state.settings.get(key)} -> {settings.get(key)})"
+    return None
+
+
+def find_edit(
+    state: RunState,
+    instances: list[Instance],
+    layers: dict[str, MotionGraphLayer],
+    fps: float,
+) -> Edit:
+    """Sort the new run's instances into kept, edited and new against the earlier state."""
+    edit = Edit()
+    margin = max(1, int(round(MARGIN_SECONDS * fps)))
+    names = {inst.name for inst in instances}
+    edit.removed = sorted(set(state.records) - names)
+    for inst in instances:
+        record = state.records.get(inst.name)
+        if record is None or not _same_instance(record, inst, state, layers):
+            edit.new.append(inst.name)
+            continue
+        length = inst.constraint.shape[0]
+        changed = _changed_frames(record, inst)
+        active = _grow(changed, margin)
+        edit.earlier[inst.name] = Earlier([_fit(plan, length) for plan in record.plans], active)
+        if active.any():
+            frames = np.flatnonzero(active)
+            edit.spans[inst.name] = (int(frames[0]), int(frames[-1]) + 1)
+    return edit
+
+
+def _same_instance(
+    record: Record, inst: Instance, state: RunState, layers: dict[str, MotionGraphLayer]
+) -> bool:
+    earlier = state.analyses.get(inst.template)
+    return (
+        record.template == inst.template
+        and earlier is not None
+        and earlier.data_hash == layers[inst.template].data_hash
+        and len(record.plans) == layers[inst.template].group_count
+        and record.scale == inst.scale
+        and np.array_equal(record.translations[0], inst.translations[0])
+    )
+
+
+def _changed_frames(record: Record, inst: Instance) -> np.ndarray:
+    """(L,) output frames whose constraint or transform differ (all frames past the
+    earlier output's end)."""
+    length = inst.constraint.shape[0]
+    common = min(length, record.constraint.shape[0])
+    changed = np.ones(length, dtype=bool)
+    changed[:common] = (
+        (record.constraint[:common] != inst.constraint[:common]).any(axis=1)
+        | (record.translations[:common] != inst.translations[:common]).any(axis=1)
+        | (record.yaws[:common] != inst.yaws[:common])
+    )
+    return changed
+
+
+def _grow(mask: np.ndarray, reach: int) -> np.ndarray:
+    """mask grown by `reach` frames both ways."""
+    if not mask.any():
+        return mask
+    kernel = np.ones(2 * reach + 1)
+    return np.convolve(mask.astype(float), kernel, mode="same") > 0
+
+
+def _fit(plan: GroupPlan, length: int) -> GroupPlan:
+    """A plan cut or extended (with unsolved frames) to `length` output frames."""
+    frames = plan.frames[:length]
+    if frames.size < length:
+        frames = np.r_[frames, np.full(length - frames.size, UNSOLVED, dtype=frames.dtype)]
+    keep = plan.jumps < length
+    return GroupPlan(frames, plan.jumps[keep], plan.blends[keep])
