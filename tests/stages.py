@@ -81,3 +81,70 @@ def make_stage(folder: Path, name: str = "scene.usda", up_axis: str = "Y", **kwa
     stage.DefinePrim("/World/Scene", "MotionGraphScene").GetAttribute("motionGraph:frames").Set(100)
     stage.GetRootLayer().Save()
     return file
+
+
+def instance_prims(stage):
+    scope = stage.GetPrimAtPath("/MotionGraph/Instances")
+    return list(scope.GetChildren()) if scope else []
+
+
+def points_of(file, frames: int = 100):
+    """Each instance's points at time codes 1..frames, by name."""
+    stage = Usd.Stage.Open(str(file))
+    return {
+        p.GetName(): np.array(
+            [np.asarray(p.GetAttribute("points").Get(t)) for t in range(1, frames + 1)]
+        )
+        for p in instance_prims(stage)
+    }
+
+
+def turning_stage(tmp_path, orientation, circling=True):
+    """Eight sheets under one arrow that turns from +X to +Z halfway through 160 frames.
+    With `circling`, the sheet bends toward its feature, which circles the horizontal plane
+    over its 240-frame clip, and flaps with a period of 8 frames, so frames of like feature
+    look alike; otherwise it waves with a constant feature along +X."""
+    file = make_stage(tmp_path, frames=240)
+    stage = Usd.Stage.Open(str(file))
+    template = stage.GetPrimAtPath("/Templates/Sheet")
+    if circling:
+        points, angles = bending_sheet(240)
+        attr = template.GetAttribute("points")
+        feature = template.GetAttribute("motionGraph:feature")
+        feature.Clear()
+        for f in range(240):
+            attr.Set(Vt.Vec3fArray.FromNumpy(points[f]), f + 1)
+            feature.Set(Gf.Vec3f(0.6 * np.cos(angles[f]), 0, 0.6 * np.sin(angles[f])), f + 1)
+    template.GetAttribute("motionGraph:orientation").Set(orientation)
+    force = stage.GetPrimAtPath("/World/Wind").GetAttribute("motionGraph:force")
+    force.Clear()
+    for t, value in {1: (0.6, 0, 0), 75: (0.6, 0, 0), 85: (0, 0, 0.6), 160: (0, 0, 0.6)}.items():
+        force.Set(Gf.Vec3f(*value), t)
+    stage.GetPrimAtPath("/World/Scatter").GetAttribute("motionGraph:counts").Set(Vt.IntArray([8]))
+    stage.GetPrimAtPath("/World/Scene").GetAttribute("motionGraph:frames").Set(160)
+    stage.Save()
+    return file
+
+
+def bending_sheet(frames):
+    u, v = np.meshgrid(np.linspace(0, 1, 8), np.linspace(0, 1, 5), indexing="ij")
+    u, v = u.ravel(), v.ravel()
+    f = np.arange(frames)[:, None]
+    angles = 2 * np.pi * np.arange(frames) / frames
+    bend = 0.5 * u * u
+    flap = 0.08 * u * np.sin(2 * np.pi * f / 8 + 2 * u)
+    x = u + bend * np.cos(angles)[:, None]
+    z = bend * np.sin(angles)[:, None] + flap
+    y = np.broadcast_to(v, x.shape)
+    return np.stack([x, y, z], axis=2).astype(np.float32), angles
+
+
+def played_features(out, data, instances):
+    stage = Usd.Stage.Open(str(out))
+    template = data.templates["/Templates/Sheet"]
+    result = {}
+    for inst in instances:
+        prim = stage.GetPrimAtPath(f"/MotionGraph/Instances/{inst.name}")
+        frames = [prim.GetAttribute("motionGraph:sourceFrames").Get(t)[0] for t in range(1, 161)]
+        result[inst.name] = template.features[np.asarray(frames) - 1]
+    return result

@@ -3,27 +3,21 @@
 import os
 
 import numpy as np
-from pxr import Gf, Usd, UsdGeom, Vt
-from stages import define_template, make_stage
+from pxr import Usd, UsdGeom, Vt
+from stages import (
+    define_template,
+    instance_prims,
+    make_stage,
+    played_features,
+    points_of,
+    turning_stage,
+)
 
 from motiongraph import metrics
 from motiongraph.cli import main
 from motiongraph.compose_stage import compose_stage
 from motiongraph.scene import design_scene
 from motiongraph.usd.read import read_stage
-
-
-def instance_prims(stage):
-    scope = stage.GetPrimAtPath("/MotionGraph/Instances")
-    return list(scope.GetChildren()) if scope else []
-
-
-def points_of(file):
-    stage = Usd.Stage.Open(str(file))
-    return {
-        p.GetName(): np.array([np.asarray(p.GetAttribute("points").Get(t)) for t in range(1, 101)])
-        for p in instance_prims(stage)
-    }
 
 
 def test_output_opens_with_every_frame_and_hidden_templates(tmp_path):
@@ -84,57 +78,6 @@ def test_cli_summary_and_bad_options(tmp_path, capsys):
     assert "4 instances x 40 frames" in summary and "MB" in summary
     assert main(["compose", str(stage_file), "-o", str(out), "--frames", "0"]) == 2
     assert main(["compose", str(stage_file), "-o", str(stage_file)]) == 1
-
-
-def turning_stage(tmp_path, orientation, circling=True):
-    """Eight sheets under one arrow that turns from +X to +Z halfway through 160 frames.
-    With `circling`, the sheet bends toward its feature, which circles the horizontal plane
-    over its 240-frame clip, and flaps with a period of 8 frames, so frames of like feature
-    look alike; otherwise it waves with a constant feature along +X."""
-    file = make_stage(tmp_path, frames=240)
-    stage = Usd.Stage.Open(str(file))
-    template = stage.GetPrimAtPath("/Templates/Sheet")
-    if circling:
-        points, angles = bending_sheet(240)
-        attr = template.GetAttribute("points")
-        feature = template.GetAttribute("motionGraph:feature")
-        feature.Clear()
-        for f in range(240):
-            attr.Set(Vt.Vec3fArray.FromNumpy(points[f]), f + 1)
-            feature.Set(Gf.Vec3f(0.6 * np.cos(angles[f]), 0, 0.6 * np.sin(angles[f])), f + 1)
-    template.GetAttribute("motionGraph:orientation").Set(orientation)
-    force = stage.GetPrimAtPath("/World/Wind").GetAttribute("motionGraph:force")
-    force.Clear()
-    for t, value in {1: (0.6, 0, 0), 75: (0.6, 0, 0), 85: (0, 0, 0.6), 160: (0, 0, 0.6)}.items():
-        force.Set(Gf.Vec3f(*value), t)
-    stage.GetPrimAtPath("/World/Scatter").GetAttribute("motionGraph:counts").Set(Vt.IntArray([8]))
-    stage.GetPrimAtPath("/World/Scene").GetAttribute("motionGraph:frames").Set(160)
-    stage.Save()
-    return file
-
-
-def bending_sheet(frames):
-    u, v = np.meshgrid(np.linspace(0, 1, 8), np.linspace(0, 1, 5), indexing="ij")
-    u, v = u.ravel(), v.ravel()
-    f = np.arange(frames)[:, None]
-    angles = 2 * np.pi * np.arange(frames) / frames
-    bend = 0.5 * u * u
-    flap = 0.08 * u * np.sin(2 * np.pi * f / 8 + 2 * u)
-    x = u + bend * np.cos(angles)[:, None]
-    z = bend * np.sin(angles)[:, None] + flap
-    y = np.broadcast_to(v, x.shape)
-    return np.stack([x, y, z], axis=2).astype(np.float32), angles
-
-
-def played_features(out, data, instances):
-    stage = Usd.Stage.Open(str(out))
-    template = data.templates["/Templates/Sheet"]
-    result = {}
-    for inst in instances:
-        prim = stage.GetPrimAtPath(f"/MotionGraph/Instances/{inst.name}")
-        frames = [prim.GetAttribute("motionGraph:sourceFrames").Get(t)[0] for t in range(1, 161)]
-        result[inst.name] = template.features[np.asarray(frames) - 1]
-    return result
 
 
 def test_static_instances_follow_an_arrow_that_turns(tmp_path):

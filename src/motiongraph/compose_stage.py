@@ -53,6 +53,7 @@ class ComposeResult:
     bytes_written: int
     seconds: dict[str, float] = field(default_factory=dict)
     redone: str = ""  # what was composed afresh, or what an edit reused and redid
+    replayed: dict[str, tuple[int, int]] = field(default_factory=dict)  # edited: frames
 
 
 @dataclass(frozen=True)
@@ -147,7 +148,7 @@ def compose_stage(
     }
     input_path = os.path.realpath(stage.GetRootLayer().realPath)
     reason = "--fresh" if fresh else fresh_reason(state, input_path, state_settings)
-    edit = None if reason else find_edit(state, instances, layers, settings.fps)
+    edit = None if reason else find_edit(state, instances, layers)
     phase("scene")
 
     plans: dict[str, list[GroupPlan]] = {}
@@ -155,12 +156,16 @@ def compose_stage(
     for path, template in data.templates.items():
         members = [inst for inst in instances if inst.template == path]
         earlier = None if edit is None else [edit.earlier.get(inst.name) for inst in members]
-        if earlier and all(e is not None and not e.active.any() for e in earlier):
+        if earlier and all(e is not None and not e.changed.any() for e in earlier):
             plans.update((inst.name, e.plans) for inst, e in zip(members, earlier, strict=True))
         elif members:
             tasks.append((layers[path], template, members, settings, earlier))
     for (_, template, members, *_), planned in zip(tasks, _plan(tasks, workers), strict=True):
         plans.update((inst.name, plan) for inst, plan in zip(members, planned, strict=True))
+        if edit is not None:
+            for inst in members:
+                if inst.name in edit.earlier:
+                    edit.replayed(inst.name, plans[inst.name])
         progress(f"{template.path}: planned {len(members)} instances x {length} frames")
     phase("synthesize")
 
@@ -214,7 +219,8 @@ def compose_stage(
     else:
         linked = sum(job.same_as is not None for job in jobs)
         redone = f"edited: {edit.describe()}; {linked} of {len(jobs)} chunks reused"
-    return ComposeResult(len(instances), length, len(jobs) + 1, total, seconds, redone)
+    spans = {} if edit is None else edit.spans
+    return ComposeResult(len(instances), length, len(jobs) + 1, total, seconds, redone, spans)
 
 
 def _jobs(files, instances, plans, edit, state, earlier_folder, length) -> list[ChunkJob]:

@@ -5,8 +5,9 @@ compose keeps a RunState beside its chunks. On the next run, every instance is o
 - kept: same template (and analysis), place, scale, and the same constraint curve and
   transform at every frame: its motion is kept as it is;
 - edited: the same, except at some frames (an arrow's key moved, the output grew): its
-  walks are re-solved on those frames plus MARGIN_SECONDS either side, with everything else
-  frozen, and only those frames are played and written again;
+  walks are re-solved on those frames plus a margin either side (plan_template), with
+  everything else frozen, and only the frames whose playback changed are played and
+  written again;
 - new: not in the earlier result, moved, rescaled, or its template's data changed: it is
   planned from scratch (against its neighbours' kept walks).
 
@@ -23,9 +24,9 @@ import numpy as np
 from motiongraph.analysis import MotionGraphLayer
 from motiongraph.run_state import Record, RunState
 from motiongraph.scene.instance import Instance
+from motiongraph.synthesis.playback import timelines
 from motiongraph.synthesis.synthesize import UNSOLVED, Earlier, GroupPlan
 
-MARGIN_SECONDS = 1.0  # re-solved beyond each end of a changed stretch, to reconnect
 # Settings whose change touches every instance (frames, a length, is an edit of its own).
 GLOBAL_SETTINGS = ("seed", "constraintWeight", "transitionWeight", "timeCodesPerSecond", "start")
 
@@ -35,13 +36,24 @@ class Edit:
     """How each instance of the new run relates to the earlier result."""
 
     earlier: dict[str, Earlier] = field(default_factory=dict)  # kept and edited instances
-    spans: dict[str, tuple[int, int]] = field(default_factory=dict)  # edited: frames redone
+    spans: dict[str, tuple[int, int]] = field(default_factory=dict)  # edited: frames replayed
     new: list[str] = field(default_factory=list)
     removed: list[str] = field(default_factory=list)
 
     @property
     def kept(self) -> list[str]:
         return [name for name in self.earlier if name not in self.spans]
+
+    def replayed(self, name: str, plans: list[GroupPlan]) -> None:
+        """Record the output frames an edited instance's new plans play differently."""
+        earlier = self.earlier[name].plans
+        differs = np.zeros(plans[0].frames.size, dtype=bool)
+        for old, new in zip(earlier, plans, strict=True):
+            for a, b in zip(timelines(old), timelines(new), strict=True):
+                differs |= a != b
+        if differs.any():
+            frames = np.flatnonzero(differs)
+            self.spans[name] = (int(frames[0]), int(frames[-1]) + 1)
 
     def describe(self) -> str:
         parts = [f"{len(self.kept)} kept", f"{len(self.spans)} re-synthesized"]
@@ -68,14 +80,11 @@ def fresh_reason(state: RunState | None, input_path: str, settings: dict) -> str
 
 
 def find_edit(
-    state: RunState,
-    instances: list[Instance],
-    layers: dict[str, MotionGraphLayer],
-    fps: float,
+    state: RunState, instances: list[Instance], layers: dict[str, MotionGraphLayer]
 ) -> Edit:
-    """Sort the new run's instances into kept, edited and new against the earlier state."""
+    """Sort the new run's instances into those it can edit and new ones, against the
+    earlier state; Edit.replayed then records what each edited one plays differently."""
     edit = Edit()
-    margin = max(1, int(round(MARGIN_SECONDS * fps)))
     names = {inst.name for inst in instances}
     edit.removed = sorted(set(state.records) - names)
     for inst in instances:
@@ -84,12 +93,8 @@ def find_edit(
             edit.new.append(inst.name)
             continue
         length = inst.constraint.shape[0]
-        changed = _changed_frames(record, inst)
-        active = _grow(changed, margin)
-        edit.earlier[inst.name] = Earlier([_fit(plan, length) for plan in record.plans], active)
-        if active.any():
-            frames = np.flatnonzero(active)
-            edit.spans[inst.name] = (int(frames[0]), int(frames[-1]) + 1)
+        plans = [_fit(plan, length) for plan in record.plans]
+        edit.earlier[inst.name] = Earlier(plans, _changed_frames(record, inst))
     return edit
 
 
@@ -119,14 +124,6 @@ def _changed_frames(record: Record, inst: Instance) -> np.ndarray:
         | (record.yaws[:common] != inst.yaws[:common])
     )
     return changed
-
-
-def _grow(mask: np.ndarray, reach: int) -> np.ndarray:
-    """mask grown by `reach` frames both ways."""
-    if not mask.any():
-        return mask
-    kernel = np.ones(2 * reach + 1)
-    return np.convolve(mask.astype(float), kernel, mode="same") > 0
 
 
 def _fit(plan: GroupPlan, length: int) -> GroupPlan:

@@ -51,6 +51,9 @@ COUPLING_WEIGHT = 10.0  # per output frame, per squared edge length of border mi
 COUPLING_LIMIT = 0.1  # mean coupling cost above which a group plays its partner's frames
 UNSOLVED = -1_000_000  # the frame of a walk not solved yet: no frame is near it
 MEMORY_ELEMENTS = 3_000_000  # instances solved per batch: about this many cost entries
+MARGIN_SECONDS = 1.0  # an edit re-solves this far beyond each end of a changed stretch...
+WIDENING = 4  # ...and WIDENING times as far, up to WIDENINGS times, where that is too short
+WIDENINGS = 2
 
 
 @dataclass(frozen=True)
@@ -80,7 +83,7 @@ class Earlier:
     """An instance's plans from an earlier run, and the output frames an edit opened."""
 
     plans: list[GroupPlan]  # one per group, over the new output length
-    active: np.ndarray  # (L,) bool: frames that may change; the others stay as they were
+    changed: np.ndarray  # (L,) bool: output frames whose constraint the edit changed
 
 
 def plan_template(
@@ -97,17 +100,19 @@ def plan_template(
     groups of one instance may drift apart in time but never tear where they meet.
 
     earlier (one entry per instance, None for an instance planned from scratch) turns this
-    into an edit: each earlier walk is kept outside its active frames and re-solved inside
-    them by subsequence replacement with its boundaries frozen, so its motion runs on
-    unchanged into and out of them."""
+    into an edit: each earlier walk is re-solved by subsequence replacement over its
+    changed frames and a margin around them (widened where the walk cannot reach the new
+    constraint in time), with everything else frozen, so its motion runs on unchanged into
+    and out of the re-solved frames. An instance with no changed frames keeps its plans."""
     earlier = earlier or [None] * len(instances)
     rngs = [instance_rng(settings.seed, inst.name) for inst in instances]
     draws = [[rng.spawn(1)[0] for _ in layer.groups] for rng in rngs]
     constraint = np.stack([inst.constraint for inst in instances])  # (N, L, 3)
     length = constraint.shape[1]
-    active = np.stack(
-        [np.ones(length, bool) if e is None else np.asarray(e.active, bool) for e in earlier]
+    changed = np.stack(
+        [np.ones(length, bool) if e is None else np.asarray(e.changed, bool) for e in earlier]
     )
+    active = _dilate(changed, _margin(settings))  # widened in place where needed
     neighbours = _neighbours(instances)
     classes = _colour_classes(neighbours)
     borders = border_costs(template, layer)
@@ -118,6 +123,17 @@ def plan_template(
         for h in range(g):
             if (g, h) in borders:
                 coupling += np.moveaxis(borders[g, h][0][:, walks[h]], 0, -1)
+        partner = _partner(borders, g)
+        # An edited instance whose group played its partner's frames goes on doing so (its
+        # earlier walk is the partner's, not one of this group's graph).
+        follows = np.array(
+            [
+                e is not None
+                and partner is not None
+                and np.array_equal(e.plans[g].frames, e.plans[partner].frames)
+                for e in earlier
+            ]
+        )
         plans = _plan_group(
             group,
             template.features,
@@ -128,21 +144,16 @@ def plan_template(
             classes,
             settings,
             [None if e is None else e.plans[g] for e in earlier],
+            changed & ~follows[:, None],
             active,
         )
-        partner = _partner(borders, g)
         if partner is not None:
             # Where the border cannot agree, play what the partner plays: the source
-            # motion itself, which never tears. An edited instance keeps its earlier
-            # choice, so that nothing changes outside the frames the edit opened.
-            frames = np.stack([plan.frames for plan in plans])
+            # motion itself, which never tears. (Only for a new walk: an edited one keeps
+            # its earlier choice, so nothing changes outside the frames the edit opened.)
+            frames = np.maximum(np.stack([plan.frames for plan in plans]), 0)
             torn = np.take_along_axis(coupling, frames[:, :, None], axis=2).mean(axis=(1, 2))
-            follows = [
-                torn[n] > COUPLING_LIMIT
-                if e is None
-                else np.array_equal(e.plans[g].frames, e.plans[partner].frames)
-                for n, e in enumerate(earlier)
-            ]
+            follows |= np.array([e is None for e in earlier]) & (torn > COUPLING_LIMIT)
             plans = [
                 per_group[partner][n] if follow else plan
                 for n, (plan, follow) in enumerate(zip(plans, follows, strict=True))
@@ -183,6 +194,7 @@ def _plan_group(
     classes: list[np.ndarray],
     settings: Settings,
     earlier: list[GroupPlan | None],
+    changed: np.ndarray,
     active: np.ndarray,
 ) -> list[GroupPlan]:
     count, length = constraint.shape[:2]
@@ -193,7 +205,8 @@ def _plan_group(
     edges = make_edges(group.kept, group.sources, group.targets, relative, group.blends)
     spread = np.stack([np.exp(COST_SPREAD * r.standard_normal(edges.sources.size)) for r in rngs])
     jump_costs = edges.costs[None] * spread + settings.transition_weight
-    base = settings.constraint_weight * _feature_distance(constraint, features) + coupling
+    distance = _feature_distance(constraint, features)
+    base = settings.constraint_weight * distance + coupling
     base[:, :, ~group.kept] = BLOCKED
     first = _feature_distance(constraint[:, :1], features)[:, 0]  # (N, F)
     first[:, ~group.kept] = np.inf
@@ -205,10 +218,9 @@ def _plan_group(
         open_starts[n, allowed] = 0.0
         # The first group draws its start; later ones start where their border agrees.
         starts[n, allowed if coupled else rng.choice(allowed)] = 0.0
-    # Frames a new walk may change: the active ones, less a hold next to frozen ones, so
-    # that the blends of new transitions stay inside the active frames.
-    frozen = np.pad(~active, ((0, 0), (edges.hold, edges.hold)))
-    free = active & ~_dilate(frozen, edges.hold)[:, edges.hold : -edges.hold]
+    unsolved = np.array([plan is None for plan in earlier])
+    edited = ~unsolved & changed.any(axis=1)
+    free = _free(active & (unsolved | edited)[:, None], edges.hold)
 
     walks = np.full((count, length), UNSOLVED, dtype=np.int64)
     jumps: list[np.ndarray] = [np.zeros(0, dtype=np.int64)] * count
@@ -217,7 +229,6 @@ def _plan_group(
             walks[n], jumps[n] = plan.frames, plan.jumps
     # First pass, one colour class after another: each class already avoids what the
     # neighbours solved before it play (an unsolved walk is far from every frame).
-    unsolved = np.array([plan is None for plan in earlier])
     batch = max(1, MEMORY_ELEMENTS // (length * frames))
     for members in classes:
         members = members[unsolved[members]]
@@ -229,13 +240,29 @@ def _plan_group(
             for n, times in zip(chunk, found, strict=True):
                 jumps[n] = times
     problem = _Problem(base, edges, jump_costs, neighbours, settings, open_starts, free)
-    # An edited walk is re-solved over each stretch of its free frames, first of all.
-    edited = ~unsolved & free.any(axis=1)
-    for lo, hi, members in _stretches(free, edited):
-        for part in classes:
-            part = part[np.isin(part, members)]
-            if part.size:
-                _replace(walks, jumps, part, lo, hi, problem)
+    # An edited walk is re-solved over each stretch of its free frames, first of all. Where
+    # it cannot close half the gap from its earlier walk to the best frames for its changed
+    # constraint (its graph needs a longer run-up to get there), the margin is widened.
+    # (A later group follows its border with the earlier ones more than the constraint.)
+    before = _played(distance, walks)
+    best = np.where(group.kept, distance, np.inf).min(axis=2)
+    judged = changed & (walks >= 0)  # frames past an earlier end have nothing to compare
+    retry, margin = edited & ~coupling.any(axis=(1, 2)), _margin(settings)
+    for _ in range(WIDENINGS + 1):
+        for lo, hi, members in _stretches(free, retry):
+            for part in classes:
+                part = part[np.isin(part, members)]
+                if part.size:
+                    _replace(walks, jumps, part, lo, hi, problem)
+        retry &= (
+            _mean(_played(distance, walks), judged)
+            > _mean(best + 0.5 * (before - best), judged) + 1e-6
+        )
+        if not retry.any():
+            break
+        margin *= WIDENING
+        active[retry] = _dilate(changed[retry], margin)
+        free[retry] = _free(active[retry], edges.hold)
 
     window = max(int(WINDOW_SECONDS * settings.fps), 2 * edges.hold + 1)
     # Global passes: re-solve the windows where an instance plays what a neighbour plays for
@@ -264,7 +291,9 @@ def _plan_group(
         for a, b, c in zip(group.sources, group.targets, group.blends, strict=True)
     }
     return [
-        GroupPlan(
+        plan
+        if plan is not None and not free[n].any()  # kept as it was
+        else GroupPlan(
             walks[n],
             jumps[n],
             np.array(
@@ -272,7 +301,7 @@ def _plan_group(
                 dtype=np.int64,
             ),
         )
-        for n in range(count)
+        for n, plan in enumerate(earlier)
     ]
 
 
@@ -287,6 +316,28 @@ class _Problem:
     settings: Settings
     open_starts: np.ndarray  # (N, F) the frames a walk may start on
     free: np.ndarray  # (N, L) the frames a walk may change
+
+
+def _margin(settings: Settings) -> int:
+    return max(1, int(round(MARGIN_SECONDS * settings.fps)))
+
+
+def _free(active: np.ndarray, hold: int) -> np.ndarray:
+    """The active frames less a hold next to frozen ones: a new walk may change those, and
+    the blends of its transitions stay inside the active frames."""
+    frozen = np.pad(~active, ((0, 0), (hold, hold)))
+    return active & ~_dilate(frozen, hold)[:, hold:-hold]
+
+
+def _played(distance: np.ndarray, walks: np.ndarray) -> np.ndarray:
+    """distance (N, L, F) at the frames the walks (N, L) play (0 where not solved yet)."""
+    played = np.take_along_axis(distance, np.maximum(walks, 0)[:, :, None], 2)[..., 0]
+    return np.where(walks >= 0, played, 0.0)
+
+
+def _mean(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """Per row, the mean of values where mask (0 where none)."""
+    return (values * mask).sum(axis=1) / np.maximum(mask.sum(axis=1), 1)
 
 
 def _dilate(mask: np.ndarray, reach: int) -> np.ndarray:
@@ -350,7 +401,7 @@ def _replace(
             if (new[i, pinned[i]] != walks[n, a:b][pinned[i]]).any():
                 continue  # could not rejoin the pinned walk: keep the old one
             walks[n, a:b] = new[i]
-            kept = jumps[n][(jumps[n] < a) | (jumps[n] >= b)]
+            kept = jumps[n][(jumps[n] <= a) | (jumps[n] >= b)]  # (no new one at a)
             jumps[n] = np.sort(np.r_[kept, new_jumps[i] + a])
 
 

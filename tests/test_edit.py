@@ -1,0 +1,227 @@
+"""Incremental compose: a rerun after an edit redoes only what the edit touched."""
+
+import os
+
+import numpy as np
+import pytest
+from pxr import Gf, Sdf, Usd, UsdGeom, Vt
+from stages import define_template, make_stage, played_features, points_of, turning_stage
+
+from motiongraph import compose_stage as compose_module
+from motiongraph import metrics
+from motiongraph.cli import main
+from motiongraph.compose_stage import compose_stage
+from motiongraph.errors import StageFileError
+from motiongraph.scene import design_scene
+from motiongraph.usd.read import read_stage
+
+
+def edit(file, change):
+    stage = Usd.Stage.Open(str(file))
+    change(stage)
+    stage.Save()
+
+
+def set_counts(stage, *counts):
+    counts_attr = stage.GetPrimAtPath("/World/Scatter").GetAttribute("motionGraph:counts")
+    counts_attr.Set(Vt.IntArray(list(counts)))
+
+
+def first_difference(before, after):
+    """The first frame at which each instance's points differ (None: never)."""
+    result = {}
+    for name, points in after.items():
+        differs = np.flatnonzero(np.abs(points - before[name]).max(axis=(1, 2)) > 0)
+        result[name] = int(differs[0]) if differs.size else None
+    return result
+
+
+def test_a_late_force_key_leaves_every_frame_before_its_window_as_it_was(tmp_path):
+    file = turning_stage(tmp_path, "fixed")
+    out = tmp_path / "out.usda"
+    compose_stage(file, out)
+    before = points_of(out, 160)
+
+    def turn_back(stage):  # the arrow turns back to +X from frame 110 (was: stays at +Z)
+        force = stage.GetPrimAtPath("/World/Wind").GetAttribute("motionGraph:force")
+        force.Set(Gf.Vec3f(0, 0, 0.6), 110)
+        force.Set(Gf.Vec3f(0.6, 0, 0), 125)
+        force.Set(Gf.Vec3f(0.6, 0, 0), 160)
+
+    edit(file, turn_back)
+    result = compose_stage(file, out)
+    assert result.redone.startswith("edited: 0 kept, 8 re-synthesized")
+    after = points_of(out, 160)
+    changed = first_difference(before, after)
+    for name, first in changed.items():
+        assert first is None or first >= result.replayed[name][0], name
+    assert sum(first is not None for first in changed.values()) >= 6
+    # Every instance keeps the start of its motion (a margin before the edited key is
+    # widened only where the walk needs a longer run-up to meet the new flow).
+    assert all(lo > 0 for lo, _ in result.replayed.values())
+
+    # The edited frames follow the new flow, as a fresh compose would.
+    data = read_stage(file)
+    instances, _ = design_scene(data, 160, 1.0)
+    features = played_features(out, data, instances)
+    for inst in instances:
+        played = features[inst.name][135:]
+        to_new = np.linalg.norm(played - inst.constraint[145], axis=1).mean()
+        to_old = np.linalg.norm(played - inst.constraint[100], axis=1).mean()
+        assert to_new < to_old, inst.name
+
+
+def test_an_edited_result_meets_the_quality_bars_of_a_fresh_one(tmp_path):
+    file = turning_stage(tmp_path, "fixed")
+    out, fresh = tmp_path / "out.usda", tmp_path / "fresh.usda"
+    compose_stage(file, out)
+    edit(
+        file,
+        lambda stage: (
+            stage.GetPrimAtPath("/World/Wind")
+            .GetAttribute("motionGraph:force")
+            .Set(Gf.Vec3f(0.5, 0, 0.3), 120)
+        ),
+    )
+    compose_stage(file, out)
+    compose_stage(file, fresh)
+    data = read_stage(file)
+    source = data.templates["/Templates/Sheet"].points
+    from motiongraph.analysis.segment import mesh_edges
+
+    edges = mesh_edges(data.templates["/Templates/Sheet"])
+    for output in (out, fresh):
+        for name, points in points_of(output, 160).items():
+            assert metrics.pop_share(points, source) == 0, (output.name, name)
+            assert metrics.crack_share(points, source, edges) == 0, (output.name, name)
+
+
+def test_instances_outside_an_arrows_radius_keep_their_motion(tmp_path):
+    file = turning_stage(tmp_path, "fixed")
+
+    def add_gust(stage):
+        gust = stage.DefinePrim("/World/Gust", "MotionGraphForceArrow")
+        UsdGeom.XformCommonAPI(gust).SetTranslate((-10, 0, -10))
+        gust.GetAttribute("motionGraph:radius").Set(8.0)
+        gust.GetAttribute("motionGraph:force").Set(Gf.Vec3f(0, 0, 0.9))
+
+    edit(file, add_gust)
+    out = tmp_path / "out.usda"
+    compose_stage(file, out)
+    before = points_of(out)
+    edit(
+        file,
+        lambda stage: (
+            stage.GetPrimAtPath("/World/Gust")
+            .GetAttribute("motionGraph:force")
+            .Set(Gf.Vec3f(0.9, 0, 0))
+        ),
+    )
+    result = compose_stage(file, out)
+    data = read_stage(file)
+    instances, _ = design_scene(data, 100, 1.0)
+    corner = np.array([-10.0, 0, -10])
+    inside = {i.name for i in instances if np.linalg.norm(i.translations[0] - corner) < 8}
+    assert 0 < len(inside) < len(instances)
+    changed = first_difference(before, points_of(out))
+    for name, first in changed.items():
+        if name not in inside:
+            assert first is None, name
+    assert any(changed[name] is not None for name in inside)
+    assert f"{len(instances) - len(inside)} kept" in result.redone
+
+
+def test_a_template_edit_recomposes_only_its_instances(tmp_path):
+    file = make_stage(tmp_path, frames=90)
+
+    def add_second_template(stage):
+        define_template(stage, "/Templates/Other", frames=90, seed=5)
+        scatter = stage.GetPrimAtPath("/World/Scatter")
+        scatter.GetRelationship("motionGraph:templates").AddTarget(Sdf.Path("/Templates/Other"))
+        set_counts(stage, 4, 3)
+
+    edit(file, add_second_template)
+    out = tmp_path / "out.usda"
+    compose_stage(file, out)
+    before = points_of(out)
+
+    def bend_other(stage):
+        attr = stage.GetPrimAtPath("/Templates/Other").GetAttribute("points")
+        for t in attr.GetTimeSamples():
+            attr.Set(Vt.Vec3fArray.FromNumpy(1.1 * np.asarray(attr.Get(t))), t)
+
+    edit(file, bend_other)
+    result = compose_stage(file, out)
+    assert "4 kept, 0 re-synthesized, 3 new" in result.redone
+    for name, first in first_difference(before, points_of(out)).items():
+        assert (first is None) == name.startswith("Sheet_"), name
+
+
+def test_adding_instances_to_a_scatter_keeps_the_old_ones(tmp_path):
+    file = make_stage(tmp_path, frames=90)
+    out = tmp_path / "out.usda"
+    compose_stage(file, out)
+    before = points_of(out)
+    edit(file, lambda stage: set_counts(stage, 7))
+    result = compose_stage(file, out)
+    after = points_of(out)
+    assert len(after) == 7 and "4 kept, 0 re-synthesized, 3 new" in result.redone
+    for name, points in before.items():
+        assert np.array_equal(after[name], points), name
+
+
+def test_a_longer_output_keeps_the_frames_it_had(tmp_path):
+    file = make_stage(tmp_path, frames=90)
+    out = tmp_path / "out.usda"
+    compose_stage(file, out)
+    before = points_of(out)
+    result = compose_stage(file, out, frames=130)
+    after = points_of(out, 130)
+    assert "0 kept, 4 re-synthesized" in result.redone
+    assert all(lo >= 76 for lo, _ in result.replayed.values())
+    for name, points in before.items():
+        assert np.array_equal(after[name][:76], points[:76]), name
+    assert Usd.Stage.Open(str(out)).GetEndTimeCode() == 130
+    compose_stage(file, out, frames=60)
+    for name, points in points_of(out, 60).items():
+        assert np.array_equal(points, before[name][:60]), name
+    stage = Usd.Stage.Open(str(out))
+    prim = stage.GetPrimAtPath(f"/MotionGraph/Instances/{name}")
+    assert prim.GetAttribute("points").GetTimeSamples() == list(np.arange(1.0, 61.0))
+
+
+def test_nothing_changed_reuses_every_chunk_and_fresh_redoes_all(tmp_path, capsys):
+    file = make_stage(tmp_path, frames=90)
+    out = tmp_path / "out.usda"
+    assert main(["compose", str(file), "-o", str(out), "-q"]) == 0
+    assert "composed afresh (no earlier result)" in capsys.readouterr().out
+    before = points_of(out)
+    assert main(["compose", str(file), "-o", str(out), "-q"]) == 0
+    assert "4 kept, 0 re-synthesized, 0 new; 1 of 1 chunks reused" in capsys.readouterr().out
+    assert main(["compose", str(file), "-o", str(out), "-q", "--fresh"]) == 0
+    assert "composed afresh (--fresh)" in capsys.readouterr().out
+    assert main(["compose", str(file), "-o", str(out), "-q", "--seed", "9"]) == 0
+    assert "composed afresh (seed changed (0 -> 9))" in capsys.readouterr().out
+    assert len(os.listdir(tmp_path / "out.usda.motiongraph")) == 1
+    after = points_of(out)
+    assert before.keys() == after.keys()
+
+
+def test_a_failed_edit_leaves_the_earlier_output_as_it_was(tmp_path, monkeypatch):
+    file = make_stage(tmp_path, frames=90)
+    out = tmp_path / "out.usda"
+    compose_stage(file, out)
+    folder = tmp_path / "out.usda.motiongraph"
+    runs, root = os.listdir(folder), out.read_bytes()
+    before = points_of(out)
+    edit(file, lambda stage: set_counts(stage, 6))
+
+    def broken(*args, **kwargs):
+        raise StageFileError("disk full")
+
+    monkeypatch.setattr(compose_module, "write_chunk", broken)
+    with pytest.raises(StageFileError):
+        compose_stage(file, out)
+    assert os.listdir(folder) == runs and out.read_bytes() == root
+    after = points_of(out)
+    assert all(np.array_equal(after[name], before[name]) for name in before)
