@@ -53,7 +53,7 @@ UNSOLVED = -1_000_000  # the frame of a walk not solved yet: no frame is near it
 MEMORY_ELEMENTS = 3_000_000  # instances solved per batch: about this many cost entries
 MARGIN_SECONDS = 1.0  # an edit re-solves this far beyond each end of a changed stretch...
 WIDENING = 4  # ...and WIDENING times as far, up to WIDENINGS times, where that is too short
-WIDENINGS = 2
+WIDENINGS = 1
 
 
 @dataclass(frozen=True)
@@ -248,7 +248,7 @@ def _plan_group(
     best = np.where(group.kept, distance, np.inf).min(axis=2)
     judged = changed & (walks >= 0)  # frames past an earlier end have nothing to compare
     retry, margin = edited & ~coupling.any(axis=(1, 2)), _margin(settings)
-    for _ in range(WIDENINGS + 1):
+    for widened in range(WIDENINGS + 1):
         for lo, hi, members in _stretches(free, retry):
             for part in classes:
                 part = part[np.isin(part, members)]
@@ -258,7 +258,7 @@ def _plan_group(
             _mean(_played(distance, walks), judged)
             > _mean(best + 0.5 * (before - best), judged) + 1e-6
         )
-        if not retry.any():
+        if widened == WIDENINGS or not retry.any():
             break
         margin *= WIDENING
         active[retry] = _dilate(changed[retry], margin)

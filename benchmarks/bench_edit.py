@@ -1,0 +1,90 @@
+"""Time an incremental compose after one force keyframe edit beside a fresh compose of the
+same edited stage, in the same run.
+
+    python benchmarks/bench_edit.py [--flags 100] [--frames 480] [--rounds 3]
+
+The field is bench_compose's (the sample flag field enlarged). Its wind arrow gets a key at
+3/4 of the output holding the value it has there, so that changing its last key changes
+the flow over the last quarter only. Each round composes the unedited field, changes the
+last key, then times the incremental compose into that output and a fresh compose of the
+edited stage into another, and puts the key back. Medians over the rounds are printed, with
+seconds per phase and what the edit reused.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+from bench_compose import make_field
+from pxr import Gf, Usd
+
+from motiongraph.compose_stage import compose_stage
+
+ARROW = "/World/WindWest"
+
+
+def set_last_key(file: Path, value: Gf.Vec3f) -> None:
+    stage = Usd.Stage.Open(str(file))
+    force = stage.GetPrimAtPath(ARROW).GetAttribute("motionGraph:force")
+    force.Set(value, force.GetTimeSamples()[-1])
+    stage.Save()
+
+
+def hold_at(file: Path, frame: float) -> Gf.Vec3f:
+    """Key the arrow's force at `frame` with the value it has there; return its last key."""
+    stage = Usd.Stage.Open(str(file))
+    force = stage.GetPrimAtPath(ARROW).GetAttribute("motionGraph:force")
+    force.Set(force.Get(frame), frame)
+    stage.Save()
+    return force.Get(force.GetTimeSamples()[-1])
+
+
+def timed(**kwargs):
+    start = time.perf_counter()
+    result = compose_stage(**kwargs)
+    return time.perf_counter() - start, result
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--flags", type=int, default=100)
+    parser.add_argument("--frames", type=int, default=480)
+    parser.add_argument("--rounds", type=int, default=3)
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        file = make_field(folder, args.flags, args.frames)
+        original = hold_at(file, 1 + 0.75 * (args.frames - 1))
+        edited = Gf.Vec3f(-original[2], original[1], original[0])  # a quarter turn
+        out, fresh = folder / "out" / "field.usda", folder / "fresh" / "field.usda"
+        incremental_times, fresh_times = [], []
+        for _ in range(args.rounds):
+            set_last_key(file, original)
+            compose_stage(file=file, output=out, fresh=True)
+            set_last_key(file, edited)
+            seconds, edit = timed(file=file, output=out)
+            incremental_times.append(seconds)
+            seconds, full = timed(file=file, output=fresh, fresh=True)
+            fresh_times.append(seconds)
+        for name, times, result in (
+            ("incremental", incremental_times, edit),
+            ("fresh", fresh_times, full),
+        ):
+            phases = ", ".join(f"{k} {v:.2f} s" for k, v in result.seconds.items())
+            print(
+                f"{name}: median {statistics.median(times):.2f} s of {len(times)} "
+                f"({phases}; last round)"
+            )
+        print(f"  the edit: {edit.redone}")
+        ratio = statistics.median(
+            a / b for a, b in zip(incremental_times, fresh_times, strict=True)
+        )
+        print(f"incremental / fresh: {ratio:.2f} (median of per-round ratios)")
+
+
+if __name__ == "__main__":
+    main()
