@@ -105,9 +105,15 @@ def inspect_command(stage: str, as_json: bool) -> None:
     is_flag=True,
     help="Compose everything anew, ignoring an earlier result at OUTPUT.",
 )
+@click.option(
+    "--watch",
+    is_flag=True,
+    help="Keep running: recompose (incrementally) after every save of STAGE or of any "
+    "layer or asset it uses, one line per run; Ctrl-C stops.",
+)
 @QUIET
 def compose_command(
-    stage: str, output: str, frames, seed, workers: int, fresh: bool, quiet: bool
+    stage: str, output: str, frames, seed, workers: int, fresh: bool, watch: bool, quiet: bool
 ) -> None:
     """Compose STAGE into a layered output stage in which every duplicate plays its own
     long motion that follows the force arrows and paths authored in STAGE.
@@ -117,17 +123,36 @@ def compose_command(
     the instances a scatter added."""
     from motiongraph.compose_stage import compose_stage
 
-    result = compose_stage(
-        stage,
-        output,
-        frames=frames,
-        seed=seed,
-        workers=workers,
-        fresh=fresh,
-        command=_command_line(),
-        progress=_progress(quiet),
+    def run(fresh: bool = fresh) -> str:
+        result = compose_stage(
+            stage,
+            output,
+            frames=frames,
+            seed=seed,
+            workers=workers,
+            fresh=fresh,
+            command=_command_line(),
+            progress=_progress(quiet),
+        )
+        return _compose_summary(output, result)
+
+    if not watch:
+        click.echo(run())
+        return
+    from motiongraph.watch import watch as watch_stage
+    from motiongraph.watch import watched_files
+
+    try:
+        click.echo(run())
+    except MotionGraphError as error:  # a broken stage: say so and wait for a fix
+        click.echo(f"motiongraph: error: {error}", err=True)
+    click.echo(
+        f"watching {len(watched_files(stage))} files used by {stage}; Ctrl-C stops", err=True
     )
-    click.echo(_compose_summary(output, result))
+    try:
+        watch_stage(stage, lambda: run(False), click.echo)
+    except KeyboardInterrupt:
+        click.echo("stopped watching", err=True)
 
 
 def _compose_summary(output: str, result) -> str:

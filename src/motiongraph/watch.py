@@ -1,0 +1,94 @@
+"""`motiongraph compose --watch`: recompose after every save of the stage or of anything it
+uses, incrementally, until stopped.
+
+The watch list is every layer and asset the stage depends on (UsdUtils finds sublayers,
+references, payloads, clips and plain assets such as textures), taken again after each run
+so that a newly referenced file is watched too. A change counts once it has settled: the
+files look the same on two polls in a row, so an editor that saves in several writes
+triggers one run. Before each run the changed layers are reloaded from disk, because USD
+keeps layers it has open and would otherwise compose the old contents.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import time
+from collections.abc import Callable
+
+from pxr import Sdf, Tf, UsdUtils
+
+from motiongraph.errors import MotionGraphError
+
+POLL_SECONDS = 0.3
+
+
+def watched_files(file: str) -> list[str]:
+    """The stage's root file and every file it depends on (the root alone when it does not
+    read)."""
+    files = {os.path.abspath(file)}
+    try:
+        layers, assets, _ = UsdUtils.ComputeAllDependencies(Sdf.AssetPath(os.fspath(file)))
+    except Exception:  # a broken stage: watch its root until it reads again
+        return sorted(files)
+    files.update(os.path.abspath(layer.realPath) for layer in layers if layer.realPath)
+    files.update(os.path.abspath(asset) for asset in assets if asset)
+    return sorted(files)
+
+
+def _signature(files: list[str]) -> dict[str, tuple[int, int] | None]:
+    result = {}
+    for path in files:
+        try:
+            info = os.stat(path)
+            result[path] = (info.st_mtime_ns, info.st_size)
+        except OSError:
+            result[path] = None
+    return result
+
+
+def watch(
+    file: str,
+    compose: Callable[[], str],
+    report: Callable[[str], None],
+    stop: Callable[[], bool] = lambda: False,
+    poll: float = POLL_SECONDS,
+) -> None:
+    """Run compose() (which returns a one-line summary) after each settled change of the
+    watched files, reporting one line per run; an error is reported and watching goes on.
+    Returns when stop() is true; Ctrl-C (KeyboardInterrupt) is the caller's to catch."""
+    files = watched_files(file)
+    seen = _signature(files)
+    pending: dict | None = None
+    while not stop():
+        time.sleep(poll)
+        now = _signature(files)
+        if now == seen:
+            pending = None
+            continue
+        if now != pending:  # still being written: wait for it to settle
+            pending = now
+            continue
+        changed = [os.path.basename(p) for p in files if now[p] != seen[p]]
+        seen, pending = now, None
+        began = time.perf_counter()
+        try:
+            _reload(files)
+            summary = compose()
+        except MotionGraphError as error:
+            summary = f"error: {error}"
+        report(
+            f"{time.strftime('%H:%M:%S')} {', '.join(changed)} changed: {summary} "
+            f"({time.perf_counter() - began:.1f} s)"
+        )
+        files = watched_files(file)
+        seen = _signature(files)
+
+
+def _reload(files: list[str]) -> None:
+    """Reload the layers USD still holds whose files changed on disk."""
+    for path in files:
+        layer = Sdf.Layer.Find(path)
+        if layer is not None:  # unreadable now: opening the stage reports it in one line
+            with contextlib.suppress(Tf.ErrorException):
+                layer.Reload()

@@ -1,0 +1,74 @@
+"""`compose --watch`: each settled save recomposes incrementally; errors keep it watching."""
+
+from pxr import Gf, Usd
+from stages import make_stage
+
+from motiongraph.compose_stage import compose_stage
+from motiongraph.watch import watch, watched_files
+
+
+def test_watch_recomposes_after_each_save_and_survives_a_broken_stage(tmp_path):
+    file = make_stage(tmp_path, frames=90)
+    out = tmp_path / "out.usda"
+    compose_stage(file, out)
+    good = file.read_text()
+    lines: list[str] = []
+
+    def move_key():
+        stage = Usd.Stage.Open(str(file))
+        stage.GetPrimAtPath("/World/Wind").GetAttribute("motionGraph:force").Set(
+            Gf.Vec3f(0.2, 0, 0.7), 80
+        )
+        stage.Save()
+
+    # The user's session, one step per poll: save an edit, break the file, mend it.
+    steps = iter(
+        [
+            move_key,
+            lambda: file.write_text(good.replace("def ", "dfe ", 1)),
+            lambda: file.write_text(good),
+        ]
+    )
+    waiting = {"runs": 0}
+
+    def stop() -> bool:
+        if len(lines) == waiting["runs"]:
+            step = next(steps, None)
+            if step is None:
+                return True
+            step()
+            waiting["runs"] += 1
+        return False
+
+    watch(str(file), lambda: compose_stage(file, out).redone, lines.append, stop, poll=0.05)
+    assert len(lines) == 3
+    assert "scene.usda changed: edited:" in lines[0] and "re-synthesized" in lines[0]
+    assert "error:" in lines[1] and "scene.usda" in lines[1]
+    assert "edited:" in lines[2]
+    assert Usd.Stage.Open(str(out)).GetEndTimeCode() == 100
+
+
+def test_the_watch_list_holds_every_layer_the_stage_uses(tmp_path):
+    file = make_stage(tmp_path, frames=30)
+    over = tmp_path / "shot.usda"
+    layer = Usd.Stage.CreateNew(str(over))
+    layer.GetRootLayer().subLayerPaths.append("./scene.usda")
+    layer.GetRootLayer().Save()
+    assert set(watched_files(str(over))) == {str(over), str(file)}
+    assert watched_files(str(tmp_path / "missing.usda")) == [str(tmp_path / "missing.usda")]
+
+
+def test_ctrl_c_ends_the_watch_cleanly(tmp_path, monkeypatch, capsys):
+    import motiongraph.watch
+    from motiongraph.cli import main
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(motiongraph.watch, "watch", interrupted)
+    file = make_stage(tmp_path, frames=30)
+    out = tmp_path / "out.usda"
+    assert main(["compose", str(file), "-o", str(out), "--watch", "-q"]) == 0
+    captured = capsys.readouterr()
+    assert "composed afresh" in captured.out
+    assert "Ctrl-C stops" in captured.err and "stopped watching" in captured.err
