@@ -372,6 +372,11 @@ def _replace(
     holds after it let the new walk rejoin through an old transition there."""
     edges, base = problem.edges, problem.base
     length = walks.shape[1]
+    # Only the free frames in the window change: search from the first to the last of them.
+    free = np.flatnonzero(problem.free[members, lo:hi].any(axis=0))
+    if free.size == 0:
+        return
+    lo, hi = lo + int(free[0]), lo + int(free[-1]) + 1
     a, b = max(0, lo - edges.hold), min(length, hi + 2 * edges.hold)
     frames = base.shape[2]
     pieces = max(1, members.size * (b - a) * frames // MEMORY_ELEMENTS + 1)
