@@ -114,7 +114,6 @@ def plan_template(
     )
     active = _dilate(changed, _margin(settings))  # widened in place where needed
     neighbours = _neighbours(instances)
-    classes = _colour_classes(neighbours)
     borders = border_costs(template, layer)
     walks: list[np.ndarray] = []
     per_group = []
@@ -141,7 +140,6 @@ def plan_template(
             coupling,
             [d[g] for d in draws],
             neighbours,
-            classes,
             settings,
             [None if e is None else e.plans[g] for e in earlier],
             changed & ~follows[:, None],
@@ -191,7 +189,6 @@ def _plan_group(
     coupling: np.ndarray,
     rngs: list[np.random.Generator],
     neighbours: np.ndarray,
-    classes: list[np.ndarray],
     settings: Settings,
     earlier: list[GroupPlan | None],
     changed: np.ndarray,
@@ -230,8 +227,7 @@ def _plan_group(
     # First pass, one colour class after another: each class already avoids what the
     # neighbours solved before it play (an unsolved walk is far from every frame).
     batch = max(1, MEMORY_ELEMENTS // (length * frames))
-    for members in classes:
-        members = members[unsolved[members]]
+    for members in _colour_classes(neighbours, np.flatnonzero(unsolved)):
         for chunk in np.array_split(members, max(1, -(-members.size // batch))):
             if chunk.size == 0:
                 continue
@@ -250,10 +246,8 @@ def _plan_group(
     retry, margin = edited & ~coupling.any(axis=(1, 2)), _margin(settings)
     for widened in range(WIDENINGS + 1):
         for lo, hi, members in _stretches(free, retry):
-            for part in classes:
-                part = part[np.isin(part, members)]
-                if part.size:
-                    _replace(walks, jumps, part, lo, hi, problem)
+            for part in _colour_classes(neighbours, members):
+                _replace(walks, jumps, part, lo, hi, problem)
         retry &= (
             _mean(_played(distance, walks), judged)
             > _mean(best + 0.5 * (before - best), judged) + 1e-6
@@ -282,10 +276,9 @@ def _plan_group(
         conflicts &= free
         for start in range(0, length, window // 2):
             lo, hi = start, min(length, start + window)
-            for members in classes:
-                members = members[conflicts[members, lo:hi].any(axis=1)]
-                if members.size:
-                    _replace(walks, jumps, members, lo, hi, problem, repeat_weight=weight)
+            moving = np.flatnonzero(conflicts[:, lo:hi].any(axis=1))
+            for members in _colour_classes(neighbours, moving):
+                _replace(walks, jumps, members, lo, hi, problem, repeat_weight=weight)
     blend_of = {
         (int(a), int(b)): int(c)
         for a, b, c in zip(group.sources, group.targets, group.blends, strict=True)
@@ -457,18 +450,23 @@ def _neighbours(instances: list[Instance]) -> np.ndarray:
     return np.asarray(nearest).reshape(len(instances), k)[:, 1:]
 
 
-def _colour_classes(neighbours: np.ndarray) -> list[np.ndarray]:
-    """Greedy colouring: no two instances in a class are neighbours either way."""
-    count = len(neighbours)
-    linked = [set(map(int, row)) for row in neighbours]
-    for n, row in enumerate(neighbours):
-        for m in row:
-            linked[int(m)].add(n)
-    colour = np.full(count, -1)
-    for n in range(count):
-        used = {colour[m] for m in linked[n] if colour[m] >= 0}
-        colour[n] = next(c for c in range(count + 1) if c not in used)
-    return [np.flatnonzero(colour == c) for c in range(colour.max() + 1)]
+def _colour_classes(neighbours: np.ndarray, members: np.ndarray) -> list[np.ndarray]:
+    """Greedy colouring of these instances: no two in a class are neighbours either way, so
+    a class can move at once. (Only the instances that move are coloured: the fewer the
+    classes, the fewer the searches.)"""
+    inside = set(map(int, members))
+    linked: dict[int, set[int]] = {n: set() for n in inside}
+    for n in inside:
+        for m in map(int, neighbours[n]):
+            if m in inside:
+                linked[n].add(m)
+                linked[m].add(n)
+    colour: dict[int, int] = {}
+    for n in sorted(inside):
+        used = {colour[m] for m in linked[n] if m in colour}
+        colour[n] = next(c for c in range(len(inside) + 1) if c not in used)
+    count = max(colour.values(), default=-1) + 1
+    return [np.array([n for n in sorted(inside) if colour[n] == c]) for c in range(count)]
 
 
 __all__ = ["Earlier", "GroupPlan", "Settings", "instance_rng", "plan_template"]
