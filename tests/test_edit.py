@@ -225,3 +225,26 @@ def test_a_failed_edit_leaves_the_earlier_output_as_it_was(tmp_path, monkeypatch
     assert os.listdir(folder) == runs and out.read_bytes() == root
     after = points_of(out)
     assert all(np.array_equal(after[name], before[name]) for name in before)
+
+
+def test_an_unreadable_state_composes_afresh(tmp_path):
+    file = make_stage(tmp_path, frames=90)
+    out = tmp_path / "out.usda"
+    compose_stage(file, out)
+    (state,) = (tmp_path / "out.usda.motiongraph").glob("run-*/state.npz")
+    state.write_bytes(b"not a state")
+    assert compose_stage(file, out).redone == "composed afresh (no earlier result)"
+    assert "4 kept" in compose_stage(file, out).redone
+
+
+def test_a_template_feature_edit_replans_its_instances(tmp_path):
+    file = make_stage(tmp_path, frames=90)
+    out = tmp_path / "out.usda"
+    compose_stage(file, out)
+    edit(
+        file,
+        lambda stage: stage.GetPrimAtPath("/Templates/Sheet")
+        .GetAttribute("motionGraph:feature")
+        .Set(Gf.Vec3f(0, 0, 0.5), 1),
+    )
+    assert "0 kept, 0 re-synthesized, 4 new" in compose_stage(file, out).redone

@@ -25,7 +25,7 @@ import numpy as np
 
 from motiongraph.analysis import MotionGraphLayer
 from motiongraph.analyze_stage import analyze_templates
-from motiongraph.edits import find_edit, fresh_reason
+from motiongraph.edits import find_edit, fresh_reason, template_hash
 from motiongraph.errors import ContractError, ParameterError
 from motiongraph.run_state import STATE_NAME, Record, RunState, load_state, save_state
 from motiongraph.scene import DefaultForceArrow, Instance, design_scene
@@ -148,7 +148,8 @@ def compose_stage(
     }
     input_path = os.path.realpath(stage.GetRootLayer().realPath)
     reason = "--fresh" if fresh else fresh_reason(state, input_path, state_settings)
-    edit = None if reason else find_edit(state, instances, layers)
+    hashes = {path: template_hash(template) for path, template in data.templates.items()}
+    edit = None if reason else find_edit(state, instances, hashes)
     phase("scene")
 
     plans: dict[str, list[GroupPlan]] = {}
@@ -192,6 +193,7 @@ def compose_stage(
             RunState(
                 input_path,
                 state_settings,
+                {p: hashes[p] for p in used},
                 {p: layers[p] for p in used},
                 {
                     inst.name: Record.of(inst, index, plans[inst.name])

@@ -8,8 +8,9 @@ compose keeps a RunState beside its chunks. On the next run, every instance is o
   walks are re-solved on those frames plus a margin either side (plan_template), with
   everything else frozen, and only the frames whose playback changed are played and
   written again;
-- new: not in the earlier result, moved, rescaled, or its template's data changed: it is
-  planned from scratch (against its neighbours' kept walks).
+- new: not in the earlier result, moved, rescaled, or its template changed (any of its
+  data: points, features, per-point attributes, settings): it is planned from scratch
+  (against its neighbours' kept walks).
 
 A change of seed, weights, frame rate or start time changes every instance: the run is
 then composed afresh, and `fresh_reason` says why.
@@ -17,13 +18,15 @@ then composed afresh, and `fresh_reason` says why.
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from motiongraph.analysis import MotionGraphLayer
 from motiongraph.run_state import Record, RunState
 from motiongraph.scene.instance import Instance
+from motiongraph.stage_data import Template
 from motiongraph.synthesis.playback import timelines
 from motiongraph.synthesis.synthesize import UNSOLVED, Earlier, GroupPlan
 
@@ -79,17 +82,16 @@ def fresh_reason(state: RunState | None, input_path: str, settings: dict) -> str
     return None
 
 
-def find_edit(
-    state: RunState, instances: list[Instance], layers: dict[str, MotionGraphLayer]
-) -> Edit:
+def find_edit(state: RunState, instances: list[Instance], templates: dict[str, str]) -> Edit:
     """Sort the new run's instances into those it can edit and new ones, against the
-    earlier state; Edit.replayed then records what each edited one plays differently."""
+    earlier state (templates: each template's template_hash); Edit.replayed then records
+    what each edited one plays differently."""
     edit = Edit()
     names = {inst.name for inst in instances}
     edit.removed = sorted(set(state.records) - names)
     for inst in instances:
         record = state.records.get(inst.name)
-        if record is None or not _same_instance(record, inst, state, layers):
+        if record is None or not _same_instance(record, inst, state, templates):
             edit.new.append(inst.name)
             continue
         length = inst.constraint.shape[0]
@@ -98,15 +100,35 @@ def find_edit(
     return edit
 
 
+def template_hash(template: Template) -> str:
+    """A hash of all of a template's data: features, per-point data and settings too (an
+    edit to any of them re-plans its instances)."""
+    digest = hashlib.sha256()
+
+    def add(value: object) -> None:
+        if isinstance(value, np.ndarray):
+            data = np.ascontiguousarray(value)
+            digest.update(f"{data.dtype.str}{data.shape}".encode())
+            digest.update(data.tobytes())
+        elif dataclasses.is_dataclass(value):
+            for item in dataclasses.fields(value):
+                add(getattr(value, item.name))
+        elif isinstance(value, tuple):
+            for item in value:
+                add(item)
+        else:
+            digest.update(repr(value).encode())
+
+    add(template)
+    return digest.hexdigest()
+
+
 def _same_instance(
-    record: Record, inst: Instance, state: RunState, layers: dict[str, MotionGraphLayer]
+    record: Record, inst: Instance, state: RunState, templates: dict[str, str]
 ) -> bool:
-    earlier = state.analyses.get(inst.template)
     return (
         record.template == inst.template
-        and earlier is not None
-        and earlier.data_hash == layers[inst.template].data_hash
-        and len(record.plans) == layers[inst.template].group_count
+        and state.templates.get(inst.template) == templates[inst.template]
         and record.scale == inst.scale
         and np.array_equal(record.translations[0], inst.translations[0])
     )

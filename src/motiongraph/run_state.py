@@ -23,7 +23,7 @@ from motiongraph.scene.instance import Instance
 from motiongraph.synthesis.synthesize import GroupPlan
 
 STATE_NAME = "state.npz"
-STATE_VERSION = 1
+STATE_VERSION = 2
 
 
 @dataclass(frozen=True)
@@ -55,6 +55,7 @@ class Record:
 class RunState:
     input: str  # the input stage's real path
     settings: dict  # the values the run used (seed, frames, weights, rate, start)
+    templates: dict[str, str]  # each template's edits.template_hash
     analyses: dict[str, MotionGraphLayer]
     records: dict[str, Record]  # by instance name
     chunks: list[str]  # chunk file names, in the run folder
@@ -65,6 +66,7 @@ def save_state(path: str, state: RunState) -> None:
         "version": STATE_VERSION,
         "input": state.input,
         "settings": state.settings,
+        "templates": state.templates,
         "chunks": state.chunks,
         "analyses": {},
         "records": {},
@@ -110,8 +112,12 @@ def load_state(path: str) -> RunState | None:
             if header.get("version") != STATE_VERSION:
                 return None
             arrays = {key: data[key] for key in data.files if key != "header"}
-    except (OSError, ValueError, KeyError, zipfile.BadZipFile):
+        return _state(header, arrays)
+    except (OSError, ValueError, KeyError, TypeError, zipfile.BadZipFile):
         return None
+
+
+def _state(header: dict, arrays: dict[str, np.ndarray]) -> RunState:
     analyses = {}
     for template, entry in header["analyses"].items():
         key = entry["key"]
@@ -141,7 +147,14 @@ def load_state(path: str) -> RunState | None:
                 GroupPlan(**_read(arrays, f"{key}.{g}", GroupPlan)) for g in range(entry["groups"])
             ],
         )
-    return RunState(header["input"], header["settings"], analyses, records, header["chunks"])
+    return RunState(
+        header["input"],
+        header["settings"],
+        header["templates"],
+        analyses,
+        records,
+        header["chunks"],
+    )
 
 
 def _fields(kind: type) -> list[dataclasses.Field]:
