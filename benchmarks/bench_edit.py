@@ -22,6 +22,7 @@ from pathlib import Path
 from bench_compose import make_field
 from pxr import Gf, Usd
 
+from motiongraph import compose_stage as compose_module
 from motiongraph.compose_stage import compose_stage
 
 ARROW = "/World/WindWest"
@@ -61,29 +62,35 @@ def main() -> None:
         original = hold_at(file, 1 + 0.75 * (args.frames - 1))
         edited = Gf.Vec3f(-original[2], original[1], original[0])  # a quarter turn
         out, fresh = folder / "out" / "field.usda", folder / "fresh" / "field.usda"
-        incremental_times, fresh_times = [], []
+        names = ("incremental cold", "incremental warm", "fresh cold", "fresh warm")
+        times: dict[str, list[float]] = {name: [] for name in names}
+        results = {}
         for _ in range(args.rounds):
-            set_last_key(file, original)
-            compose_stage(file=file, output=out, fresh=True)
-            set_last_key(file, edited)
-            seconds, edit = timed(file=file, output=out)
-            incremental_times.append(seconds)
-            seconds, full = timed(file=file, output=fresh, fresh=True)
-            fresh_times.append(seconds)
-        for name, times, result in (
-            ("incremental", incremental_times, edit),
-            ("fresh", fresh_times, full),
-        ):
+            for kind in ("cold", "warm"):
+                set_last_key(file, original)
+                compose_stage(file=file, output=out, fresh=True)
+                set_last_key(file, edited)
+                if kind == "cold":
+                    compose_module._RIGS.clear()
+                name = f"incremental {kind}"
+                seconds, results[name] = timed(file=file, output=out)
+                times[name].append(seconds)
+            compose_module._RIGS.clear()
+            for kind in ("cold", "warm"):  # the second fresh compose finds the first's cache
+                name = f"fresh {kind}"
+                seconds, results[name] = timed(file=file, output=fresh, fresh=True)
+                times[name].append(seconds)
+        for name, result in results.items():
             phases = ", ".join(f"{k} {v:.2f} s" for k, v in result.seconds.items())
             print(
-                f"{name}: median {statistics.median(times):.2f} s of {len(times)} "
+                f"{name}: median {statistics.median(times[name]):.2f} s of {len(times[name])} "
                 f"({phases}; last round)"
             )
-        print(f"  the edit: {edit.redone}")
-        ratio = statistics.median(
-            a / b for a, b in zip(incremental_times, fresh_times, strict=True)
-        )
-        print(f"incremental / fresh: {ratio:.2f} (median of per-round ratios)")
+        print(f"  the edit: {results['incremental cold'].redone}")
+        for kind in ("cold", "warm"):
+            pairs = zip(times[f"incremental {kind}"], times[f"fresh {kind}"], strict=True)
+            ratio = statistics.median(a / b for a, b in pairs)
+            print(f"incremental / fresh, {kind}: {ratio:.2f} (median of per-round ratios)")
 
 
 if __name__ == "__main__":

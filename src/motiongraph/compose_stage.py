@@ -176,7 +176,7 @@ def compose_stage(
     shared = Playback(
         templates={p: data.templates[p] for p in used},
         layers={p: layers[p] for p in used},
-        rigs={p: rig(data.templates[p], layers[p]) for p in used},
+        rigs=_rigs({p: (data.templates[p], layers[p], hashes[p]) for p in used}),
         template_types=types,
         times=times,
         up_axis=data.up_axis,
@@ -261,6 +261,22 @@ def _jobs(files, instances, plans, edit, state, earlier_folder, length) -> list[
             )
         )
     return jobs
+
+
+# The rigs of the templates this process composed last, with the crossfades they projected:
+# the next run in this process (compose --watch) plays the same transitions for free.
+_RIGS: dict[tuple[str, str], Rig] = {}
+
+
+def _rigs(templates: dict[str, tuple[Template, MotionGraphLayer, str]]) -> dict[str, Rig]:
+    global _RIGS
+    keys = {path: (content, layer.data_hash) for path, (_, layer, content) in templates.items()}
+    rigs = {
+        path: _RIGS.get(keys[path]) or rig(template, layer)
+        for path, (template, layer, _) in templates.items()
+    }
+    _RIGS = {keys[path]: made for path, made in rigs.items()}
+    return rigs
 
 
 def _plan(tasks: list[tuple], workers: int):
