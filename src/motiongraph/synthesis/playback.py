@@ -208,8 +208,9 @@ def _mix_into(out, values, element_weights, source, toward, w) -> None:
         return
     trailing = (1,) * (values.ndim - 2)
     ew = element_weights[support].astype(np.float32).reshape((1, -1) + trailing)
-    local = values[:, support]  # (F, S, ...): gather the group's elements once
-    whole = support.size == out.shape[1] and np.all(ew == 1)
+    every = support.size == out.shape[1]
+    local = values if every else values[:, support]  # (F, S, ...): the group's elements
+    whole = every and np.all(ew == 1)
     played = local[toward] if whole else ew * local[toward]
     blending = np.flatnonzero(w < 1)
     if blending.size:

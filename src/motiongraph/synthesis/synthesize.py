@@ -115,6 +115,7 @@ def plan_template(
     active = _dilate(changed, _margin(settings))  # widened in place where needed
     neighbours = _neighbours(instances)
     borders = border_costs(template, layer)
+    distance = _feature_distance(constraint, template.features)  # (N, L, F), every group's
     walks: list[np.ndarray] = []
     per_group = []
     for g, group in enumerate(layer.groups):
@@ -135,8 +136,7 @@ def plan_template(
         )
         plans = _plan_group(
             group,
-            template.features,
-            constraint,
+            distance,
             coupling,
             [d[g] for d in draws],
             neighbours,
@@ -184,8 +184,7 @@ def border_costs(
 
 def _plan_group(
     group: GroupGraph,
-    features: np.ndarray,
-    constraint: np.ndarray,
+    distance: np.ndarray,
     coupling: np.ndarray,
     rngs: list[np.random.Generator],
     neighbours: np.ndarray,
@@ -194,19 +193,16 @@ def _plan_group(
     changed: np.ndarray,
     active: np.ndarray,
 ) -> list[GroupPlan]:
-    count, length = constraint.shape[:2]
-    frames = features.shape[0]
+    count, length, frames = distance.shape
     # Transition costs relative to the group's threshold: every accepted transition costs at
     # most 1 (+ beta), whatever the template's own scale of frame-to-frame change.
     relative = group.costs / max(group.threshold, 1e-9)
     edges = make_edges(group.kept, group.sources, group.targets, relative, group.blends)
     spread = np.stack([np.exp(COST_SPREAD * r.standard_normal(edges.sources.size)) for r in rngs])
     jump_costs = edges.costs[None] * spread + settings.transition_weight
-    distance = _feature_distance(constraint, features)
     base = settings.constraint_weight * distance + coupling
     base[:, :, ~group.kept] = BLOCKED
-    first = _feature_distance(constraint[:, :1], features)[:, 0]  # (N, F)
-    first[:, ~group.kept] = np.inf
+    first = np.where(group.kept, distance[:, 0], np.inf)  # (N, F)
     starts = np.full((count, frames), BLOCKED)
     open_starts = np.full((count, frames), BLOCKED)  # every frame a walk may start on
     coupled = coupling.any()

@@ -234,7 +234,10 @@ def _patch_instance(
         _samples(layer, properties[SOURCE_FRAMES], window, motion.source_frames)
     wanted = set(stamps)
     for attr in spec.attributes:
-        for t in layer.ListTimeSamplesForPath(attr.path):
+        samples = layer.ListTimeSamplesForPath(attr.path)
+        if len(samples) == len(stamps) and samples[0] == stamps[0] and samples[-1] == stamps[-1]:
+            continue  # the output's times as they were
+        for t in samples:
             if t not in wanted:
                 layer.EraseTimeSample(attr.path, t)
 
