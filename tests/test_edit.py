@@ -243,8 +243,31 @@ def test_a_template_feature_edit_replans_its_instances(tmp_path):
     compose_stage(file, out)
     edit(
         file,
-        lambda stage: stage.GetPrimAtPath("/Templates/Sheet")
-        .GetAttribute("motionGraph:feature")
-        .Set(Gf.Vec3f(0, 0, 0.5), 1),
+        lambda stage: (
+            stage.GetPrimAtPath("/Templates/Sheet")
+            .GetAttribute("motionGraph:feature")
+            .Set(Gf.Vec3f(0, 0, 0.5), 1)
+        ),
     )
     assert "0 kept, 0 re-synthesized, 4 new" in compose_stage(file, out).redone
+
+
+def test_an_edit_gives_the_same_values_with_one_and_two_workers(tmp_path):
+    file = turning_stage(tmp_path, "fixed")
+    edit(file, lambda stage: set_counts(stage, 30))  # two chunks: written by two workers
+    one, two = tmp_path / "one.usda", tmp_path / "two.usda"
+    compose_stage(file, one)
+    compose_stage(file, two)
+    edit(
+        file,
+        lambda stage: (
+            stage.GetPrimAtPath("/World/Wind")
+            .GetAttribute("motionGraph:force")
+            .Set(Gf.Vec3f(0.3, 0, 0.5), 120)
+        ),
+    )
+    a = compose_stage(file, one, workers=1)
+    b = compose_stage(file, two, workers=2)
+    assert a.redone == b.redone and "re-synthesized" in a.redone
+    before, after = points_of(one, 160), points_of(two, 160)
+    assert all(np.array_equal(before[name], after[name]) for name in before)

@@ -118,6 +118,8 @@ def compose_stage(
         raise ContractError(f"{file}: has no motion templates to compose")
     earlier_folder = None if fresh else earlier_run(output)
     state = load_state(os.path.join(earlier_folder, STATE_NAME)) if earlier_folder else None
+    if state and not all(os.path.isfile(os.path.join(earlier_folder, c)) for c in state.chunks):
+        state = None  # its chunks are gone: nothing to edit
     layers, _ = analyze_templates(stage, data, progress, state.analyses if state else None)
     phase("analyze")
 
