@@ -32,8 +32,8 @@ POP_PASSES = 4
 # three frames each, so past this margin a span plays exactly what the whole output plays.
 SPAN_MARGIN = 4 * POP_PASSES
 KERNEL = np.array([1, 4, 6, 4, 1], dtype=np.float32) / 16
-PROJECTION_SLACK = 0.01  # projection keeps edges within 1% of their range in the clip
-PROJECTION_TOLERANCE = 0.002  # an edge this close to its range counts as inside it
+PROJECTION_SLACK = 0.03  # projection keeps edges within 3% of their range in the clip
+PROJECTION_TOLERANCE = 0.005  # an edge this close to its range counts as inside it
 
 
 @dataclass(frozen=True)
