@@ -19,7 +19,7 @@ from motiongraph.analysis.velocity import windowed_speed_matrix
 from motiongraph.stage_data import Template
 
 # Bump when a change to the analysis makes earlier cached results wrong.
-ANALYSIS_VERSION = 4
+ANALYSIS_VERSION = 5
 CANDIDATES_PER_FRAME = 4  # the cheapest candidates examined, per frame of the clip
 TRANSITIONS_PER_FRAME = 3  # at most this many leave any one frame: the cheapest
 PROBE_VERTICES = 1500  # vertices on which blends and strain are judged
@@ -85,12 +85,10 @@ def analyze(template: Template, timings: dict[str, float] | None = None) -> Moti
         # Blends are hardest where the motion is largest: on a big group, judge them on its
         # most moving vertices, which keeps the cost independent of the mesh size.
         probe = _most_moving(group_points, PROBE_VERTICES)
-        blends, quiet = blend_lengths(
-            group_points[:, probe], candidates.sources, candidates.targets
-        )
-        # A transition whose crossfade cannot be made smooth comes last. (Edges a crossfade
-        # stretches are pulled back by playback's edge projection.)
-        graph = build_graph(vertices, frames, candidates, blends, ~quiet)
+        blends = blend_lengths(group_points[:, probe], candidates.sources, candidates.targets)
+        # (Edges a crossfade stretches are pulled back by playback's edge projection, and
+        # what a too-short crossfade leaves of a pop is smoothed by its pop guard.)
+        graph = build_graph(vertices, frames, candidates, blends)
         groups.append(graph)
     if timings is not None:
         timings["segment"] = segmented - clock

@@ -90,28 +90,21 @@ def build_graph(
     frames: int,
     candidates: Candidates,
     blends: np.ndarray,
-    strained: np.ndarray,
 ) -> GroupGraph:
     """Accept the cheapest candidates up to the threshold, more if the graph would keep too
-    little of the clip, and prune to the largest strongly connected part. Candidates whose
-    crossfade would strain the mesh (`strained`) come last: only taken when nothing else
-    keeps enough of the clip.
+    little of the clip, and prune to the largest strongly connected part.
 
-    blends and strained: per candidate, its blend length and whether it comes last.
+    blends: per candidate, its blend length.
     """
-    order = np.lexsort((candidates.costs, strained))
+    order = np.argsort(candidates.costs, kind="stable")
     candidates = Candidates(
         candidates.sources[order],
         candidates.targets[order],
         candidates.costs[order],
         candidates.natural_cost,
     )
-    strained, blends = strained[order], blends[order]
-    cheap = int(
-        np.count_nonzero(
-            ~strained & (candidates.costs <= RELATIVE_THRESHOLD * candidates.natural_cost)
-        )
-    )
+    blends = blends[order]
+    cheap = int(np.count_nonzero(candidates.costs <= RELATIVE_THRESHOLD * candidates.natural_cost))
     count = _smallest_count(frames, candidates, cheap)
     sources, targets = candidates.sources[:count], candidates.targets[:count]
     kept = _largest_strong_part(frames, sources, targets)

@@ -108,18 +108,17 @@ def find_candidates(points: np.ndarray, window: int, min_jump: int) -> Candidate
     )
 
 
-def blend_lengths(
-    points: np.ndarray, sources: np.ndarray, targets: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Frames of crossfade (odd, centred on the jump) for each transition, and whether that
-    blend keeps within the acceleration budget (it may not, near the clip's ends).
+def blend_lengths(points: np.ndarray, sources: np.ndarray, targets: np.ndarray) -> np.ndarray:
+    """Frames of crossfade (odd, centred on the jump) for each transition.
 
     The blend mixes the old timeline (i + 1 + u) into the new one (t + u), u in [-h, h],
     with a smoothstep weight over 2h + 2 steps. The acceleration it adds is about
     6 |d| / L^2 + 3 |d'| / L, where d is the mismatch between the timelines before and after
     the jump (the pre- and post-playing costs) and L = 2h + 2. h is the shortest half-width
     that keeps this under ACCELERATION_BUDGET times the group's largest source acceleration,
-    so a close match blends briefly and a looser one over more frames.
+    so a close match blends briefly and a looser one over more frames. Where no h up to
+    MAX_HALF_BLEND (or the room the clip's ends leave) keeps under it, the blend is the
+    longest there is room for, and playback's pop guard smooths what is left.
     """
     frames = points.shape[0]
     pts = points.astype(np.float32)
@@ -141,19 +140,16 @@ def blend_lengths(
         velocity[:, column] = _largest_norm(steps[t] - steps[o])
 
     half = np.full(sources.size, -1)
-    within = np.zeros(sources.size, dtype=bool)
     for h in range(MAX_HALF_BLEND + 1):
         span = slice(MAX_HALF_BLEND - h, MAX_HALF_BLEND + h + 1)
         steps = 2 * h + 2
         added = (
             6 * position[:, span].max(axis=1) / steps**2 + 3 * velocity[:, span].max(axis=1) / steps
         )
-        quiet = added <= budget
-        fits = (half < 0) & (quiet | (h >= room))
+        fits = (half < 0) & ((added <= budget) | (h >= room))
         half[fits] = h
-        within[fits] = quiet[fits]
     half[half < 0] = room[half < 0]
-    return (2 * np.minimum(half, room) + 1).astype(np.int32), within
+    return (2 * np.minimum(half, room) + 1).astype(np.int32)
 
 
 def _largest_norm(vectors: np.ndarray) -> np.ndarray:

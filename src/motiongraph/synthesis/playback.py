@@ -28,9 +28,10 @@ BORDER_RINGS = 3  # rings of mesh neighbours over which adjacent groups mix
 PROJECTION_PASSES = 60  # Jacobi passes of edge-length projection on blended frames
 POP_GUARD = 1.4  # smooth where a vertex accelerates past 1.4x the clip's largest
 POP_PASSES = 4
-# Frames played beyond each end of a span (see play): the pop guard's passes reach about
-# three frames each, so past this margin a span plays exactly what the whole output plays.
-SPAN_MARGIN = 4 * POP_PASSES
+GUARD_ROUNDS = 2  # rounds of edge projection and pop smoothing after the first smoothing
+# Frames played beyond each end of a span (see play): each pass of the pop guard reaches
+# about three frames, so past this margin a span plays what the whole output plays.
+SPAN_MARGIN = 4 * POP_PASSES * (GUARD_ROUNDS + 1)
 KERNEL = np.array([1, 4, 6, 4, 1], dtype=np.float32) / 16
 PROJECTION_SLACK = 0.03  # projection keeps edges within 3% of their range in the clip
 PROJECTION_TOLERANCE = 0.005  # an edge this close to its range counts as inside it
@@ -194,8 +195,14 @@ def _play(name, template, layer, walks, lines, rig: Rig) -> Motion:
             points[mixed] = project_edges(points[mixed], rig)
     if mixed.any():
         smoothed = smooth_pops(points, rig.largest_acceleration)
-        if smoothed.size and rig.edges.size:  # smoothing may bend an edge out of range again
+        for _ in range(GUARD_ROUNDS):
+            if smoothed.size == 0 or rig.edges.size == 0:
+                break
+            # Smoothing may bend an edge out of range again, and pulling it back may pop
+            # again: a few rounds, each on the frames around what the last one changed.
             points[smoothed] = project_edges(points[smoothed], rig)
+            lo, hi = max(0, int(smoothed.min()) - 2), int(smoothed.max()) + 3
+            smoothed = lo + smooth_pops(points[lo:hi], rig.largest_acceleration)
     extents = np.stack([points.min(axis=1), points.max(axis=1)], axis=1)
     return Motion(name, points, extents, extra, source_frames)
 

@@ -128,9 +128,7 @@ def plan_template(
         # earlier walk is the partner's, not one of this group's graph).
         follows = np.array(
             [
-                e is not None
-                and partner is not None
-                and np.array_equal(e.plans[g].frames, e.plans[partner].frames)
+                e is not None and partner is not None and _same_plan(e.plans[g], e.plans[partner])
                 for e in earlier
             ]
         )
@@ -159,6 +157,10 @@ def plan_template(
         walks.append(np.stack([plan.frames for plan in plans]))
         per_group.append(plans)
     return [[per_group[g][n] for g in range(len(layer.groups))] for n in range(len(instances))]
+
+
+def _same_plan(a: GroupPlan, b: GroupPlan) -> bool:
+    return all(np.array_equal(getattr(a, f), getattr(b, f)) for f in ("frames", "jumps", "blends"))
 
 
 def _partner(borders: dict[tuple[int, int], tuple[np.ndarray, int]], g: int) -> int | None:
