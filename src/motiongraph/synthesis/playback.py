@@ -25,7 +25,7 @@ from motiongraph.synthesis.motion import Motion
 from motiongraph.synthesis.synthesize import GroupPlan
 
 BORDER_RINGS = 3  # rings of mesh neighbours over which adjacent groups mix
-PROJECTION_PASSES = 60  # Jacobi passes of edge-length projection on blended frames
+PROJECTION_PASSES = 200  # at most; most frames are done in 10 to 20, and leave the rest
 POP_GUARD = 1.4  # smooth where a vertex accelerates past 1.4x the clip's largest
 POP_PASSES = 4
 GUARD_ROUNDS = 2  # rounds of edge projection and pop smoothing after the first smoothing
@@ -194,13 +194,16 @@ def _play(name, template, layer, walks, lines, rig: Rig) -> Motion:
         else:
             points[mixed] = project_edges(points[mixed], rig)
     if mixed.any():
+        # Smoothing may bend an edge out of range again, and pulling it back may pop again:
+        # a few rounds, each on the frames around what the last one changed, ending with
+        # every edge in range.
         smoothed = smooth_pops(points, rig.largest_acceleration)
-        for _ in range(GUARD_ROUNDS):
+        for done in range(GUARD_ROUNDS + 1):
             if smoothed.size == 0 or rig.edges.size == 0:
                 break
-            # Smoothing may bend an edge out of range again, and pulling it back may pop
-            # again: a few rounds, each on the frames around what the last one changed.
             points[smoothed] = project_edges(points[smoothed], rig)
+            if done == GUARD_ROUNDS:
+                break
             lo, hi = max(0, int(smoothed.min()) - 2), int(smoothed.max()) + 3
             smoothed = lo + smooth_pops(points[lo:hi], rig.largest_acceleration)
     extents = np.stack([points.min(axis=1), points.max(axis=1)], axis=1)
