@@ -412,7 +412,7 @@ def _feature_distance(constraint: np.ndarray, features: np.ndarray) -> np.ndarra
 
 def _neighbour_penalty(walks, chunk, neighbours, a, b, frames) -> np.ndarray:
     """NEIGHBOUR_PENALTY per neighbour playing within NEAR_FRAMES of frame f at time u."""
-    penalty = np.zeros((chunk.size, b - a, frames))
+    penalty = np.zeros((chunk.size, b - a, frames), dtype=np.float32)
     if neighbours.shape[1] == 0:
         return penalty
     played = walks[neighbours[chunk]][:, :, a:b]  # (C, K, W)
