@@ -29,9 +29,10 @@ PROJECTION_PASSES = 200  # at most; most frames are done in 10 to 20, and leave 
 POP_GUARD = 1.4  # smooth where a vertex accelerates past 1.4x the clip's largest
 POP_PASSES = 4
 GUARD_ROUNDS = 2  # rounds of edge projection and pop smoothing after the first smoothing
-# Frames played beyond each end of a span (see play): each pass of the pop guard reaches
-# about three frames, so past this margin a span plays what the whole output plays.
-SPAN_MARGIN = 4 * POP_PASSES * (GUARD_ROUNDS + 1)
+# Frames played beyond each end of a span (see play): each pass of the pop guard reads two
+# frames either side of those it smooths, so past this margin a span plays what the whole
+# output plays.
+SPAN_MARGIN = 2 * POP_PASSES * (GUARD_ROUNDS + 1) + 2
 KERNEL = np.array([1, 4, 6, 4, 1], dtype=np.float32) / 16
 PROJECTION_SLACK = 0.03  # projection keeps edges within 3% of their range in the clip
 PROJECTION_TOLERANCE = 0.005  # an edge this close to its range counts as inside it
