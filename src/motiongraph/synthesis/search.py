@@ -17,7 +17,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-VALUE = np.float32  # sums of a walk's costs: float32 keeps them to about 1e-4
 BLOCKED = 1e7  # the cost of a frame a walk may not play (finite, so differences stay exact)
 
 
@@ -70,7 +69,7 @@ def best_walks(
     # Transitions sorted by the frame their hold ends on: one segment per arrival frame.
     order = np.argsort(edges.ends, kind="stable")
     sources, targets, ends = edges.sources[order], edges.targets[order], edges.ends[order]
-    costs = np.ascontiguousarray(jumps[:, order], dtype=VALUE)
+    costs = np.ascontiguousarray(jumps[:, order])
     starts = np.flatnonzero(np.diff(np.r_[-1, ends]))
     arrival = ends[starts]  # the distinct frames a hold ends on
     segment = np.repeat(np.arange(starts.size), np.diff(np.r_[starts, ends.size]))
@@ -79,12 +78,12 @@ def best_walks(
     # Only the last hold + 1 output frames of values and of diagonal running sums of frame
     # costs (the cost of a hold is one difference of those) are ever looked at again.
     ring = hold + 1
-    value = np.empty((ring, count, frames), dtype=VALUE)
-    diagonal = np.zeros((ring, count, frames + 1), dtype=VALUE)
+    value = np.empty((ring, count, frames))
+    diagonal = np.zeros((ring, count, frames + 1))
     back = np.full((count, length, frames), -1, dtype=np.int16 if order.size < 32767 else np.int32)
     value[0] = frame_costs[:, 0] + start_costs
     diagonal[0, :, 1:] = frame_costs[:, 0]
-    step = np.full((count, frames), BLOCKED * 2, dtype=VALUE)
+    step = np.full((count, frames), BLOCKED * 2)
     for u in range(1, length):
         now, before = u % ring, (u - 1) % ring
         diagonal[now, :, 1:] = frame_costs[:, u] + diagonal[before, :, :-1]
