@@ -272,8 +272,7 @@ def _plan_group(
             same = np.abs(walks[:, None, :] - walks[neighbours]) <= NEAR_FRAMES  # (N, K, L)
             conflicts |= long_runs(same, overlap).any(axis=1)
         conflicts &= free
-        for start in range(0, length, window // 2):
-            lo, hi = start, min(length, start + window)
+        for lo, hi in _windows(free.any(axis=0), window):
             moving = np.flatnonzero(conflicts[:, lo:hi].any(axis=1))
             for members in _colour_classes(neighbours, moving):
                 _replace(walks, jumps, members, lo, hi, problem, repeat_weight=weight)
@@ -338,6 +337,19 @@ def _dilate(mask: np.ndarray, reach: int) -> np.ndarray:
         out[:, shift:] |= mask[:, :-shift]
         out[:, :-shift] |= mask[:, shift:]
     return out
+
+
+def _windows(free: np.ndarray, window: int) -> list[tuple[int, int]]:
+    """Windows [lo, hi) of at most `window` frames, half overlapping, that cover each run of
+    free frames (L,); a run no longer than a window is one window."""
+    edges = np.flatnonzero(np.diff(np.r_[0, free.astype(np.int8), 0]))
+    result = []
+    for start, stop in zip(edges[::2], edges[1::2], strict=True):
+        for lo in range(int(start), int(stop), window // 2):
+            result.append((lo, min(int(stop), lo + window)))
+            if lo + window >= stop:
+                break
+    return result
 
 
 def _stretches(free: np.ndarray, members: np.ndarray):
