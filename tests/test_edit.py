@@ -271,3 +271,53 @@ def test_an_edit_gives_the_same_values_with_one_and_two_workers(tmp_path):
     assert a.redone == b.redone and "re-synthesized" in a.redone
     before, after = points_of(one, 160), points_of(two, 160)
     assert all(np.array_equal(before[name], after[name]) for name in before)
+
+
+def test_a_path_edit_recomposes_its_instances_and_keeps_the_scatters(tmp_path):
+    file = make_stage(tmp_path, frames=90)
+
+    def add_flight(stage):
+        bird = define_template(stage, "/Templates/Bird", frames=90, feature_keys={1: (0, 0, 0.5)})
+        bird.GetPrim().GetAttribute("motionGraph:motionType").Set("dynamic")
+        route = UsdGeom.BasisCurves.Define(stage, "/World/Route")
+        route.CreatePointsAttr([(0, 1, 0), (20, 1, 0)])
+        route.CreateCurveVertexCountsAttr([2])
+        path = stage.DefinePrim("/World/Flight", "MotionGraphPath")
+        path.GetRelationship("motionGraph:curve").SetTargets(["/World/Route"])
+        path.GetRelationship("motionGraph:template").SetTargets(["/Templates/Bird"])
+        path.GetAttribute("motionGraph:count").Set(2)
+        path.GetAttribute("motionGraph:speed").Set(0.2)
+
+    edit(file, add_flight)
+    out = tmp_path / "out.usda"
+    compose_stage(file, out)
+    before = points_of(out)
+    edit(
+        file,
+        lambda stage: (
+            stage.GetPrimAtPath("/World/Flight").GetAttribute("motionGraph:speed").Set(0.5)
+        ),
+    )
+    result = compose_stage(file, out)
+    assert "4 kept" in result.redone and set(result.replayed) <= {"Bird_0000", "Bird_0001"}
+    for name, first in first_difference(before, points_of(out)).items():
+        if name.startswith("Sheet_"):
+            assert first is None, name
+    stage = Usd.Stage.Open(str(out))
+    xform = UsdGeom.Xformable(stage.GetPrimAtPath("/MotionGraph/Instances/Bird_0000"))
+    x = [xform.ComputeLocalToWorldTransform(t).ExtractTranslation()[0] for t in (1, 2)]
+    assert np.isclose(x[1] - x[0], 0.5 * 1.0 / 24, rtol=1e-4)  # the new speed (maxSpeed 1)
+
+
+def test_removing_instances_drops_them_and_keeps_the_rest(tmp_path):
+    file = make_stage(tmp_path, frames=90)
+    edit(file, lambda stage: set_counts(stage, 6))
+    out = tmp_path / "out.usda"
+    compose_stage(file, out)
+    before = points_of(out)
+    edit(file, lambda stage: set_counts(stage, 4))
+    result = compose_stage(file, out)
+    assert "4 kept, 0 re-synthesized, 0 new, 2 removed" in result.redone
+    after = points_of(out)
+    assert sorted(after) == [f"Sheet_{n:04d}" for n in range(4)]
+    assert all(np.array_equal(after[name], before[name]) for name in after)
