@@ -68,7 +68,8 @@ def measure(template: Template, repeat: int) -> None:
     print(
         f"{template.path:<24} {template.vertex_count:>6} x {template.frame_count:<4} "
         f"{median['total']:>7.2f} s  (segment {median['segment']:.2f}, graphs "
-        f"{median['graphs']:.2f})  {layer.group_count} groups, {layer.components} components, "
+        f"{median['graphs']:.2f})  {layer.group_count} group{'s' * (layer.group_count != 1)}, "
+        f"{layer.components} components, "
         f"{transitions} transitions"
     )
 
