@@ -11,7 +11,8 @@ For every group of a template, all its instances are solved together:
    more) or replays a 2-second stretch of its own are re-solved, with everything outside
    pinned, adding penalties for playing what a neighbour plays at the same time and for
    replaying a frame this instance already played more than a few seconds away; a last
-   pass does the same for what still repeats, with repeats dearer. Instances are updated in
+   pass re-solves each replay of a 2-second stretch in a window of its own, where playing
+   again any frame played outside it costs more. Instances are updated in
    colour classes of the neighbour graph, so neighbours never move at the same time and
    cannot chase each other.
 
@@ -259,23 +260,25 @@ def _plan_group(
     window = max(int(WINDOW_SECONDS * settings.fps), 2 * edges.hold + 1)
     # Global passes: re-solve the windows where an instance plays what a neighbour plays for
     # more than OVERLAP_SECONDS, or replays a REPEAT_SECONDS stretch (twice: solving one
-    # instance can make a new overlap for a neighbour already passed); then once more for
-    # what still repeats, with repeats dearer. Only free frames count and change.
+    # instance can make a new overlap for a neighbour already passed). Only free frames
+    # count and change.
     overlap, stretch = int(OVERLAP_SECONDS * settings.fps), int(REPEAT_SECONDS * settings.fps)
-    for weight, with_neighbours in (
-        (REPEAT_PENALTY, True),
-        (REPEAT_PENALTY, True),
-        (REPEAT_PENALTY * REPEAT_BREAKING, False),
-    ):
+    for _ in range(2):
         conflicts = np.stack([repeated_mask(walk, stretch) for walk in walks])
-        if with_neighbours and neighbours.shape[1]:
+        if neighbours.shape[1]:
             same = np.abs(walks[:, None, :] - walks[neighbours]) <= NEAR_FRAMES  # (N, K, L)
             conflicts |= long_runs(same, overlap).any(axis=1)
         conflicts &= free
         for lo, hi in _windows(free.any(axis=0), window):
             moving = np.flatnonzero(conflicts[:, lo:hi].any(axis=1))
             for members in _colour_classes(neighbours, moving):
-                _replace(walks, jumps, members, lo, hi, problem, repeat_weight=weight)
+                _replace(walks, jumps, members, lo, hi, problem)
+    # The last pass re-solves each replay on its own (its first playing stays outside the
+    # window, where playing it again costs), with repeats dearer.
+    repeats = np.stack([repeated_mask(walk, stretch) for walk in walks]) & free
+    for lo, hi, members in _stretches(repeats, repeats.any(axis=1)):
+        for part in _colour_classes(neighbours, members):
+            _replace(walks, jumps, part, lo, hi, problem, REPEAT_PENALTY * REPEAT_BREAKING, far=0)
     blend_of = {
         (int(a), int(b)): int(c)
         for a, b, c in zip(group.sources, group.targets, group.blends, strict=True)
@@ -364,12 +367,21 @@ def _stretches(free: np.ndarray, members: np.ndarray):
 
 
 def _replace(
-    walks, jumps, members, lo, hi, problem: _Problem, repeat_weight: float = REPEAT_PENALTY
+    walks,
+    jumps,
+    members,
+    lo,
+    hi,
+    problem: _Problem,
+    repeat_weight: float = REPEAT_PENALTY,
+    far: int | None = None,
 ) -> None:
     """Re-solve output frames [lo, hi) of these instances with the rest of their walks
     pinned (and, inside the window, the frames that are not free), against what their
-    neighbours and their own walks play elsewhere. A window at the start of the output may
-    also move the walk's first frame, within open_starts.
+    neighbours and their own walks play elsewhere (replaying a frame played more than `far`
+    frames outside the window costs repeat_weight; by default far is REPEAT_SECONDS). A
+    window at the start of the output may also move the walk's first frame, within
+    open_starts.
 
     A hold before the window keeps new transitions clear of the blends of old ones; two
     holds after it let the new walk rejoin through an old transition there."""
@@ -390,8 +402,8 @@ def _replace(
             continue
         costs = base[chunk, a:b].copy()
         costs += _neighbour_penalty(walks, chunk, problem.neighbours, a, b, frames)
-        far = int(REPEAT_SECONDS * problem.settings.fps)
-        costs += repeat_weight * _plays_outside(walks[chunk], a, b, frames, far)
+        reach = int(REPEAT_SECONDS * problem.settings.fps) if far is None else far
+        costs += repeat_weight * _plays_outside(walks[chunk], a, b, frames, reach)
         # Pin the walk where it may not change: only its own frame is playable there.
         pinned = ~(inside[None] & problem.free[chunk, a:b])  # (C, b - a)
         rows, times = np.nonzero(pinned)
