@@ -13,6 +13,7 @@ from motiongraph.cli import main
 from motiongraph.compose_stage import compose_stage
 from motiongraph.errors import StageFileError
 from motiongraph.scene import design_scene
+from motiongraph.synthesis.playback import SPAN_MARGIN
 from motiongraph.usd.read import read_stage
 
 
@@ -178,9 +179,11 @@ def test_a_longer_output_keeps_the_frames_it_had(tmp_path):
     result = compose_stage(file, out, frames=130)
     after = points_of(out, 130)
     assert "0 kept, 4 re-synthesized" in result.redone
-    assert all(lo >= 76 for lo, _ in result.replayed.values())
+    # Replayed: from the one-second margin before frame 100, less the pop guard's reach.
+    assert all(lo >= 100 - 24 - SPAN_MARGIN for lo, _ in result.replayed.values())
     for name, points in before.items():
-        assert np.array_equal(after[name][:76], points[:76]), name
+        lo = result.replayed[name][0]
+        assert np.array_equal(after[name][:lo], points[:lo]), name
     assert Usd.Stage.Open(str(out)).GetEndTimeCode() == 130
     compose_stage(file, out, frames=60)
     for name, points in points_of(out, 60).items():
@@ -321,3 +324,22 @@ def test_removing_instances_drops_them_and_keeps_the_rest(tmp_path):
     after = points_of(out)
     assert sorted(after) == [f"Sheet_{n:04d}" for n in range(4)]
     assert all(np.array_equal(after[name], before[name]) for name in after)
+
+
+def test_a_rerun_with_nothing_to_plan_works_with_two_workers(tmp_path):
+    file = make_stage(tmp_path, frames=90)
+    out = tmp_path / "out.usda"
+    compose_stage(file, out)
+    assert "4 kept" in compose_stage(file, out, workers=2).redone
+
+
+def test_an_unreadable_earlier_chunk_is_one_clear_error(tmp_path):
+    file = make_stage(tmp_path, frames=90)
+    out = tmp_path / "out.usda"
+    compose_stage(file, out)
+    (chunk,) = (tmp_path / "out.usda.motiongraph").glob("run-*/chunk_0000.usdc")
+    chunk.write_bytes(b"PXR-USDC broken")
+    edit(file, lambda stage: set_counts(stage, 5))
+    with pytest.raises(StageFileError, match="compose with --fresh"):
+        compose_stage(file, out)
+    assert "composed afresh (--fresh)" in compose_stage(file, out, fresh=True).redone

@@ -23,6 +23,7 @@ from multiprocessing import get_context
 
 import numpy as np
 
+from motiongraph import __version__
 from motiongraph.analysis import MotionGraphLayer
 from motiongraph.analyze_stage import analyze_templates
 from motiongraph.edits import find_edit, fresh_reason, template_hash
@@ -145,13 +146,16 @@ def compose_stage(
     }
     state_settings = {
         **used_settings,
+        "version": __version__,
         "timeCodesPerSecond": settings.fps,
         "start": float(data.start_time_code),
+        "upAxis": data.up_axis,
     }
     input_path = os.path.realpath(stage.GetRootLayer().realPath)
     reason = "--fresh" if fresh else fresh_reason(state, input_path, state_settings)
     hashes = {path: template_hash(template) for path, template in data.templates.items()}
-    edit = None if reason else find_edit(state, instances, hashes)
+    known = {path: (hashes[path], layers[path].data_hash) for path in data.templates}
+    edit = None if reason else find_edit(state, instances, known)
     phase("scene")
 
     plans: dict[str, list[GroupPlan]] = {}
@@ -248,7 +252,8 @@ def _jobs(files, instances, plans, edit, state, earlier_folder, length) -> list[
                     spans[inst.name] = span
         names = [inst.name for inst in members]
         same_as = None
-        if same_length and len(copies) == len(members) and not spans:
+        unchanged = not any(edit.earlier[name].changed.any() for name in copies) if edit else False
+        if same_length and len(copies) == len(members) and unchanged:
             sources = {source for source, _ in copies.values()}
             if len(sources) == 1 and earlier_chunks.get(state.records[names[0]].chunk) == names:
                 same_as = sources.pop()
@@ -265,8 +270,9 @@ def _jobs(files, instances, plans, edit, state, earlier_folder, length) -> list[
     return jobs
 
 
-# The rigs of the templates this process composed last, with the crossfades they projected:
-# the next run in this process (compose --watch) plays the same transitions for free.
+# The rigs of the templates this process composed last, with the crossfades they projected
+# (when it played the chunks itself, with one worker): the next run in this process
+# (compose --watch) plays the same transitions for free.
 _RIGS: dict[tuple[str, str], Rig] = {}
 
 
@@ -283,7 +289,7 @@ def _rigs(templates: dict[str, tuple[Template, MotionGraphLayer, str]]) -> dict[
 
 def _plan(tasks: list[tuple], workers: int):
     """Each template's plans (templates are independent), in spawned workers if asked."""
-    if workers == 1 or len(tasks) == 1:
+    if workers == 1 or len(tasks) <= 1:
         yield from (plan_template(*task) for task in tasks)
         return
     with ProcessPoolExecutor(min(workers, len(tasks)), mp_context=get_context("spawn")) as pool:

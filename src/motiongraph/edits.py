@@ -27,11 +27,19 @@ import numpy as np
 from motiongraph.run_state import Record, RunState
 from motiongraph.scene.instance import Instance
 from motiongraph.stage_data import Template
-from motiongraph.synthesis.playback import timelines
+from motiongraph.synthesis.playback import SPAN_MARGIN, timelines
 from motiongraph.synthesis.synthesize import UNSOLVED, Earlier, GroupPlan
 
 # Settings whose change touches every instance (frames, a length, is an edit of its own).
-GLOBAL_SETTINGS = ("seed", "constraintWeight", "transitionWeight", "timeCodesPerSecond", "start")
+GLOBAL_SETTINGS = (
+    "version",
+    "seed",
+    "constraintWeight",
+    "transitionWeight",
+    "timeCodesPerSecond",
+    "start",
+    "upAxis",
+)
 
 
 @dataclass
@@ -45,10 +53,18 @@ class Edit:
 
     @property
     def kept(self) -> list[str]:
-        return [name for name in self.earlier if name not in self.spans]
+        """Instances with nothing changed: their prims are copied as they were."""
+        return [name for name, e in self.earlier.items() if not e.changed.any()]
+
+    @property
+    def edited(self) -> list[str]:
+        """Instances whose constraint or transform changed at some frames."""
+        return [name for name, e in self.earlier.items() if e.changed.any()]
 
     def replayed(self, name: str, plans: list[GroupPlan]) -> None:
-        """Record the output frames an edited instance's new plans play differently."""
+        """Record the output frames an edited instance must play again: where its new
+        plans' timelines differ, and the pop guard's reach around them (the guard smooths
+        across those frames, so they are played and written whole)."""
         earlier = self.earlier[name].plans
         differs = np.zeros(plans[0].frames.size, dtype=bool)
         for old, new in zip(earlier, plans, strict=True):
@@ -56,10 +72,11 @@ class Edit:
                 differs |= a != b
         if differs.any():
             frames = np.flatnonzero(differs)
-            self.spans[name] = (int(frames[0]), int(frames[-1]) + 1)
+            lo, hi = int(frames[0]) - SPAN_MARGIN, int(frames[-1]) + 1 + SPAN_MARGIN
+            self.spans[name] = (max(0, lo), min(differs.size, hi))
 
     def describe(self) -> str:
-        parts = [f"{len(self.kept)} kept", f"{len(self.spans)} re-synthesized"]
+        parts = [f"{len(self.kept)} kept", f"{len(self.edited)} re-synthesized"]
         if self.spans:
             lo = min(lo for lo, _ in self.spans.values())
             hi = max(hi for _, hi in self.spans.values())
@@ -82,10 +99,12 @@ def fresh_reason(state: RunState | None, input_path: str, settings: dict) -> str
     return None
 
 
-def find_edit(state: RunState, instances: list[Instance], templates: dict[str, str]) -> Edit:
+def find_edit(
+    state: RunState, instances: list[Instance], templates: dict[str, tuple[str, str]]
+) -> Edit:
     """Sort the new run's instances into those it can edit and new ones, against the
-    earlier state (templates: each template's template_hash); Edit.replayed then records
-    what each edited one plays differently."""
+    earlier state (templates: each template's template_hash and analysis data_hash);
+    Edit.replayed then records what each edited one plays differently."""
     edit = Edit()
     names = {inst.name for inst in instances}
     edit.removed = sorted(set(state.records) - names)
@@ -124,11 +143,15 @@ def template_hash(template: Template) -> str:
 
 
 def _same_instance(
-    record: Record, inst: Instance, state: RunState, templates: dict[str, str]
+    record: Record, inst: Instance, state: RunState, templates: dict[str, tuple[str, str]]
 ) -> bool:
+    earlier = state.analyses.get(inst.template)
+    content, analysis = templates[inst.template]
     return (
         record.template == inst.template
-        and state.templates.get(inst.template) == templates[inst.template]
+        and state.templates.get(inst.template) == content
+        and earlier is not None
+        and earlier.data_hash == analysis
         and record.scale == inst.scale
         and np.array_equal(record.translations[0], inst.translations[0])
     )

@@ -70,19 +70,23 @@ def watch(
             pending = now
             continue
         changed = [os.path.basename(p) for p in files if now[p] != seen[p]]
-        seen, pending = now, None
+        pending = None
         began = time.perf_counter()
         try:
             _reload(files)
             summary = compose()
         except MotionGraphError as error:
             summary = f"error: {error}"
+        except Exception as error:  # not the user's: say so, and keep watching
+            summary = f"error: unexpected {type(error).__name__}: {error}"
         report(
             f"{time.strftime('%H:%M:%S')} {', '.join(changed)} changed: {summary} "
             f"({time.perf_counter() - began:.1f} s)"
         )
-        files = watched_files(file)
-        seen = _signature(files)
+        # What the run read is what it saw when it began: a save made while it ran is a
+        # change still to come.
+        files = sorted(set(files) | set(watched_files(file)))
+        seen = {path: now.get(path, _signature([path])[path]) for path in files}
 
 
 def _reload(files: list[str]) -> None:

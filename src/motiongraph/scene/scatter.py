@@ -12,6 +12,8 @@ Within a scatter, instances go in template order, then by number, and each draws
 own numpy Generator, seeded by the scatter's seed, the template's path and its number. So a
 seed gives the same placement, and raising a count (of a scatter's last template, or of its
 only one) adds instances without moving any placed before: an edit keeps what it can.
+(Instance names are numbered per template over all scatters and then paths, so the same
+template's instances in later scatters and paths are renamed, and planned anew.)
 """
 
 from __future__ import annotations

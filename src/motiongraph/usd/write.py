@@ -165,12 +165,7 @@ def write_chunk(
     if len(set(names)) != len(names):
         raise ValueError("instance names must be unique in a chunk")
     copies = copies or {}
-    earlier = {
-        source: Sdf.Layer.OpenAsAnonymous(source) for source, _ in copies.values()
-    }  # anonymous: an earlier run's file is read as it is on disk, never from a cache
-    for source, layer in earlier.items():
-        if layer is None:
-            raise StageFileError(f"{source}: the earlier chunk layer cannot be read")
+    earlier = {source: _earlier_chunk(source) for source, _ in copies.values()}
     with atomic_layer(path) as layer:
         layer.timeCodesPerSecond = float(time_codes_per_second)
         with Sdf.ChangeBlock():
@@ -200,6 +195,19 @@ def write_chunk(
                     layer, parent, instance, motion, template, type_name, times, up_axis
                 )
     return os.path.getsize(path)
+
+
+def _earlier_chunk(source: str) -> Sdf.Layer:
+    """An earlier run's chunk, read as it is on disk (anonymous: never from a cache)."""
+    try:
+        layer = Sdf.Layer.OpenAsAnonymous(source)
+    except Tf.ErrorException:
+        layer = None
+    if layer is None:
+        raise StageFileError(
+            f"{source}: the earlier result's chunk cannot be read; compose with --fresh"
+        )
+    return layer
 
 
 def _patch_instance(
