@@ -343,3 +343,15 @@ def test_an_unreadable_earlier_chunk_is_one_clear_error(tmp_path):
     with pytest.raises(StageFileError, match="compose with --fresh"):
         compose_stage(file, out)
     assert "composed afresh (--fresh)" in compose_stage(file, out, fresh=True).redone
+
+
+def test_composing_an_arrow_edit_layer_edits_the_earlier_result(tmp_path):
+    file = turning_stage(tmp_path, "fixed")
+    out = tmp_path / "out.usda"
+    compose_stage(file, out)
+    layer = tmp_path / "edit.usda"
+    args = ["arrow", "set", str(file), "/World/Wind", "-o", str(layer), "--time", "150"]
+    assert main([*args, "--force", "0.6", "0", "0"]) == 0
+    result = compose_stage(layer, out)
+    assert result.redone.startswith("edited: 0 kept, 8 re-synthesized")
+    assert all(lo > 0 for lo, _ in result.replayed.values())

@@ -152,7 +152,7 @@ def compose_stage(
         "upAxis": data.up_axis,
     }
     input_path = os.path.realpath(stage.GetRootLayer().realPath)
-    reason = "--fresh" if fresh else fresh_reason(state, input_path, state_settings)
+    reason = "--fresh" if fresh else fresh_reason(state, state_settings)
     hashes = {path: template_hash(template) for path, template in data.templates.items()}
     known = {path: (hashes[path], layers[path].data_hash) for path in data.templates}
     edit = None if reason else find_edit(state, instances, known)

@@ -87,12 +87,12 @@ class Edit:
         return ", ".join(parts)
 
 
-def fresh_reason(state: RunState | None, input_path: str, settings: dict) -> str | None:
-    """Why the earlier result cannot be edited (None: it can)."""
+def fresh_reason(state: RunState | None, settings: dict) -> str | None:
+    """Why the earlier result cannot be edited (None: it can). The input file may differ:
+    a layer over the earlier input (an `arrow` edit layer) composes the same scene, and
+    find_edit compares what the instances are, not where they came from."""
     if state is None:
         return "no earlier result"
-    if state.input != input_path:
-        return f"the earlier result is of {state.input}"
     for key in GLOBAL_SETTINGS:
         if state.settings.get(key) != settings.get(key):
             return f"{key} changed ({state.settings.get(key)} -> {settings.get(key)})"
