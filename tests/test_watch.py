@@ -4,7 +4,8 @@ from pxr import Gf, Usd
 from stages import make_stage
 
 from motiongraph.compose_stage import compose_stage
-from motiongraph.watch import watch, watched_files
+from motiongraph.usd.dependencies import watched_files
+from motiongraph.watch import watch
 
 
 def test_watch_recomposes_after_each_save_and_survives_a_broken_stage(tmp_path):

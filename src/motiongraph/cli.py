@@ -139,8 +139,8 @@ def compose_command(
     if not watch:
         click.echo(run())
         return
+    from motiongraph.usd.dependencies import watched_files
     from motiongraph.watch import watch as watch_stage
-    from motiongraph.watch import watched_files
 
     try:
         click.echo(run())

@@ -11,29 +11,14 @@ keeps layers it has open and would otherwise compose the old contents.
 
 from __future__ import annotations
 
-import contextlib
 import os
 import time
 from collections.abc import Callable
 
-from pxr import Sdf, Tf, UsdUtils
-
 from motiongraph.errors import MotionGraphError
+from motiongraph.usd.dependencies import reload_layers, watched_files
 
 POLL_SECONDS = 0.3
-
-
-def watched_files(file: str) -> list[str]:
-    """The stage's root file and every file it depends on (the root alone when it does not
-    read)."""
-    files = {os.path.abspath(file)}
-    try:
-        layers, assets, _ = UsdUtils.ComputeAllDependencies(Sdf.AssetPath(os.fspath(file)))
-    except Exception:  # a broken stage: watch its root until it reads again
-        return sorted(files)
-    files.update(os.path.abspath(layer.realPath) for layer in layers if layer.realPath)
-    files.update(os.path.abspath(asset) for asset in assets if asset)
-    return sorted(files)
 
 
 def _signature(files: list[str]) -> dict[str, tuple[int, int] | None]:
@@ -73,7 +58,7 @@ def watch(
         pending = None
         began = time.perf_counter()
         try:
-            _reload(files)
+            reload_layers(files)
             summary = compose()
         except MotionGraphError as error:
             summary = f"error: {error}"
@@ -87,12 +72,3 @@ def watch(
         # change still to come.
         files = sorted(set(files) | set(watched_files(file)))
         seen = {path: now.get(path, _signature([path])[path]) for path in files}
-
-
-def _reload(files: list[str]) -> None:
-    """Reload the layers USD still holds whose files changed on disk."""
-    for path in files:
-        layer = Sdf.Layer.Find(path)
-        if layer is not None:  # unreadable now: opening the stage reports it in one line
-            with contextlib.suppress(Tf.ErrorException):
-                layer.Reload()
