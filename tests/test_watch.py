@@ -73,3 +73,27 @@ def test_ctrl_c_ends_the_watch_cleanly(tmp_path, monkeypatch, capsys):
     captured = capsys.readouterr()
     assert "composed afresh" in captured.out
     assert "Ctrl-C stops" in captured.err and "stopped watching" in captured.err
+
+
+def test_a_save_made_while_a_run_works_starts_another_run(tmp_path):
+    file = make_stage(tmp_path, frames=30)
+    good = file.read_text()
+    runs: list[str] = []
+
+    def compose() -> str:
+        runs.append("run")
+        if len(runs) == 1:  # the user saves again while this run works
+            file.write_text(good + "\n")
+        return "done"
+
+    lines: list[str] = []
+    polls = iter(range(60))
+
+    def stop() -> bool:
+        poll = next(polls, None)
+        if poll == 1:
+            file.write_text(good + " ")  # the first save, once watching
+        return poll is None
+
+    watch(str(file), compose, lines.append, stop, poll=0.02)
+    assert len(runs) == 2 and len(lines) == 2
