@@ -53,6 +53,22 @@ def define_template(
     return mesh
 
 
+def define_flight(stage: Usd.Stage, frames: int, speed: float, max_speed: float = 1.0) -> None:
+    """A dynamic template /Templates/Bird and a MotionGraphPath /World/Flight of two birds
+    along a straight 20-unit route /World/Route at height 1."""
+    bird = define_template(stage, "/Templates/Bird", frames=frames, feature_keys={1: (0, 0, 0.5)})
+    bird.GetPrim().GetAttribute("motionGraph:motionType").Set("dynamic")
+    bird.GetPrim().GetAttribute("motionGraph:maxSpeed").Set(max_speed)
+    route = UsdGeom.BasisCurves.Define(stage, "/World/Route")
+    route.CreatePointsAttr([(0, 1, 0), (20, 1, 0)])
+    route.CreateCurveVertexCountsAttr([2])
+    path = stage.DefinePrim("/World/Flight", "MotionGraphPath")
+    path.GetRelationship("motionGraph:curve").SetTargets(["/World/Route"])
+    path.GetRelationship("motionGraph:template").SetTargets(["/Templates/Bird"])
+    path.GetAttribute("motionGraph:count").Set(2)
+    path.GetAttribute("motionGraph:speed").Set(speed)
+
+
 def make_stage(folder: Path, name: str = "scene.usda", up_axis: str = "Y", **kwargs) -> Path:
     """A stage with one template, an arrow, a ground region, a scatter and a scene prim."""
     file = folder / name

@@ -5,7 +5,7 @@ import os
 import numpy as np
 from pxr import Usd, UsdGeom, Vt
 from stages import (
-    define_template,
+    define_flight,
     instance_prims,
     make_stage,
     played_features,
@@ -139,17 +139,7 @@ def test_path_instances_travel_the_route_at_their_speed(tmp_path):
     UsdGeom.SetStageUpAxis(stage, "Y")
     stage.SetStartTimeCode(1)
     stage.SetEndTimeCode(60)
-    bird = define_template(stage, "/Templates/Bird", frames=60, feature_keys={1: (0, 0, 0.5)})
-    bird.GetPrim().GetAttribute("motionGraph:motionType").Set("dynamic")
-    bird.GetPrim().GetAttribute("motionGraph:maxSpeed").Set(2.0)
-    route = UsdGeom.BasisCurves.Define(stage, "/World/Route")
-    route.CreatePointsAttr([(0, 1, 0), (20, 1, 0)])
-    route.CreateCurveVertexCountsAttr([2])
-    path = stage.DefinePrim("/World/Flight", "MotionGraphPath")
-    path.GetRelationship("motionGraph:curve").SetTargets(["/World/Route"])
-    path.GetRelationship("motionGraph:template").SetTargets(["/Templates/Bird"])
-    path.GetAttribute("motionGraph:count").Set(2)
-    path.GetAttribute("motionGraph:speed").Set(0.6)
+    define_flight(stage, frames=60, speed=0.6, max_speed=2.0)
     stage.Save()
     out = tmp_path / "out.usda"
     compose_stage(file, out)

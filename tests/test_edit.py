@@ -5,7 +5,14 @@ import os
 import numpy as np
 import pytest
 from pxr import Gf, Sdf, Usd, UsdGeom, Vt
-from stages import define_template, make_stage, played_features, points_of, turning_stage
+from stages import (
+    define_flight,
+    define_template,
+    make_stage,
+    played_features,
+    points_of,
+    turning_stage,
+)
 
 from motiongraph import compose_stage as compose_module
 from motiongraph import metrics
@@ -21,6 +28,12 @@ def edit(file, change):
     stage = Usd.Stage.Open(str(file))
     change(stage)
     stage.Save()
+
+
+def set_value(file, prim, name, value, time=None):
+    """Save `value` as prim's attribute `name`, keyed at `time` (or as its default)."""
+    when = Usd.TimeCode.Default() if time is None else time
+    edit(file, lambda stage: stage.GetPrimAtPath(prim).GetAttribute(name).Set(value, when))
 
 
 def set_counts(stage, *counts):
@@ -76,14 +89,7 @@ def test_an_edited_result_meets_the_quality_bars_of_a_fresh_one(tmp_path):
     file = turning_stage(tmp_path, "fixed")
     out, fresh = tmp_path / "out.usda", tmp_path / "fresh.usda"
     compose_stage(file, out)
-    edit(
-        file,
-        lambda stage: (
-            stage.GetPrimAtPath("/World/Wind")
-            .GetAttribute("motionGraph:force")
-            .Set(Gf.Vec3f(0.5, 0, 0.3), 120)
-        ),
-    )
+    set_value(file, "/World/Wind", "motionGraph:force", Gf.Vec3f(0.5, 0, 0.3), 120)
     compose_stage(file, out)
     compose_stage(file, fresh)
     data = read_stage(file)
@@ -110,14 +116,7 @@ def test_instances_outside_an_arrows_radius_keep_their_motion(tmp_path):
     out = tmp_path / "out.usda"
     compose_stage(file, out)
     before = points_of(out)
-    edit(
-        file,
-        lambda stage: (
-            stage.GetPrimAtPath("/World/Gust")
-            .GetAttribute("motionGraph:force")
-            .Set(Gf.Vec3f(0.9, 0, 0))
-        ),
-    )
+    set_value(file, "/World/Gust", "motionGraph:force", Gf.Vec3f(0.9, 0, 0))
     result = compose_stage(file, out)
     data = read_stage(file)
     instances, _ = design_scene(data, 100, 1.0)
@@ -244,14 +243,7 @@ def test_a_template_feature_edit_replans_its_instances(tmp_path):
     file = make_stage(tmp_path, frames=90)
     out = tmp_path / "out.usda"
     compose_stage(file, out)
-    edit(
-        file,
-        lambda stage: (
-            stage.GetPrimAtPath("/Templates/Sheet")
-            .GetAttribute("motionGraph:feature")
-            .Set(Gf.Vec3f(0, 0, 0.5), 1)
-        ),
-    )
+    set_value(file, "/Templates/Sheet", "motionGraph:feature", Gf.Vec3f(0, 0, 0.5), 1)
     assert "0 kept, 0 re-synthesized, 4 new" in compose_stage(file, out).redone
 
 
@@ -261,14 +253,7 @@ def test_an_edit_gives_the_same_values_with_one_and_two_workers(tmp_path):
     one, two = tmp_path / "one.usda", tmp_path / "two.usda"
     compose_stage(file, one)
     compose_stage(file, two)
-    edit(
-        file,
-        lambda stage: (
-            stage.GetPrimAtPath("/World/Wind")
-            .GetAttribute("motionGraph:force")
-            .Set(Gf.Vec3f(0.3, 0, 0.5), 120)
-        ),
-    )
+    set_value(file, "/World/Wind", "motionGraph:force", Gf.Vec3f(0.3, 0, 0.5), 120)
     a = compose_stage(file, one, workers=1)
     b = compose_stage(file, two, workers=2)
     assert a.redone == b.redone and "re-synthesized" in a.redone
@@ -279,28 +264,11 @@ def test_an_edit_gives_the_same_values_with_one_and_two_workers(tmp_path):
 def test_a_path_edit_recomposes_its_instances_and_keeps_the_scatters(tmp_path):
     file = make_stage(tmp_path, frames=90)
 
-    def add_flight(stage):
-        bird = define_template(stage, "/Templates/Bird", frames=90, feature_keys={1: (0, 0, 0.5)})
-        bird.GetPrim().GetAttribute("motionGraph:motionType").Set("dynamic")
-        route = UsdGeom.BasisCurves.Define(stage, "/World/Route")
-        route.CreatePointsAttr([(0, 1, 0), (20, 1, 0)])
-        route.CreateCurveVertexCountsAttr([2])
-        path = stage.DefinePrim("/World/Flight", "MotionGraphPath")
-        path.GetRelationship("motionGraph:curve").SetTargets(["/World/Route"])
-        path.GetRelationship("motionGraph:template").SetTargets(["/Templates/Bird"])
-        path.GetAttribute("motionGraph:count").Set(2)
-        path.GetAttribute("motionGraph:speed").Set(0.2)
-
-    edit(file, add_flight)
+    edit(file, lambda stage: define_flight(stage, frames=90, speed=0.2))
     out = tmp_path / "out.usda"
     compose_stage(file, out)
     before = points_of(out)
-    edit(
-        file,
-        lambda stage: (
-            stage.GetPrimAtPath("/World/Flight").GetAttribute("motionGraph:speed").Set(0.5)
-        ),
-    )
+    set_value(file, "/World/Flight", "motionGraph:speed", 0.5)
     result = compose_stage(file, out)
     assert "4 kept" in result.redone and set(result.replayed) <= {"Bird_0000", "Bird_0001"}
     for name, first in first_difference(before, points_of(out)).items():
