@@ -342,14 +342,19 @@ def _dilate(mask: np.ndarray, reach: int) -> np.ndarray:
     return out
 
 
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """Each run [lo, hi) of true frames of mask (L,)."""
+    edges = np.flatnonzero(np.diff(np.r_[0, mask.astype(np.int8), 0]))
+    return [(int(lo), int(hi)) for lo, hi in zip(edges[::2], edges[1::2], strict=True)]
+
+
 def _windows(free: np.ndarray, window: int) -> list[tuple[int, int]]:
     """Windows [lo, hi) of at most `window` frames, half overlapping, that cover each run of
     free frames (L,); a run no longer than a window is one window."""
-    edges = np.flatnonzero(np.diff(np.r_[0, free.astype(np.int8), 0]))
     result = []
-    for start, stop in zip(edges[::2], edges[1::2], strict=True):
-        for lo in range(int(start), int(stop), window // 2):
-            result.append((lo, min(int(stop), lo + window)))
+    for start, stop in _runs(free):
+        for lo in range(start, stop, window // 2):
+            result.append((lo, min(stop, lo + window)))
             if lo + window >= stop:
                 break
     return result
@@ -359,9 +364,8 @@ def _stretches(free: np.ndarray, members: np.ndarray):
     """(lo, hi, instances) for every distinct run [lo, hi) of free frames of these instances."""
     runs: dict[tuple[int, int], list[int]] = {}
     for n in np.flatnonzero(members):
-        edges = np.flatnonzero(np.diff(np.r_[0, free[n].astype(np.int8), 0]))
-        for lo, hi in zip(edges[::2], edges[1::2], strict=True):
-            runs.setdefault((int(lo), int(hi)), []).append(int(n))
+        for run in _runs(free[n]):
+            runs.setdefault(run, []).append(int(n))
     for (lo, hi), ns in sorted(runs.items()):
         yield lo, hi, np.array(ns)
 
