@@ -1,7 +1,5 @@
 """Synthesis: exact best walks, plans that follow constraints and differ, smooth playback."""
 
-import itertools
-
 import numpy as np
 from stages import grid_faces, wave_points
 from test_analysis import template
@@ -14,11 +12,12 @@ from motiongraph.synthesis.synthesize import Settings, plan_template
 
 
 def brute_force(frame_costs, edges, start):
-    """Cheapest walk by enumerating every walk (tiny cases only)."""
+    """Cheapest walk by enumerating every walk (tiny cases only): after a jump the walk
+    plays on through that transition's hold, then may jump again."""
     length, frames = frame_costs.shape
     best = (np.inf, None)
 
-    def extend(walk, cost, since_jump):
+    def extend(walk, cost):
         nonlocal best
         u = len(walk)
         if u == length:
@@ -26,33 +25,34 @@ def brute_force(frame_costs, edges, start):
             return
         f = walk[-1]
         if f + 1 < frames and edges.natural[f + 1] == 0:
-            extend(walk + [f + 1], cost + frame_costs[u, f + 1], since_jump + 1)
-        if since_jump >= edges.hold - 1 or not any(walk_jumps(walk)):
-            for j in np.flatnonzero(edges.sources == f):
-                hold = [edges.targets[j] + k for k in range(edges.hold)]
-                if u + edges.hold <= length:
-                    extra = sum(frame_costs[u + k, h] for k, h in enumerate(hold))
-                    extend(walk + hold, cost + edges.costs[j] + extra, 0)
+            extend(walk + [f + 1], cost + frame_costs[u, f + 1])
+        for j in np.flatnonzero(edges.sources == f):
+            hold = [edges.targets[j] + k for k in range(edges.holds[j])]
+            if u + len(hold) <= length:
+                extra = sum(frame_costs[u + k, h] for k, h in enumerate(hold))
+                extend(walk + hold, cost + edges.costs[j] + extra)
 
-    def walk_jumps(walk):
-        return [b != a + 1 for a, b in itertools.pairwise(walk)]
-
-    extend([start], frame_costs[0, start], edges.hold)
+    extend([start], frame_costs[0, start])
     return best
 
 
 def test_best_walks_match_brute_force():
     rng = np.random.default_rng(4)
-    frames, length = 9, 10
+    frames, length = 12, 13
     kept = np.ones(frames, dtype=bool)
+    # Blends of 1, 3 and 5 frames: each jump comes half a blend early and holds its own
+    # blend; (10, 5) and (9, 4) both become 8 -> 3, and the cheaper one stays.
     edges = make_edges(
         kept,
-        np.array([5, 7, 8]),
-        np.array([1, 2, 0]),
-        np.array([0.3, 0.1, 0.2]),
-        np.array([1, 1, 1]),
+        np.array([5, 7, 10, 11, 9]),
+        np.array([1, 2, 5, 3, 4]),
+        np.array([0.3, 0.1, 0.2, 0.4, 0.25]),
+        np.array([1, 3, 5, 3, 3]),
     )
-    for _ in range(5):
+    np.testing.assert_array_equal(edges.sources, [5, 6, 8, 10])
+    np.testing.assert_array_equal(edges.targets, [1, 1, 3, 2])
+    np.testing.assert_array_equal(edges.holds, [1, 3, 5, 3])
+    for _ in range(8):
         costs = rng.uniform(0, 1, (1, length, frames))
         starts = np.full((1, frames), BLOCKED)
         starts[0, 2] = 0
@@ -140,12 +140,13 @@ def test_playback_is_continuous_and_reports_source_frames():
         assert np.all(motion.extents[:, 1] >= p.max(axis=1) - 1e-6)
 
 
-def test_timelines_crossfade_around_a_jump():
+def test_timelines_crossfade_from_a_jump_on():
     from motiongraph.synthesis.synthesize import GroupPlan
 
     frames = np.r_[np.arange(10, 20), np.arange(50, 60)]
     plan = GroupPlan(frames, np.array([10]), np.array([5]))
     source, toward, weight = timelines(plan)
-    np.testing.assert_array_equal(toward[8:13], [48, 49, 50, 51, 52])
-    np.testing.assert_array_equal(source[8:13], [18, 19, 20, 21, 22])
-    assert np.all(np.diff(weight[8:13]) > 0) and weight[7] == 1 and weight[13] == 1
+    np.testing.assert_array_equal(toward, frames)  # the edit decision list, blends included
+    np.testing.assert_array_equal(source[10:15], [20, 21, 22, 23, 24])
+    assert np.all(np.diff(weight[10:15]) > 0) and weight[9] == 1 and weight[15] == 1
+    assert weight[12] == 0.5  # the middle of the blend shows both timelines equally

@@ -23,7 +23,7 @@ from motiongraph.scene.instance import Instance
 from motiongraph.synthesis.synthesize import GroupPlan
 
 STATE_NAME = "state.npz"
-STATE_VERSION = 2
+STATE_VERSION = 3
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,7 @@
 """Playback: an instance's plans turn into points (and every other animated per-point
 attribute) at every output frame.
 
-Each group plays its walk; around each transition it crossfades its old timeline into the
+Each group plays its walk; from each transition on it crossfades its old timeline into the
 new one with a smoothstep over the transition's blend frames. Where groups meet, vertices
 mix the poses of the groups around them (weights diffused a few rings over the mesh), so
 groups that play different frames bend into each other instead of tearing apart. A
@@ -108,20 +108,15 @@ def group_weights(template: Template, layer: MotionGraphLayer) -> np.ndarray:
 
 def timelines(plan: GroupPlan) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """For each output frame: the frame blended from, the frame blended toward (the frame
-    played, outside blends) and the weight of the latter."""
+    played, outside blends) and the weight of the latter. A jump's crossfade starts at the
+    jump, from the frames the walk would have played on to, toward the frames it plays."""
     toward = plan.frames.copy()
     source = plan.frames.copy()
     weight = np.ones(toward.size)
-    length = toward.size
     for u, blend in zip(plan.jumps, plan.blends, strict=True):
-        s, t = int(plan.frames[u - 1]), int(plan.frames[u])
-        half = int(blend) // 2
-        k = np.arange(-half, half + 1)
-        keep = (u + k >= 0) & (u + k < length)
-        k = k[keep]
-        source[u + k] = s + 1 + k
-        toward[u + k] = t + k
-        x = (k + half + 1) / (2 * half + 2)
+        k = np.arange(min(int(blend), toward.size - u))
+        source[u + k] = plan.frames[u - 1] + 1 + k
+        x = (k + 1) / (int(blend) + 1)
         weight[u + k] = x * x * (3 - 2 * x)
     return source, toward, weight
 

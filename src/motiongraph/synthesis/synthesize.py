@@ -71,7 +71,7 @@ class GroupPlan:
 
     frames: np.ndarray  # (L,) template frame index played at each output frame
     jumps: np.ndarray  # (K,) output frames at which a transition's target is played
-    blends: np.ndarray  # (K,) frames crossfaded around each jump (odd)
+    blends: np.ndarray  # (K,) frames crossfaded from each jump on (odd)
 
 
 def instance_rng(seed: int, name: str) -> np.random.Generator:
@@ -281,7 +281,7 @@ def _plan_group(
             _replace(walks, jumps, part, lo, hi, problem, REPEAT_PENALTY * REPEAT_BREAKING, far=0)
     blend_of = {
         (int(a), int(b)): int(c)
-        for a, b, c in zip(group.sources, group.targets, group.blends, strict=True)
+        for a, b, c in zip(edges.sources, edges.targets, edges.holds, strict=True)
     }
     return [
         plan
