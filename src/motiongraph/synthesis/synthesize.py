@@ -46,8 +46,9 @@ NEIGHBOUR_PENALTY = 0.6  # per output frame and neighbour playing the same frame
 REPEAT_PENALTY = 0.05  # per output frame replaying a frame played far away in time
 REPEAT_BREAKING = 3.0  # how much dearer a repeat is in the pass that breaks up long ones
 REPEAT_SECONDS = 2.0  # "far away": a repeat of a stretch at least this long is visible
-WINDOW_SECONDS = 8.0  # the length of a replaced subsequence
+WINDOW_SECONDS = 4.0  # the length of a replaced subsequence
 OVERLAP_SECONDS = 0.5  # playing a neighbour's frames this long is visible
+GLOBAL_PASSES = 1
 COUPLING_WEIGHT = 10.0  # per output frame, per squared edge length of border mismatch
 COUPLING_LIMIT = 0.1  # mean coupling cost above which a group plays its partner's frames
 UNSOLVED = -1_000_000  # the frame of a walk not solved yet: no frame is near it
@@ -116,14 +117,16 @@ def plan_template(
     active = _dilate(changed, _margin(settings))  # widened in place where needed
     neighbours = _neighbours(instances)
     borders = border_costs(template, layer)
-    distance = _feature_distance(constraint, template.features)  # (N, L, F), every group's
     walks: list[np.ndarray] = []
     per_group = []
     for g, group in enumerate(layer.groups):
-        coupling = np.zeros((len(instances), length, template.frame_count), np.float32)
-        for h in range(g):
-            if (g, h) in borders:
-                coupling += np.moveaxis(borders[g, h][0][:, walks[h]], 0, -1)
+        costs = FrameCosts(
+            constraint,
+            template.features,
+            group.kept,
+            settings.constraint_weight,
+            [(borders[g, h][0], walks[h]) for h in range(g) if (g, h) in borders],
+        )
         partner = _partner(borders, g)
         # An edited instance whose group played its partner's frames goes on doing so (its
         # earlier walk is the partner's, not one of this group's graph).
@@ -135,8 +138,7 @@ def plan_template(
         )
         plans = _plan_group(
             group,
-            distance,
-            coupling,
+            costs,
             [d[g] for d in draws],
             neighbours,
             settings,
@@ -149,7 +151,7 @@ def plan_template(
             # motion itself, which never tears. (Only for a new walk: an edited one keeps
             # its earlier choice, so nothing changes outside the frames the edit opened.)
             frames = np.maximum(np.stack([plan.frames for plan in plans]), 0)
-            torn = np.take_along_axis(coupling, frames[:, :, None], axis=2).mean(axis=(1, 2))
+            torn = costs.coupling_played(frames).mean(axis=1)
             follows |= np.array([e is None for e in earlier]) & (torn > COUPLING_LIMIT)
             plans = [
                 per_group[partner][n] if follow else plan
@@ -185,10 +187,58 @@ def border_costs(
     }
 
 
+@dataclass(frozen=True)
+class FrameCosts:
+    """A group's per-frame costs, made where a search needs them (the whole (N, L, F) cube
+    would hold a float for every instance, output frame and template frame at once):
+    alpha x the feature distance to the constraint, plus the mismatch along the group's
+    borders with what the groups planned before it play (BLOCKED on frames not kept)."""
+
+    constraint: np.ndarray  # (N, L, 3)
+    features: np.ndarray  # (F, 3)
+    kept: np.ndarray  # (F,)
+    alpha: float
+    borders: list[tuple[np.ndarray, np.ndarray]]  # ((F, F) cost of f against f', (N, L) f')
+
+    def __call__(self, chunk: np.ndarray, a: int, b: int) -> np.ndarray:
+        """(C, b - a, F) costs of these instances at output frames [a, b)."""
+        costs = self.alpha * feature_distance(self.constraint[chunk, a:b], self.features)
+        for matrix, played in self.borders:
+            costs += np.moveaxis(matrix[:, played[chunk, a:b]], 0, -1)
+        costs[:, :, ~self.kept] = BLOCKED
+        return costs
+
+    @property
+    def coupled(self) -> bool:
+        return any(matrix.any() for matrix, _ in self.borders)
+
+    def distance_played(self, walks: np.ndarray) -> np.ndarray:
+        """(N, L) feature distance at the frames the walks play (0 where not solved yet)."""
+        played = np.linalg.norm(self.features[np.maximum(walks, 0)] - self.constraint, axis=2)
+        return np.where(walks >= 0, played, 0.0)
+
+    def coupling_played(self, walks: np.ndarray) -> np.ndarray:
+        """(N, L) border mismatch at the frames the walks play."""
+        total = np.zeros(walks.shape)
+        for matrix, played in self.borders:
+            total += matrix[walks, played]
+        return total
+
+    def best_distance(self) -> np.ndarray:
+        """(N, L) the least feature distance over the kept frames."""
+        count, length = self.constraint.shape[:2]
+        batch = max(1, MEMORY_ELEMENTS // (length * self.features.shape[0]))
+        return np.concatenate(
+            [
+                feature_distance(self.constraint[lo : lo + batch], self.features[self.kept]).min(2)
+                for lo in range(0, count, batch)
+            ]
+        )
+
+
 def _plan_group(
     group: GroupGraph,
-    distance: np.ndarray,
-    coupling: np.ndarray,
+    costs: FrameCosts,
     rngs: list[np.random.Generator],
     neighbours: np.ndarray,
     settings: Settings,
@@ -196,19 +246,19 @@ def _plan_group(
     changed: np.ndarray,
     active: np.ndarray,
 ) -> list[GroupPlan]:
-    count, length, frames = distance.shape
+    count, length = costs.constraint.shape[:2]
+    frames = costs.features.shape[0]
     # Transition costs relative to the group's threshold: every accepted transition costs at
     # most 1 (+ beta), whatever the template's own scale of frame-to-frame change.
     relative = group.costs / max(group.threshold, 1e-9)
     edges = make_edges(group.kept, group.sources, group.targets, relative, group.blends)
     spread = np.stack([np.exp(COST_SPREAD * r.standard_normal(edges.sources.size)) for r in rngs])
     jump_costs = edges.costs[None] * spread + settings.transition_weight
-    base = settings.constraint_weight * distance + coupling
-    base[:, :, ~group.kept] = BLOCKED
-    first = np.where(group.kept, distance[:, 0], np.inf)  # (N, F)
+    first = feature_distance(costs.constraint[:, :1], costs.features)[:, 0]  # (N, F)
+    first[:, ~group.kept] = np.inf
     starts = np.full((count, frames), BLOCKED)
     open_starts = np.full((count, frames), BLOCKED)  # every frame a walk may start on
-    coupled = coupling.any()
+    coupled = costs.coupled
     for n, rng in enumerate(rngs):
         allowed = np.flatnonzero(first[n] <= first[n].min() + START_TOLERANCE)
         open_starts[n, allowed] = 0.0
@@ -230,25 +280,26 @@ def _plan_group(
         for chunk in np.array_split(members, max(1, -(-members.size // batch))):
             if chunk.size == 0:
                 continue
-            costs = base[chunk] + _neighbour_penalty(walks, chunk, neighbours, 0, length, frames)
-            walks[chunk], found = best_walks(costs, edges, starts[chunk], jump_costs[chunk])
+            cube = costs(chunk, 0, length)
+            cube += _neighbour_penalty(walks, chunk, neighbours, 0, length, frames)
+            walks[chunk], found = best_walks(cube, edges, starts[chunk], jump_costs[chunk])
             for n, times in zip(chunk, found, strict=True):
                 jumps[n] = times
-    problem = _Problem(base, edges, jump_costs, neighbours, settings, open_starts, free)
+    problem = _Problem(costs, edges, jump_costs, neighbours, settings, open_starts, free)
     # An edited walk is re-solved over each stretch of its free frames, first of all. Where
     # it cannot close half the gap from its earlier walk to the best frames for its changed
     # constraint (its graph needs a longer run-up to get there), the margin is widened.
     # (A later group follows its border with the earlier ones more than the constraint.)
-    before = _played(distance, walks)
-    best = np.where(group.kept, distance, np.inf).min(axis=2)
+    before = costs.distance_played(walks)
+    best = costs.best_distance() if edited.any() else np.zeros((count, length))
     judged = changed & (walks >= 0)  # frames past an earlier end have nothing to compare
-    retry, margin = edited & ~coupling.any(axis=(1, 2)), _margin(settings)
+    retry, margin = edited & (not coupled), _margin(settings)
     for widened in range(WIDENINGS + 1):
         for lo, hi, members in _stretches(free, retry):
             for part in _colour_classes(neighbours, members):
                 _replace(walks, jumps, part, lo, hi, problem)
         retry &= (
-            _mean(_played(distance, walks), judged)
+            _mean(costs.distance_played(walks), judged)
             > _mean(best + 0.5 * (before - best), judged) + 1e-6
         )
         if widened == WIDENINGS or not retry.any():
@@ -263,7 +314,7 @@ def _plan_group(
     # instance can make a new overlap for a neighbour already passed). Only free frames
     # count and change.
     overlap, stretch = int(OVERLAP_SECONDS * settings.fps), int(REPEAT_SECONDS * settings.fps)
-    for _ in range(2):
+    for _ in range(GLOBAL_PASSES):
         conflicts = np.stack([repeated_mask(walk, stretch) for walk in walks])
         if neighbours.shape[1]:
             same = np.abs(walks[:, None, :] - walks[neighbours]) <= NEAR_FRAMES  # (N, K, L)
@@ -302,7 +353,7 @@ def _plan_group(
 class _Problem:
     """What re-solving a window of one group's walks needs, for all its instances."""
 
-    base: np.ndarray  # (N, L, F) per-frame costs
+    costs: FrameCosts
     edges: Edges
     jump_costs: np.ndarray  # (N, J)
     neighbours: np.ndarray  # (N, K)
@@ -320,12 +371,6 @@ def _free(active: np.ndarray, hold: int) -> np.ndarray:
     the blends of its transitions stay inside the active frames."""
     frozen = np.pad(~active, ((0, 0), (hold, hold)))
     return active & ~_dilate(frozen, hold)[:, hold:-hold]
-
-
-def _played(distance: np.ndarray, walks: np.ndarray) -> np.ndarray:
-    """distance (N, L, F) at the frames the walks (N, L) play (0 where not solved yet)."""
-    played = np.take_along_axis(distance, np.maximum(walks, 0)[:, :, None], 2)[..., 0]
-    return np.where(walks >= 0, played, 0.0)
 
 
 def _mean(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
@@ -389,7 +434,7 @@ def _replace(
 
     A hold before the window keeps new transitions clear of the blends of old ones; two
     holds after it let the new walk rejoin through an old transition there."""
-    edges, base = problem.edges, problem.base
+    edges = problem.edges
     length = walks.shape[1]
     # Only the free frames in the window change: search from the first to the last of them.
     free = np.flatnonzero(problem.free[members, lo:hi].any(axis=0))
@@ -397,14 +442,14 @@ def _replace(
         return
     lo, hi = lo + int(free[0]), lo + int(free[-1]) + 1
     a, b = max(0, lo - edges.hold), min(length, hi + 2 * edges.hold)
-    frames = base.shape[2]
+    frames = problem.costs.features.shape[0]
     pieces = max(1, members.size * (b - a) * frames // MEMORY_ELEMENTS + 1)
     inside = np.zeros(b - a, dtype=bool)
     inside[lo - a : hi - a] = True
     for chunk in np.array_split(members, pieces):
         if chunk.size == 0:
             continue
-        costs = base[chunk, a:b].copy()
+        costs = problem.costs(chunk, a, b)
         costs += _neighbour_penalty(walks, chunk, problem.neighbours, a, b, frames)
         reach = int(REPEAT_SECONDS * problem.settings.fps) if far is None else far
         costs += repeat_weight * _plays_outside(walks[chunk], a, b, frames, reach)
@@ -429,7 +474,7 @@ def _replace(
             jumps[n] = np.sort(np.r_[kept, new_jumps[i] + a])
 
 
-def _feature_distance(constraint: np.ndarray, features: np.ndarray) -> np.ndarray:
+def feature_distance(constraint: np.ndarray, features: np.ndarray) -> np.ndarray:
     """|feature(f) - c(u)| for every instance, output frame and template frame: (N, L, F)."""
     c = constraint.astype(np.float32)
     f = features.astype(np.float32)
