@@ -13,16 +13,24 @@ CRACK_SLACK = 0.05  # a crack: an edge 5% outside the range of lengths it has in
 NEAR_FRAMES = 2  # "the same frame": within two frames
 
 
+def lengths(vectors: np.ndarray) -> np.ndarray:
+    """|v| over the last axis (einsum: several times faster than np.linalg.norm there)."""
+    return np.sqrt(np.einsum("...c,...c->...", vectors, vectors))
+
+
+def accelerations(points: np.ndarray) -> np.ndarray:
+    """(L - 2, V) |x[t+1] - 2x[t] + x[t-1]| of each vertex."""
+    return lengths(points[2:] - 2 * points[1:-1] + points[:-2])
+
+
 def largest_acceleration(points: np.ndarray) -> float:
-    p = points.astype(np.float64)
-    return float(np.linalg.norm(p[2:] - 2 * p[1:-1] + p[:-2], axis=2).max())
+    return float(accelerations(points.astype(np.float64)).max())
 
 
 def pop_share(points: np.ndarray, source: np.ndarray) -> float:
     """Share of output frames where some vertex accelerates more than POP_FACTOR times the
     largest acceleration of the source clip."""
-    p = points.astype(np.float64)
-    accel = np.linalg.norm(p[2:] - 2 * p[1:-1] + p[:-2], axis=2).max(axis=1)
+    accel = accelerations(points.astype(np.float64)).max(axis=1)
     return float(np.mean(accel > POP_FACTOR * largest_acceleration(source)))
 
 
@@ -32,9 +40,9 @@ def crack_share(points: np.ndarray, source: np.ndarray, edges: np.ndarray) -> fl
     if edges.size == 0:
         return 0.0
     a, b = edges[:, 0], edges[:, 1]
-    clip = np.linalg.norm(source[:, a].astype(np.float64) - source[:, b], axis=2)
+    clip = lengths(source[:, a].astype(np.float64) - source[:, b])
     low, high = clip.min(axis=0) * (1 - CRACK_SLACK), clip.max(axis=0) * (1 + CRACK_SLACK)
-    out = np.linalg.norm(points[:, a].astype(np.float64) - points[:, b], axis=2)
+    out = lengths(points[:, a].astype(np.float64) - points[:, b])
     return float(np.mean(((out < low) | (out > high)).any(axis=1)))
 
 

@@ -19,7 +19,7 @@ from scipy import sparse
 
 from motiongraph.analysis import MotionGraphLayer
 from motiongraph.analysis.segment import mesh_edges, vertex_adjacency
-from motiongraph.metrics import largest_acceleration
+from motiongraph.metrics import accelerations, largest_acceleration, lengths
 from motiongraph.stage_data import Template
 from motiongraph.synthesis.motion import Motion
 from motiongraph.synthesis.synthesize import GroupPlan
@@ -59,15 +59,15 @@ def rig(template: Template, layer: MotionGraphLayer) -> Rig:
     edges = mesh_edges(template)
     points = template.points
     a, b = edges[:, 0], edges[:, 1]
-    lengths = np.linalg.norm(points[:, a] - points[:, b], axis=2)
+    clip = lengths(points[:, a] - points[:, b])
     movable = (np.ptp(points, axis=0).max(axis=1) > 0).astype(np.float32)
     ends = _incidence(a, b, template.vertex_count)
     movers = movable[a] + movable[b]
     return Rig(
         weights=group_weights(template, layer),
         edges=edges,
-        shortest=(lengths.min(axis=0) if a.size else np.zeros(0)) * (1 - PROJECTION_SLACK),
-        longest=(lengths.max(axis=0) if a.size else np.zeros(0)) * (1 + PROJECTION_SLACK),
+        shortest=(clip.min(axis=0) if a.size else np.zeros(0)) * (1 - PROJECTION_SLACK),
+        longest=(clip.max(axis=0) if a.size else np.zeros(0)) * (1 + PROJECTION_SLACK),
         movable=movable,
         largest_acceleration=largest_acceleration(points),
         ends=ends,
@@ -182,8 +182,8 @@ def _play(name, template, layer, walks, lines, rig: Rig) -> Motion:
     for data in template.per_point:
         if data.type_name.startswith("normal") and mixed.any():  # mixes are not unit length
             values = extra[data.name][mixed]
-            lengths = np.linalg.norm(values, axis=-1, keepdims=True)
-            extra[data.name][mixed] = values / np.where(lengths > 0, lengths, 1.0)
+            size = lengths(values)[..., None]
+            extra[data.name][mixed] = values / np.where(size > 0, size, 1.0)
     if mixed.any() and rig.edges.size:
         if len(walks) == 1:
             _project_crossfades(points, np.flatnonzero(mixed), lines[0], rig)
@@ -202,7 +202,14 @@ def _play(name, template, layer, walks, lines, rig: Rig) -> Motion:
                 break
             lo, hi = max(0, int(smoothed.min()) - 2), int(smoothed.max()) + 3
             smoothed = lo + smooth_pops(points[lo:hi], rig.largest_acceleration)
-    extents = np.stack([points.min(axis=1), points.max(axis=1)], axis=1)
+    # Per axis: numpy reduces the middle axis of (L, V, 3) several times slower.
+    extents = np.stack(
+        [
+            np.stack([points[:, :, c].min(axis=1) for c in range(3)], axis=1),
+            np.stack([points[:, :, c].max(axis=1) for c in range(3)], axis=1),
+        ],
+        axis=1,
+    )
     return Motion(name, points, extents, extra, source_frames)
 
 
@@ -248,7 +255,7 @@ def project_edges(points: np.ndarray, rig: Rig) -> np.ndarray:
     work, active = out.copy(), np.arange(points.shape[0])  # the frames still being fixed
     for _ in range(PROJECTION_PASSES):
         d = work[:, b] - work[:, a]  # (K, E, 3)
-        length = np.sqrt(np.einsum("kec,kec->ke", d, d))
+        length = lengths(d)
         target = np.clip(length, rig.shortest, rig.longest)
         excess = (length - target) / np.maximum(length, 1e-12)
         broken = np.abs(excess).max(axis=1) > PROJECTION_TOLERANCE
@@ -271,7 +278,7 @@ def smooth_pops(points: np.ndarray, largest: float) -> np.ndarray:
     limit = POP_GUARD * largest
     changed = []
     for _ in range(POP_PASSES):
-        accel = np.linalg.norm(points[2:] - 2 * points[1:-1] + points[:-2], axis=2)  # (L-2, V)
+        accel = accelerations(points)  # (L - 2, V)
         frames, vertices = np.nonzero(accel > limit)
         if frames.size == 0:
             break
