@@ -486,14 +486,14 @@ def feature_distance(constraint: np.ndarray, features: np.ndarray) -> np.ndarray
 def _neighbour_penalty(walks, chunk, neighbours, a, b, frames) -> np.ndarray:
     """NEIGHBOUR_PENALTY per neighbour playing within NEAR_FRAMES of frame f at time u."""
     penalty = np.zeros((chunk.size, b - a, frames), dtype=np.float32)
-    if neighbours.shape[1] == 0:
-        return penalty
-    played = walks[neighbours[chunk]][:, :, a:b]  # (C, K, W)
-    near = played[..., None] + np.arange(-NEAR_FRAMES, NEAR_FRAMES + 1)  # (C, K, W, 2d+1)
-    rows = np.broadcast_to(np.arange(chunk.size)[:, None, None, None], near.shape)
-    times = np.broadcast_to(np.arange(b - a)[None, None, :, None], near.shape)
-    inside = (near >= 0) & (near < frames)
-    np.add.at(penalty, (rows[inside], times[inside], near[inside]), NEIGHBOUR_PENALTY)
+    rows, times = np.indices((chunk.size, b - a))
+    for k in range(neighbours.shape[1]):
+        played = walks[neighbours[chunk, k], a:b]  # (C, W): one frame per row and time...
+        for offset in range(-NEAR_FRAMES, NEAR_FRAMES + 1):
+            near = played + offset
+            inside = (near >= 0) & (near < frames)
+            # ...so no index repeats within one neighbour and offset, and += is exact.
+            penalty[rows[inside], times[inside], near[inside]] += NEIGHBOUR_PENALTY
     return penalty
 
 
@@ -506,9 +506,9 @@ def _plays_outside(walks: np.ndarray, a: int, b: int, frames: int, far: int) -> 
     rows = np.repeat(np.arange(walks.shape[0]), np.count_nonzero(outside))
     played = walks[:, outside].ravel()
     solved = played >= 0  # frames an extended output has not solved yet play nothing
-    counts = np.zeros((walks.shape[0], frames), dtype=np.float32)
-    np.add.at(counts, (rows[solved], played[solved]), 1.0)
-    return counts[:, None, :]
+    flat = rows[solved] * frames + played[solved]
+    counts = np.bincount(flat, minlength=walks.shape[0] * frames).astype(np.float32)
+    return counts.reshape(walks.shape[0], 1, frames)
 
 
 def _neighbours(instances: list[Instance]) -> np.ndarray:
