@@ -6,7 +6,7 @@ For every group of a template, all its instances are solved together:
    its constraint at the first frame, and walks the graph at least cost
    E = C_T + alpha C_C + beta N_T (transition cost, constraint cost, transitions), with its
    own small random spread of transition costs so that duplicates choose differently;
-2. global passes, by repeated subsequence replacement: the windows of the output where an
+2. a global pass, by repeated subsequence replacement: the windows of the output where an
    instance plays what a neighbour plays (within a couple of frames, for half a second or
    more) or replays a 2-second stretch of its own are re-solved, with everything outside
    pinned, adding penalties for playing what a neighbour plays at the same time and for
@@ -48,7 +48,6 @@ REPEAT_BREAKING = 3.0  # how much dearer a repeat is in the pass that breaks up 
 REPEAT_SECONDS = 2.0  # "far away": a repeat of a stretch at least this long is visible
 WINDOW_SECONDS = 4.0  # the length of a replaced subsequence
 OVERLAP_SECONDS = 0.5  # playing a neighbour's frames this long is visible
-GLOBAL_PASSES = 1
 COUPLING_WEIGHT = 10.0  # per output frame, per squared edge length of border mismatch
 COUPLING_LIMIT = 0.1  # mean coupling cost above which a group plays its partner's frames
 UNSOLVED = -1_000_000  # the frame of a walk not solved yet: no frame is near it
@@ -309,21 +308,21 @@ def _plan_group(
         free[retry] = _free(active[retry], edges.hold)
 
     window = max(int(WINDOW_SECONDS * settings.fps), 2 * edges.hold + 1)
-    # Global passes: re-solve the windows where an instance plays what a neighbour plays for
-    # more than OVERLAP_SECONDS, or replays a REPEAT_SECONDS stretch (twice: solving one
-    # instance can make a new overlap for a neighbour already passed). Only free frames
-    # count and change.
+    # The global pass: re-solve the windows where an instance plays what a neighbour plays
+    # for more than OVERLAP_SECONDS, or replays a REPEAT_SECONDS stretch. (The first pass
+    # already avoids what neighbours solved before play, so one pass is enough: a second
+    # moved no figure past its bar and cost as much again.) Only free frames count and
+    # change.
     overlap, stretch = int(OVERLAP_SECONDS * settings.fps), int(REPEAT_SECONDS * settings.fps)
-    for _ in range(GLOBAL_PASSES):
-        conflicts = np.stack([repeated_mask(walk, stretch) for walk in walks])
-        if neighbours.shape[1]:
-            same = np.abs(walks[:, None, :] - walks[neighbours]) <= NEAR_FRAMES  # (N, K, L)
-            conflicts |= long_runs(same, overlap).any(axis=1)
-        conflicts &= free
-        for lo, hi in _windows(free.any(axis=0), window):
-            moving = np.flatnonzero(conflicts[:, lo:hi].any(axis=1))
-            for members in _colour_classes(neighbours, moving):
-                _replace(walks, jumps, members, lo, hi, problem)
+    conflicts = np.stack([repeated_mask(walk, stretch) for walk in walks])
+    if neighbours.shape[1]:
+        same = np.abs(walks[:, None, :] - walks[neighbours]) <= NEAR_FRAMES  # (N, K, L)
+        conflicts |= long_runs(same, overlap).any(axis=1)
+    conflicts &= free
+    for lo, hi in _windows(free.any(axis=0), window):
+        moving = np.flatnonzero(conflicts[:, lo:hi].any(axis=1))
+        for members in _colour_classes(neighbours, moving):
+            _replace(walks, jumps, members, lo, hi, problem)
     # The last pass re-solves each replay on its own (its first playing stays outside the
     # window, where playing it again costs), with repeats dearer.
     repeats = np.stack([repeated_mask(walk, stretch) for walk in walks]) & free
