@@ -14,6 +14,7 @@ replaced are pinned to the current walk by per-frame costs, so the walk re-enter
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -85,75 +86,112 @@ def best_walks(
     """
     count, length, frames = frame_costs.shape
     jumps = edges.costs[None, :] if jump_costs is None else jump_costs
-    jumps = np.broadcast_to(jumps, (count, edges.sources.size))
+    costs = np.ascontiguousarray(np.broadcast_to(jumps, (count, edges.sources.size)))
     # Transitions sorted by the frame their hold ends on: one segment per arrival frame.
     order = np.argsort(edges.ends, kind="stable")
     sources, targets, ends = edges.sources[order], edges.targets[order], edges.ends[order]
-    holds = edges.holds[order]
-    costs = np.ascontiguousarray(jumps[:, order])
+    holds, costs = edges.holds[order], costs[:, order]
     starts = np.flatnonzero(np.diff(np.r_[-1, ends]))
     arrival = ends[starts]  # the distinct frames a hold ends on
-    segment = np.repeat(np.arange(starts.size), np.diff(np.r_[starts, ends.size]))
-    position = np.arange(ends.size)
 
-    # Only the last (longest hold + 1) output frames of values and of diagonal running sums
-    # of frame costs (the cost of a hold is one difference of those) are ever looked at
-    # again: rings of them, flat per instance so one index reaches (output frame, frame).
-    ring = edges.hold + 1
-    value = np.empty((count, ring, frames))
-    diagonal = np.zeros((count, ring, frames + 1))
-    flat_value, flat_diagonal = value.reshape(count, -1), diagonal.reshape(count, -1)
-    back = np.full((count, length, frames), -1, dtype=np.int16 if order.size < 32767 else np.int32)
+    # value: the least cost of a walk that plays f at u; diagonal: running sums of frame
+    # costs along play-on diagonals (a hold's cost is one difference of two). Both are kept
+    # whole, so the trace can tell how each value was reached without back pointers.
+    value = np.empty((count, length, frames))
+    diagonal = np.zeros((count, length, frames + 1))
     value[:, 0] = frame_costs[:, 0] + start_costs
     diagonal[:, 0, 1:] = frame_costs[:, 0]
-    step = np.full((count, frames), BLOCKED * 2)
+    search = _Search(frame_costs, value, diagonal, edges.natural, sources, targets, holds, costs)
     for u in range(1, length):
-        now, before = u % ring, (u - 1) % ring
-        current, line = value[:, now], diagonal[:, now]
-        line[:, 1:] = frame_costs[:, u] + diagonal[:, before, :-1]
-        step[:, 1:] = value[:, before, :-1] + edges.natural[1:]
-        np.add(step, frame_costs[:, u], out=current)
+        current = search.play_on(u)
         if ends.size == 0:
             continue
-        depart = (u - holds) % ring  # (J,) the output frame each transition leaves from
-        arrive = (
-            flat_value[:, depart * frames + sources]
-            + costs
-            + line[:, ends + 1]
-            - flat_diagonal[:, depart * (frames + 1) + targets]
-        )  # (N, J)
-        if u < ring - 1:  # transitions whose hold is longer than the walk so far
-            arrive[:, holds > u] = np.inf
+        arrive = search.arrivals(u)  # (N, J)
         best = np.minimum.reduceat(arrive, starts, axis=1)  # (N, arrivals)
-        first = np.minimum.reduceat(
-            np.where(arrive == best[:, segment], position, ends.size), starts, axis=1
-        )
-        here = current[:, arrival]
-        better = best < here
-        current[:, arrival] = np.where(better, best, here)
-        back[:, u, arrival] = np.where(better, order[first], back[:, u, arrival])
-    return _trace(value[:, (length - 1) % ring], back, edges)
+        np.minimum(current[:, arrival], best, out=best)
+        current[:, arrival] = best
+    return search.trace(starts, ends)
 
 
-def _trace(last: np.ndarray, back: np.ndarray, edges: Edges) -> tuple[np.ndarray, list]:
-    """Follow the back pointers from each instance's cheapest last frame (last: (N, F))."""
-    count, length, _ = back.shape
-    walks = np.zeros((count, length), dtype=np.int64)
-    times = np.full(count, length - 1)
-    frame = last.argmin(axis=1)
-    jump_times: list[list[int]] = [[] for _ in range(count)]
-    while (times >= 0).any():
-        live = np.flatnonzero(times >= 0)
-        u, f = times[live], frame[live]
-        pointer = back[live, u, f]
-        plain = pointer < 0
-        walks[live[plain], u[plain]] = f[plain]
-        times[live[plain]] -= 1
-        frame[live[plain]] -= 1
-        for n, time, j in zip(live[~plain], u[~plain], pointer[~plain], strict=True):
-            first = time - edges.holds[j] + 1
-            walks[n, first : time + 1] = np.arange(edges.targets[j], edges.ends[j] + 1)
-            jump_times[n].append(int(first))
-            times[n] = first - 1
-            frame[n] = edges.sources[j]
-    return walks, [np.array(sorted(t), dtype=np.int64) for t in jump_times]
+@dataclass(frozen=True)
+class _Search:
+    """The arrays of one search, and the two ways a value is reached (the forward pass and
+    the trace compute them alike, so a value can be matched exactly)."""
+
+    frame_costs: np.ndarray  # (N, L, F)
+    value: np.ndarray  # (N, L, F)
+    diagonal: np.ndarray  # (N, L, F + 1)
+    natural: np.ndarray  # (F,)
+    sources: np.ndarray  # (J,) in arrival order
+    targets: np.ndarray
+    holds: np.ndarray
+    costs: np.ndarray  # (N, J)
+
+    def play_on(self, u: int) -> np.ndarray:
+        """Fill output frame u's diagonal sums and play-on values; returns value[:, u]."""
+        self.diagonal[:, u, 1:] = self.frame_costs[:, u] + self.diagonal[:, u - 1, :-1]
+        current = self.value[:, u]
+        current[:, 0] = 2 * BLOCKED  # no frame before the first to play on from
+        current[:, 1:] = self.value[:, u - 1, :-1] + self.natural[1:]
+        current += self.frame_costs[:, u]
+        return current
+
+    def arrivals(self, u: int, js: np.ndarray | None = None, row: int | None = None):
+        """The cost of arriving at u through each transition (or these ones, for one row):
+        the value at its source when it departs, its cost and its hold's frame costs.
+        (Flat indices: one take per array is faster than indexing two axes.)"""
+        count, length, frames = self.value.shape
+        every = slice(None) if js is None else js
+        holds, sources, targets = self.holds[every], self.sources[every], self.targets[every]
+        early = u < holds.max(initial=0)  # some cannot have departed yet
+        depart = np.maximum(u - holds, 0) if early else u - holds
+        values, sums = self.value.reshape(count, -1), self.diagonal.reshape(count, -1)
+        if row is not None:
+            values, sums = values[row : row + 1], sums[row : row + 1]
+        costs = self.costs[slice(None) if row is None else slice(row, row + 1), every]
+        arrive = values.take(depart * frames + sources, axis=1)
+        arrive += costs
+        arrive += sums.take((u * (frames + 1)) + targets + holds, axis=1)
+        arrive -= sums.take(depart * (frames + 1) + targets, axis=1)
+        if early:
+            arrive[:, holds > u] = np.inf
+        return arrive if row is None else arrive[0]
+
+    def trace(self, starts: np.ndarray, ends: np.ndarray) -> tuple[np.ndarray, list]:
+        """Walk back from each instance's cheapest last frame: where the value is not what
+        playing on gives, it is the first transition into that frame whose arrival gives it."""
+        count, length, _ = self.value.shape
+        bounds = np.r_[starts, ends.size]
+        segment = {int(ends[i]): np.arange(i, j) for i, j in itertools.pairwise(bounds)}
+        walks = np.zeros((count, length), dtype=np.int64)
+        jump_times: list[list[int]] = [[] for _ in range(count)]
+        rows = np.arange(count)
+        times = np.full(count, length - 1)
+        frame = self.value[:, -1].argmin(axis=1)
+        while (times >= 0).any():
+            live = rows[times >= 0]
+            u, f = times[live], frame[live]
+            walks[live, u] = f
+            moving = u > 0
+            live, u, f = live[moving], u[moving], f[moving]
+            times[rows[times == 0]] = -1
+            before = np.where(f > 0, self.value[live, u - 1, np.maximum(f - 1, 0)], 2 * BLOCKED)
+            played = (before + self.natural[f]) + self.frame_costs[live, u, f]
+            plain = (f > 0) & (played == self.value[live, u, f])
+            times[live[plain]] -= 1
+            frame[live[plain]] -= 1
+            for n, time, end in zip(live[~plain], u[~plain], f[~plain], strict=True):
+                js = segment.get(int(end), np.zeros(0, dtype=np.int64))
+                arrive = self.arrivals(int(time), js, int(n))
+                match = np.flatnonzero(arrive == self.value[n, time, end])
+                if match.size == 0:  # no walk gets here (a window that cannot rejoin its
+                    times[n] -= 1  # pinned frames): any frames do, the caller drops it
+                    frame[n] = max(int(end) - 1, 0)
+                    continue
+                j = js[match[0]]
+                first = int(time) - int(self.holds[j]) + 1
+                walks[n, first : time + 1] = np.arange(self.targets[j], end + 1)
+                jump_times[n].append(first)
+                times[n] = first - 1
+                frame[n] = self.sources[j]
+        return walks, [np.array(sorted(t), dtype=np.int64) for t in jump_times]
