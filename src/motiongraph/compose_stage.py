@@ -17,7 +17,8 @@ import hashlib
 import os
 import time
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, wait
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from multiprocessing import get_context
 
@@ -59,7 +60,7 @@ class ComposeResult:
 
 @dataclass(frozen=True)
 class Playback:
-    """What every chunk shares: plain data, sent once to each worker process."""
+    """What every chunk shares: plain data (a worker keeps the first copy it is sent)."""
 
     templates: dict[str, Template]
     layers: dict[str, MotionGraphLayer]
@@ -104,6 +105,12 @@ def compose_stage(
             raise ParameterError(
                 f"The '{name}' parameter must be an int >= {minimum}. Got {value!r} instead."
             )
+    with _workers(workers) as pool:
+        return _compose(file, output, frames, seed, pool, fresh, command, progress)
+
+
+def _compose(file, output, frames, seed, pool, fresh, command, progress) -> ComposeResult:
+    """compose_stage, with its worker pool (None: everything in this process)."""
     clock = time.perf_counter()
     seconds: dict[str, float] = {}
 
@@ -167,7 +174,7 @@ def compose_stage(
             plans.update((inst.name, e.plans) for inst, e in zip(members, earlier, strict=True))
         elif members:
             tasks.append((layers[path], template, members, settings, earlier))
-    for (_, template, members, *_), planned in zip(tasks, _plan(tasks, workers), strict=True):
+    for (_, template, members, *_), planned in zip(tasks, _plan(tasks, pool), strict=True):
         plans.update((inst.name, plan) for inst, plan in zip(members, planned, strict=True))
         if edit is not None:
             for inst in members:
@@ -191,7 +198,7 @@ def compose_stage(
     total = 0
     with OutputFiles(output, stage, run_hash) as files:
         jobs = _jobs(files, instances, plans, edit, state, earlier_folder, length)
-        for done, size in enumerate(_run(jobs, shared, workers), start=1):
+        for done, size in enumerate(_run(jobs, shared, pool), start=1):
             total += size
             progress(f"writing chunks {done}/{len(jobs)} ({total / 1e6:.1f} MB)")
         save_state(
@@ -287,30 +294,48 @@ def _rigs(templates: dict[str, tuple[Template, MotionGraphLayer, str]]) -> dict[
     return rigs
 
 
-def _plan(tasks: list[tuple], workers: int):
-    """Each template's plans (templates are independent), in spawned workers if asked."""
-    if workers == 1 or len(tasks) <= 1:
+@contextmanager
+def _workers(count: int):
+    """A pool of `count` spawned worker processes for the whole compose (None for one).
+    They start at once, so their imports overlap this process's reading and analysis."""
+    if count == 1:
+        yield None
+        return
+    with ProcessPoolExecutor(count, mp_context=get_context("spawn")) as pool:
+        for _ in range(count):
+            pool.submit(_ready)
+        yield pool
+
+
+def _ready() -> None:
+    """A worker's first task: nothing, once it has imported this module."""
+
+
+def _plan(tasks: list[tuple], pool: ProcessPoolExecutor | None):
+    """Each template's plans (templates are independent), in the workers if there are."""
+    if pool is None or len(tasks) <= 1:
         yield from (plan_template(*task) for task in tasks)
         return
-    with ProcessPoolExecutor(min(workers, len(tasks)), mp_context=get_context("spawn")) as pool:
-        yield from pool.map(_plan_task, tasks)
+    yield from pool.map(_plan_task, tasks)
 
 
 def _plan_task(task: tuple) -> list[list[GroupPlan]]:
     return plan_template(*task)
 
 
-def _run(jobs: list[ChunkJob], shared: Playback, workers: int):
-    """Chunk sizes in order, from this process or from spawned workers."""
-    if workers == 1 or len(jobs) == 1:
+def _run(jobs: list[ChunkJob], shared: Playback, pool: ProcessPoolExecutor | None):
+    """Chunk sizes in order, from this process or from the workers."""
+    if pool is None or len(jobs) == 1:
         _share(shared)
         yield from map(write_job, jobs)
         return
-    context = get_context("spawn")
-    with ProcessPoolExecutor(
-        min(workers, len(jobs)), mp_context=context, initializer=_share, initargs=(shared,)
-    ) as pool:
-        yield from pool.map(write_job, jobs)
+    futures = [pool.submit(_write_task, job, shared) for job in jobs]
+    try:
+        yield from (future.result() for future in futures)
+    finally:  # a failed run removes its files: no worker may still be writing one
+        for future in futures:
+            future.cancel()
+        wait(futures)
 
 
 _shared: Playback | None = None  # this process's shared playback data (see _run)
@@ -319,6 +344,14 @@ _shared: Playback | None = None  # this process's shared playback data (see _run
 def _share(shared: Playback) -> None:
     global _shared
     _shared = shared
+
+
+def _write_task(job: ChunkJob, shared: Playback) -> int:
+    """write_job in a worker. Every job brings the shared data, but a worker keeps the copy
+    it got first (a pool serves one compose), whose rigs hold the crossfades it projected."""
+    if _shared is None:
+        _share(shared)
+    return write_job(job)
 
 
 def write_job(job: ChunkJob) -> int:

@@ -10,10 +10,6 @@ import numpy as np
 from scipy import linalg, sparse
 from scipy.sparse import csgraph
 from scipy.spatial import cKDTree
-from sklearn.cluster import KMeans
-from sklearn.decomposition import FastICA
-from sklearn.exceptions import ConvergenceWarning
-from sklearn.metrics import silhouette_score
 
 from motiongraph.analysis.transitions import squared_distances
 
@@ -68,7 +64,7 @@ def segment_vertices(
     whitened = u[:, :components] * np.sqrt(samples)  # unit-variance principal signals
     with warnings.catch_warnings():
         # Few distinct rows (vertices that move alike) and slow ICA convergence are normal.
-        warnings.simplefilter("ignore", ConvergenceWarning)
+        warnings.simplefilter("ignore", _sklearn().exceptions.ConvergenceWarning)
         unmixing = _unmixing(whitened, seed)
         # X = S A.T with S = Z W.T unit-variance sources, so A = V_c diag(sigma/sqrt(T)) W^-1.
         mixing = (vt[:components].T * (sigma[:components] / np.sqrt(samples))) @ linalg.pinv(
@@ -77,11 +73,22 @@ def segment_vertices(
         return _group(mixing, adjacency, rest_points, components, vertex_groups, seed)
 
 
+def _sklearn():
+    """scikit-learn, imported when first needed: its import takes half a second, and the
+    commands and worker processes that only synthesize or write never need it."""
+    import sklearn.cluster
+    import sklearn.decomposition
+    import sklearn.exceptions
+    import sklearn.metrics
+
+    return sklearn
+
+
 def _unmixing(whitened: np.ndarray, seed: int) -> np.ndarray:
     """FastICA's rotation of whitened signals into independent ones."""
     if whitened.shape[1] == 1:
         return np.ones((1, 1))
-    ica = FastICA(whiten=False, max_iter=400, tol=1e-3, random_state=seed)
+    ica = _sklearn().decomposition.FastICA(whiten=False, max_iter=400, tol=1e-3, random_state=seed)
     return ica.fit(whitened).components_
 
 
@@ -103,7 +110,8 @@ def _group(
         vertex_groups, silhouettes = _choose_groups(mixing, seed)
     vertex_groups = min(vertex_groups, vertices)
     if vertex_groups > 1:
-        labels = KMeans(vertex_groups, n_init=4, random_state=seed).fit_predict(mixing)
+        kmeans = _sklearn().cluster.KMeans(vertex_groups, n_init=4, random_state=seed)
+        labels = kmeans.fit_predict(mixing)
     else:
         labels = np.zeros(vertices, dtype=np.int64)
     labels = make_coherent(labels, adjacency, rest_points)
@@ -115,11 +123,11 @@ def _choose_groups(mixing: np.ndarray, seed: int) -> tuple[int, dict[int, float]
     largest = min(MAX_GROUPS, int(1 / MIN_GROUP_SHARE), vertices - 1)
     scores: dict[int, float] = {}
     for k in range(2, largest + 1):
-        labels = KMeans(k, n_init=4, random_state=seed).fit_predict(mixing)
+        labels = _sklearn().cluster.KMeans(k, n_init=4, random_state=seed).fit_predict(mixing)
         if len(np.unique(labels)) < 2:
             break
         scores[k] = float(
-            silhouette_score(
+            _sklearn().metrics.silhouette_score(
                 mixing,
                 labels,
                 sample_size=min(vertices, SILHOUETTE_SAMPLE),
