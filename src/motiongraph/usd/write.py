@@ -166,6 +166,7 @@ def write_chunk(
         raise ValueError("instance names must be unique in a chunk")
     copies = copies or {}
     earlier = {source: _earlier_chunk(source) for source, _ in copies.values()}
+    clip_arrays: dict = {}  # (template, attribute) -> {frame: Vt array}, for this chunk
     with atomic_layer(path) as layer:
         layer.timeCodesPerSecond = float(time_codes_per_second)
         with Sdf.ChangeBlock():
@@ -186,13 +187,22 @@ def write_chunk(
                         times,
                         first,
                         up_axis,
+                        clip_arrays,
                     )
                     continue
                 type_name = (template_types or {}).get(instance.template)
                 if type_name is None:
                     type_name = "Mesh" if template.face_vertex_counts is not None else ""
                 _write_instance(
-                    layer, parent, instance, motion, template, type_name, times, up_axis
+                    layer,
+                    parent,
+                    instance,
+                    motion,
+                    template,
+                    type_name,
+                    times,
+                    up_axis,
+                    clip_arrays,
                 )
     return os.path.getsize(path)
 
@@ -220,6 +230,7 @@ def _patch_instance(
     times: np.ndarray,
     first: int,
     up_axis: str,
+    clip_arrays: dict,
 ) -> None:
     """An instance copied from an earlier chunk, with its motion replaced from frame
     `first` on and its samples cut to `times` (see write_chunk's copies)."""
@@ -235,11 +246,7 @@ def _patch_instance(
             raise ValueError(f"{instance.name}: its motion does not fit output frames {first} on")
         window = stamps[first : first + count]
         properties = spec.properties
-        _samples(layer, properties["points"], window, motion.points)
-        _samples(layer, properties["extent"], window, motion.extents)
-        for data in template.per_point:
-            _samples(layer, properties[data.name], window, motion.per_point[data.name])
-        _samples(layer, properties[SOURCE_FRAMES], window, motion.source_frames)
+        _write_motion(layer, properties.get, window, motion, template, clip_arrays)
     wanted = set(stamps)
     for attr in spec.attributes:
         samples = layer.ListTimeSamplesForPath(attr.path)
@@ -269,6 +276,7 @@ def _write_instance(
     type_name: str,
     times: np.ndarray,
     up_axis: str,
+    clip_arrays: dict,
 ) -> None:
     _check_instance(instance, motion, template, times.size)
     if not Sdf.Path.IsValidIdentifier(instance.name):
@@ -283,16 +291,42 @@ def _write_instance(
     _write_transform(layer, spec, instance, stamps, up_axis)
 
     # The animation, one sample per output time code.
-    _samples(layer, _attribute(spec, "points", _TYPES.Point3fArray), stamps, motion.points)
-    _samples(layer, _attribute(spec, "extent", _TYPES.Float3Array), stamps, motion.extents)
+    attributes = {
+        "points": _attribute(spec, "points", _TYPES.Point3fArray),
+        "extent": _attribute(spec, "extent", _TYPES.Float3Array),
+    }
     for data in template.per_point:
         value_type = Sdf.ValueTypeNames.Find(data.type_name)
-        attr = _attribute(spec, data.name, value_type)
+        attr = attributes[data.name] = _attribute(spec, data.name, value_type)
         if data.name.startswith("primvars:") or data.name == "normals":
             attr.SetInfo("interpolation", data.interpolation)
-        _samples(layer, attr, stamps, motion.per_point[data.name])
-    source = _attribute(spec, SOURCE_FRAMES, _TYPES.IntArray, custom=True)
-    _samples(layer, source, stamps, motion.source_frames)
+    attributes[SOURCE_FRAMES] = _attribute(spec, SOURCE_FRAMES, _TYPES.IntArray, custom=True)
+    _write_motion(layer, attributes.get, stamps, motion, template, clip_arrays)
+
+
+def _write_motion(layer, attribute, stamps, motion: Motion, template: Template, clip_arrays):
+    """A motion's samples at stamps, into the attributes that attribute(name) gives.
+
+    An output frame that plays one template frame as it is (most frames outside blends)
+    shares that frame's Vt array, converted once per chunk: SetTimeSample takes a shared
+    array several times faster than a new one."""
+    played = _played_frames(motion.source_frames, template.times)
+    clips = [("points", motion.points, template.points)]
+    clips += [(d.name, motion.per_point[d.name], d.values) for d in template.per_point]
+    for name, values, clip in clips:
+        arrays = clip_arrays.setdefault((template.path, name), {})
+        _samples(layer, attribute(name), stamps, values, (clip, played, arrays))
+    _samples(layer, attribute("extent"), stamps, motion.extents)
+    _samples(layer, attribute(SOURCE_FRAMES), stamps, motion.source_frames)
+
+
+def _played_frames(source_frames: np.ndarray, template_times: np.ndarray) -> np.ndarray:
+    """(L,) the template frame every group plays at each output frame, or -1 where the
+    groups play different ones."""
+    codes = source_frames[:, 0]
+    index = np.clip(np.searchsorted(template_times, codes), 0, template_times.size - 1)
+    one = (source_frames == codes[:, None]).all(axis=1) & (template_times[index] == codes)
+    return np.where(one, index, -1)
 
 
 def _write_transform(
@@ -324,16 +358,37 @@ def _write_transform(
 
 
 def _samples(
-    layer: Sdf.Layer, attr: Sdf.AttributeSpec, stamps: list[float], values: np.ndarray
+    layer: Sdf.Layer,
+    attr: Sdf.AttributeSpec,
+    stamps: list[float],
+    values: np.ndarray,
+    clip: tuple[np.ndarray, np.ndarray, dict] | None = None,
 ) -> None:
-    """values[i] at stamps[i], converted to the attribute's array type straight from numpy."""
+    """values[i] at stamps[i], converted to the attribute's array type straight from numpy.
+    clip: (the template's values (F, ...), the template frame played at each stamp or -1,
+    a cache of Vt arrays by frame): where values[i] is that frame's exactly, its cached
+    array is written."""
     array_type = attr.typeName.type.pythonClass
     dtype = np.asarray(array_type()).dtype
     values = np.ascontiguousarray(values, dtype=dtype)
     path = attr.path
     convert = array_type.FromNumpy
-    for t, frame in zip(stamps, values, strict=True):
-        layer.SetTimeSample(path, t, convert(frame))
+    if clip is None:
+        for t, frame in zip(stamps, values, strict=True):
+            layer.SetTimeSample(path, t, convert(frame))
+        return
+    source, played, arrays = clip
+    same = played >= 0
+    axes = tuple(range(1, values.ndim))
+    same[same] = (values[same] == source[played[same]]).all(axis=axes)
+    for t, frame, index, shared in zip(stamps, values, played.tolist(), same, strict=True):
+        if not shared:
+            layer.SetTimeSample(path, t, convert(frame))
+            continue
+        array = arrays.get(index)
+        if array is None:
+            array = arrays[index] = convert(np.ascontiguousarray(source[index], dtype=dtype))
+        layer.SetTimeSample(path, t, array)
 
 
 def _check_instance(instance: Instance, motion: Motion, template: Template, length: int) -> None:
