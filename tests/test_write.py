@@ -57,6 +57,12 @@ def make_instances(template, up_axis: str = "Y", count: int = 5):
             yaws += np.linspace(0, 90, length)
         frames = (np.arange(length) * (k + 1)) % template.frame_count
         points = template.points[frames] + np.float32(0.01 * k)
+        played = template.times[frames].astype(np.int32)
+        source_frames = np.stack([played, played], axis=1)  # the frames the groups play
+        if k == 0:  # plays the template's frames as they are, but for one frame (a blend)
+            points[3] += np.float32(0.5)
+        if k == 1:  # groups that play different frames
+            source_frames[:, 1] = rng.integers(1, 61, size=length)
         instances.append(
             Instance(
                 name=f"Sheet_{k:04d}",
@@ -75,7 +81,7 @@ def make_instances(template, up_axis: str = "Y", count: int = 5):
                 points=points,
                 extents=np.stack([points.min(axis=1), points.max(axis=1)], axis=1),
                 per_point={p.name: p.values[frames] for p in template.per_point},
-                source_frames=rng.integers(1, 61, size=(length, 2)).astype(np.int32),
+                source_frames=source_frames,
             )
         )
     return instances, motions
