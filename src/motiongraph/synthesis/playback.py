@@ -249,25 +249,30 @@ def _project_crossfades(points, frames, lines, rig: Rig) -> None:
 def project_edges(points: np.ndarray, rig: Rig) -> np.ndarray:
     """Move vertices so that every edge's length lies within its range in the source clip
     (PROJECTION_SLACK inside the crack limit): Jacobi passes over the frames that still
-    break it, each edge correcting both ends (pinned vertices stay). points: (K, V, 3)."""
+    break it, each edge correcting both ends (pinned vertices stay). points: (K, V, 3).
+    The passes work vertex-major, (V, K, 3), so an edge's ends are whole rows."""
     a, b = rig.edges[:, 0], rig.edges[:, 1]
+    vertices = points.shape[1]
     out = points.copy()
-    work, active = out.copy(), np.arange(points.shape[0])  # the frames still being fixed
+    work = np.ascontiguousarray(points.transpose(1, 0, 2))
+    active = np.arange(points.shape[0])  # the frames still being fixed
+    shortest, longest = rig.shortest[:, None], rig.longest[:, None]
     for _ in range(PROJECTION_PASSES):
-        d = work[:, b] - work[:, a]  # (K, E, 3)
+        d = work[b] - work[a]  # (E, K, 3)
         length = lengths(d)
-        target = np.clip(length, rig.shortest, rig.longest)
+        target = np.clip(length, shortest, longest)
         excess = (length - target) / np.maximum(length, 1e-12)
-        broken = np.abs(excess).max(axis=1) > PROJECTION_TOLERANCE
+        broken = np.abs(excess).max(axis=0) > PROJECTION_TOLERANCE
         if not broken.all():
-            out[active[~broken]] = work[~broken]
-            work, active, d, excess = work[broken], active[broken], d[broken], excess[broken]
+            out[active[~broken]] = work[:, ~broken].transpose(1, 0, 2)
+            work, active = work[:, broken], active[broken]
+            d, excess = d[:, broken], excess[:, broken]
         if active.size == 0:
             return out
-        fix = (excess * rig.share)[:, :, None] * d  # pull a toward b and b toward a
-        moves = rig.ends @ np.moveaxis(fix, 1, 0).reshape(a.size, -1)  # (V, K*3)
-        work += np.moveaxis(moves.reshape(-1, active.size, 3), 1, 0) * rig.movable[:, None]
-    out[active] = work
+        fix = (excess * rig.share[:, None])[:, :, None] * d  # pull a toward b and b toward a
+        moves = rig.ends @ fix.reshape(a.size, -1)  # (V, K * 3)
+        work += moves.reshape(vertices, -1, 3) * rig.movable[:, None, None]
+    out[active] = work.transpose(1, 0, 2)
     return out
 
 
