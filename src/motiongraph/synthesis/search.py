@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 BLOCKED = 1e7  # the cost of a frame a walk may not play (finite, so differences stay exact)
+TRACE_REACH = 32  # output frames the trace checks for playing on at once
 
 
 @dataclass(frozen=True)
@@ -158,38 +159,43 @@ class _Search:
         return arrive if row is None else arrive[0]
 
     def trace(self, starts: np.ndarray, ends: np.ndarray) -> tuple[np.ndarray, list]:
-        """Walk back from each instance's cheapest last frame: where the value is not what
-        playing on gives, it is the first transition into that frame whose arrival gives it."""
+        """Walk back from each instance's cheapest last frame: where the value is what
+        playing on gives, the walk played on (checked TRACE_REACH frames at a time);
+        elsewhere it is the first transition into that frame whose arrival gives it."""
         count, length, _ = self.value.shape
         bounds = np.r_[starts, ends.size]
         segment = {int(ends[i]): np.arange(i, j) for i, j in itertools.pairwise(bounds)}
         walks = np.zeros((count, length), dtype=np.int64)
         jump_times: list[list[int]] = [[] for _ in range(count)]
-        rows = np.arange(count)
-        times = np.full(count, length - 1)
-        frame = self.value[:, -1].argmin(axis=1)
+        times = np.full(count, length - 1)  # the output frame each trace is at...
+        frame = self.value[:, -1].argmin(axis=1)  # ...and the template frame played there
+        back = np.arange(TRACE_REACH)
         while (times >= 0).any():
-            live = rows[times >= 0]
-            u, f = times[live], frame[live]
-            walks[live, u] = f
-            moving = u > 0
-            live, u, f = live[moving], u[moving], f[moving]
-            times[rows[times == 0]] = -1
-            before = np.where(f > 0, self.value[live, u - 1, np.maximum(f - 1, 0)], 2 * BLOCKED)
-            played = (before + self.natural[f]) + self.frame_costs[live, u, f]
-            plain = (f > 0) & (played == self.value[live, u, f])
-            times[live[plain]] -= 1
-            frame[live[plain]] -= 1
-            for n, time, end in zip(live[~plain], u[~plain], f[~plain], strict=True):
-                js = segment.get(int(end), np.zeros(0, dtype=np.int64))
-                arrive = self.arrivals(int(time), js, int(n))
-                match = np.flatnonzero(arrive == self.value[n, time, end])
+            live = np.flatnonzero(times >= 0)
+            u, f = times[live, None] - back, frame[live, None] - back  # (n, reach)
+            us, fs, rows = np.maximum(u, 1), np.maximum(f, 1), live[:, None]
+            played = (self.value[rows, us - 1, fs - 1] + self.natural[fs]) + self.frame_costs[
+                rows, us, fs
+            ]
+            plain = (u > 0) & (f > 0) & (played == self.value[rows, us, fs])
+            run = np.where(plain.all(axis=1), TRACE_REACH, plain.argmin(axis=1))
+            took = back[None] < run[:, None]
+            walks[np.broadcast_to(rows, u.shape)[took], u[took]] = f[took]
+            times[live] -= run
+            frame[live] -= run
+            for n in live[run == 0]:  # not reached by playing on: a start or a transition
+                time, end = int(times[n]), int(frame[n])
+                walks[n, time] = end
+                times[n] = time - 1
+                if time == 0:
+                    continue
+                js = segment.get(end, np.zeros(0, dtype=np.int64))
+                match = np.flatnonzero(self.arrivals(time, js, int(n)) == self.value[n, time, end])
                 if match.size == 0:  # no walk gets here (a window that cannot rejoin its
-                    times[n] -= 1  # pinned frames): any frames do, the caller drops it
-                    frame[n] = max(int(end) - 1, 0)
+                    frame[n] = max(end - 1, 0)  # pinned frames): any frames do; it is dropped
                     continue
                 j = js[match[0]]
-                first = int(time) - int(self.holds[j]) + 1
+                first = time - int(self.holds[j]) + 1
                 walks[n, first : time + 1] = np.arange(self.targets[j], end + 1)
                 jump_times[n].append(first)
                 times[n] = first - 1
