@@ -22,7 +22,7 @@ POSITION_WEIGHT = 1.0  # alpha
 VELOCITY_WEIGHT = 1.0  # beta
 MINIMUM_FOOTPRINT = (1, 3)  # local minima along each row: every source frame's best targets
 MAX_HALF_BLEND = 8  # a blend spans at most 2 * 8 + 1 frames
-ACCELERATION_BUDGET = 1.0  # a blend may add up to the group's largest acceleration (a pop is 1.5x)
+ACCELERATION_BUDGET = 1.25  # a blend may add 1.25x the group's largest acceleration (a pop: 1.5x)
 
 
 @dataclass(frozen=True)
