@@ -150,3 +150,33 @@ def test_timelines_crossfade_from_a_jump_on():
     np.testing.assert_array_equal(source[10:15], [20, 21, 22, 23, 24])
     assert np.all(np.diff(weight[10:15]) > 0) and weight[9] == 1 and weight[15] == 1
     assert weight[12] == 0.5  # the middle of the blend shows both timelines equally
+
+
+def test_edge_projection_brings_every_edge_into_its_clip_range():
+    from motiongraph.analysis.segment import mesh_edges
+    from motiongraph.synthesis.playback import PROJECTION_TOLERANCE, edge_colours, project_edges
+
+    tpl, layer = sheet_layer()
+    shared = rig(tpl, layer)
+    edges = mesh_edges(tpl)
+    # Colour classes partition the edges, and no two edges of a class share a vertex.
+    classes = list(shared.colours)
+    assert sorted(np.concatenate(classes).tolist()) == list(range(len(edges)))
+    for c in classes:
+        ends = edges[c].ravel()
+        assert np.unique(ends).size == ends.size
+    assert edge_colours(edges, tpl.vertex_count)[0].size == classes[0].size
+    # Poses shrunk by 15% (the pinned edge stays put) break every free edge's range;
+    # projection puts them back in range and leaves pinned vertices where they are.
+    mixed = tpl.points[10:40].copy()
+    moving = shared.movable > 0
+    mixed[:, moving] *= np.float32(0.85)
+    out = project_edges(mixed, shared)
+    length = np.linalg.norm(out[:, edges[:, 1]] - out[:, edges[:, 0]], axis=2)
+    low, high = shared.shortest, shared.longest
+    assert np.all(length >= low * (1 - 2 * PROJECTION_TOLERANCE))
+    assert np.all(length <= high * (1 + 2 * PROJECTION_TOLERANCE))
+    pinned = shared.movable == 0
+    np.testing.assert_array_equal(out[:, pinned], mixed[:, pinned])
+    before = np.linalg.norm(mixed[:, edges[:, 1]] - mixed[:, edges[:, 0]], axis=2)
+    assert np.any((before < low) | (before > high))  # there was something to fix

@@ -48,7 +48,7 @@ class Rig:
     longest: np.ndarray  # (E,) and the longest
     movable: np.ndarray  # (V,) 1 for vertices that move in the clip, 0 for pinned ones
     largest_acceleration: float  # the clip's largest per-vertex acceleration
-    ends: sparse.csr_matrix  # (V, E) +1 at an edge's first vertex, -1 at its second
+    colours: tuple[np.ndarray, ...]  # the edges in classes that share no vertex
     share: np.ndarray  # (E,) the part of an edge's correction each movable end takes
     # Projected crossfade poses of a one-group template, by (from, toward, weight): every
     # duplicate that takes the same transition shares them.
@@ -61,7 +61,6 @@ def rig(template: Template, layer: MotionGraphLayer) -> Rig:
     a, b = edges[:, 0], edges[:, 1]
     clip = lengths(points[:, a] - points[:, b])
     movable = (np.ptp(points, axis=0).max(axis=1) > 0).astype(np.float32)
-    ends = _incidence(a, b, template.vertex_count)
     movers = movable[a] + movable[b]
     return Rig(
         weights=group_weights(template, layer),
@@ -70,20 +69,24 @@ def rig(template: Template, layer: MotionGraphLayer) -> Rig:
         longest=(clip.max(axis=0) if a.size else np.zeros(0)) * (1 + PROJECTION_SLACK),
         movable=movable,
         largest_acceleration=largest_acceleration(points),
-        ends=ends,
+        colours=edge_colours(edges, template.vertex_count),
         share=np.where(movers > 0, 1.0 / np.maximum(movers, 1), 0.0).astype(np.float32),
     )
 
 
-def _incidence(a: np.ndarray, b: np.ndarray, vertices: int) -> sparse.csr_matrix:
-    edge = np.arange(a.size)
-    return sparse.csr_matrix(
-        (
-            np.r_[np.ones(a.size), -np.ones(b.size)].astype(np.float32),
-            (np.r_[a, b], np.r_[edge, edge]),
-        ),
-        shape=(vertices, a.size),
-    )
+def edge_colours(edges: np.ndarray, vertices: int) -> tuple[np.ndarray, ...]:
+    """Greedy edge colouring: classes of edges no two of which share a vertex, so a class
+    can be corrected at once and the classes one after another (Gauss-Seidel passes, which
+    settle in a fraction of the passes that correcting every edge at once takes)."""
+    used = [0] * vertices  # per vertex, a bit per colour one of its edges has
+    colour = np.empty(len(edges), dtype=np.int64)
+    for e, (a, b) in enumerate(edges.tolist()):
+        taken = used[a] | used[b]
+        c = (~taken & (taken + 1)).bit_length() - 1  # the lowest free colour
+        colour[e] = c
+        used[a] |= 1 << c
+        used[b] |= 1 << c
+    return tuple(np.flatnonzero(colour == c) for c in range(int(colour.max(initial=-1)) + 1))
 
 
 def group_weights(template: Template, layer: MotionGraphLayer) -> np.ndarray:
@@ -248,30 +251,41 @@ def _project_crossfades(points, frames, lines, rig: Rig) -> None:
 
 def project_edges(points: np.ndarray, rig: Rig) -> np.ndarray:
     """Move vertices so that every edge's length lies within its range in the source clip
-    (PROJECTION_SLACK inside the crack limit): Jacobi passes over the frames that still
-    break it, each edge correcting both ends (pinned vertices stay). points: (K, V, 3).
-    The passes work vertex-major, (V, K, 3), so an edge's ends are whole rows."""
-    a, b = rig.edges[:, 0], rig.edges[:, 1]
-    vertices = points.shape[1]
+    (PROJECTION_SLACK inside the crack limit): passes over the frames that still break it,
+    each correcting one colour class of edges after another, each edge both its ends
+    (pinned vertices stay). points: (K, V, 3). The passes work vertex-major, (V, K, 3), so
+    an edge's ends are whole rows."""
     out = points.copy()
     work = np.ascontiguousarray(points.transpose(1, 0, 2))
     active = np.arange(points.shape[0])  # the frames still being fixed
-    shortest, longest = rig.shortest[:, None], rig.longest[:, None]
+    classes = [
+        (
+            rig.edges[c, 0],
+            rig.edges[c, 1],
+            rig.shortest[c, None],
+            rig.longest[c, None],
+            rig.share[c, None],
+            rig.movable[rig.edges[c, 0], None, None],
+            rig.movable[rig.edges[c, 1], None, None],
+        )
+        for c in rig.colours
+    ]
     for _ in range(PROJECTION_PASSES):
-        d = work[b] - work[a]  # (E, K, 3)
-        length = lengths(d)
-        target = np.clip(length, shortest, longest)
-        excess = (length - target) / np.maximum(length, 1e-12)
-        broken = np.abs(excess).max(axis=0) > PROJECTION_TOLERANCE
+        worst = np.zeros(active.size)
+        for a, b, shortest, longest, share, move_a, move_b in classes:
+            d = work[b] - work[a]  # (Ec, K, 3)
+            length = lengths(d)
+            excess = (length - np.clip(length, shortest, longest)) / np.maximum(length, 1e-12)
+            np.maximum(worst, np.abs(excess).max(axis=0), out=worst)
+            fix = (excess * share)[:, :, None] * d  # pull a toward b and b toward a
+            work[a] += fix * move_a
+            work[b] -= fix * move_b
+        broken = worst > PROJECTION_TOLERANCE
         if not broken.all():
             out[active[~broken]] = work[:, ~broken].transpose(1, 0, 2)
             work, active = work[:, broken], active[broken]
-            d, excess = d[:, broken], excess[:, broken]
         if active.size == 0:
             return out
-        fix = (excess * rig.share[:, None])[:, :, None] * d  # pull a toward b and b toward a
-        moves = rig.ends @ fix.reshape(a.size, -1)  # (V, K * 3)
-        work += moves.reshape(vertices, -1, 3) * rig.movable[:, None, None]
     out[active] = work.transpose(1, 0, 2)
     return out
 
