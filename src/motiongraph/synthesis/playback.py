@@ -25,7 +25,7 @@ from motiongraph.synthesis.motion import Motion
 from motiongraph.synthesis.synthesize import GroupPlan
 
 BORDER_RINGS = 3  # rings of mesh neighbours over which adjacent groups mix
-PROJECTION_PASSES = 200  # at most; most frames are done in 10 to 20, and leave the rest
+PROJECTION_PASSES = 200  # at most; a frame takes 8 on average (400 flags)
 POP_GUARD = 1.4  # smooth where a vertex accelerates past 1.4x the clip's largest
 POP_PASSES = 4
 GUARD_ROUNDS = 2  # rounds of edge projection and pop smoothing after the first smoothing

@@ -319,8 +319,8 @@ def _plan_group(
         same = np.abs(walks[:, None, :] - walks[neighbours]) <= NEAR_FRAMES  # (N, K, L)
         conflicts |= long_runs(same, overlap).any(axis=1)
     conflicts &= free
-    for lo, hi in _windows(free.any(axis=0), window):
-        moving = np.flatnonzero(conflicts[:, lo:hi].any(axis=1))
+    for lo, hi, clo, chi in _windows(free.any(axis=0), window):
+        moving = np.flatnonzero(conflicts[:, clo:chi].any(axis=1))
         for members in _colour_classes(neighbours, moving):
             _replace(walks, jumps, members, lo, hi, problem)
     # The last pass re-solves each replay on its own (its first playing stays outside the
@@ -392,15 +392,20 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return [(int(lo), int(hi)) for lo, hi in zip(edges[::2], edges[1::2], strict=True)]
 
 
-def _windows(free: np.ndarray, window: int) -> list[tuple[int, int]]:
+def _windows(free: np.ndarray, window: int) -> list[tuple[int, int, int, int]]:
     """Windows [lo, hi) of at most `window` frames, half overlapping, that cover each run of
-    free frames (L,); a run no longer than a window is one window."""
+    free frames (L,); a run no longer than a window is one window. With each, its core
+    [clo, chi): the frames nearer its middle than any other window's, so the cores tile
+    the runs and a conflict is re-solved in the one window it sits best in."""
     result = []
+    step = window // 2
     for start, stop in _runs(free):
-        for lo in range(start, stop, window // 2):
-            result.append((lo, min(stop, lo + window)))
-            if lo + window >= stop:
-                break
+        los = list(range(start, max(start + 1, stop - window + step), step))
+        for k, lo in enumerate(los):
+            hi = min(stop, lo + window)
+            clo = start if k == 0 else lo + step // 2
+            chi = stop if k == len(los) - 1 else lo + step + step // 2
+            result.append((lo, hi, clo, chi))
     return result
 
 
