@@ -166,7 +166,7 @@ def write_chunk(
         raise ValueError("instance names must be unique in a chunk")
     copies = copies or {}
     earlier = {source: _earlier_chunk(source) for source, _ in copies.values()}
-    clip_arrays: dict = {}  # (template, attribute) -> {frame: Vt array}, for this chunk
+    shared: dict = {}  # Vt arrays by key, shared by this chunk's samples of one value
     with atomic_layer(path) as layer:
         layer.timeCodesPerSecond = float(time_codes_per_second)
         with Sdf.ChangeBlock():
@@ -187,7 +187,7 @@ def write_chunk(
                         times,
                         first,
                         up_axis,
-                        clip_arrays,
+                        shared,
                     )
                     continue
                 type_name = (template_types or {}).get(instance.template)
@@ -202,7 +202,7 @@ def write_chunk(
                     type_name,
                     times,
                     up_axis,
-                    clip_arrays,
+                    shared,
                 )
     return os.path.getsize(path)
 
@@ -230,7 +230,7 @@ def _patch_instance(
     times: np.ndarray,
     first: int,
     up_axis: str,
-    clip_arrays: dict,
+    shared: dict,
 ) -> None:
     """An instance copied from an earlier chunk, with its motion replaced from frame
     `first` on and its samples cut to `times` (see write_chunk's copies)."""
@@ -246,7 +246,7 @@ def _patch_instance(
             raise ValueError(f"{instance.name}: its motion does not fit output frames {first} on")
         window = stamps[first : first + count]
         properties = spec.properties
-        _write_motion(layer, properties.get, window, motion, template, clip_arrays)
+        _write_motion(layer, properties.get, window, motion, template, shared)
     wanted = set(stamps)
     for attr in spec.attributes:
         samples = layer.ListTimeSamplesForPath(attr.path)
@@ -276,7 +276,7 @@ def _write_instance(
     type_name: str,
     times: np.ndarray,
     up_axis: str,
-    clip_arrays: dict,
+    shared: dict,
 ) -> None:
     _check_instance(instance, motion, template, times.size)
     if not Sdf.Path.IsValidIdentifier(instance.name):
@@ -301,23 +301,31 @@ def _write_instance(
         if data.name.startswith("primvars:") or data.name == "normals":
             attr.SetInfo("interpolation", data.interpolation)
     attributes[SOURCE_FRAMES] = _attribute(spec, SOURCE_FRAMES, _TYPES.IntArray, custom=True)
-    _write_motion(layer, attributes.get, stamps, motion, template, clip_arrays)
+    _write_motion(layer, attributes.get, stamps, motion, template, shared)
 
 
-def _write_motion(layer, attribute, stamps, motion: Motion, template: Template, clip_arrays):
+def _write_motion(layer, attribute, stamps, motion: Motion, template: Template, arrays: dict):
     """A motion's samples at stamps, into the attributes that attribute(name) gives.
 
-    An output frame that plays one template frame as it is (most frames outside blends)
-    shares that frame's Vt array, converted once per chunk: SetTimeSample takes a shared
-    array several times faster than a new one."""
+    Samples of the same value share one Vt array (arrays: the chunk's, by key), which
+    SetTimeSample takes several times faster than a new one: per-point data at the output
+    frames that play one template frame as it is (most frames outside blends), and every
+    extent and source frames value (a few numbers each, which repeat)."""
     played = _played_frames(motion.source_frames, template.times)
     clips = [("points", motion.points, template.points)]
     clips += [(d.name, motion.per_point[d.name], d.values) for d in template.per_point]
     for name, values, clip in clips:
-        arrays = clip_arrays.setdefault((template.path, name), {})
-        _samples(layer, attribute(name), stamps, values, (clip, played, arrays))
-    _samples(layer, attribute("extent"), stamps, motion.extents)
-    _samples(layer, attribute(SOURCE_FRAMES), stamps, motion.source_frames)
+        same = played >= 0
+        same[same] = (values[same] == clip[played[same]]).all(axis=tuple(range(1, values.ndim)))
+        keys = [
+            (template.path, name, f) if ok else None
+            for f, ok in zip(played.tolist(), same, strict=True)
+        ]
+        _samples(layer, attribute(name), stamps, values, keys, arrays)
+    for name, values in (("extent", motion.extents), (SOURCE_FRAMES, motion.source_frames)):
+        values = np.ascontiguousarray(values, dtype=np.int32 if name == SOURCE_FRAMES else None)
+        keys = [(name, frame.tobytes()) for frame in values]
+        _samples(layer, attribute(name), stamps, values, keys, arrays)
 
 
 def _played_frames(source_frames: np.ndarray, template_times: np.ndarray) -> np.ndarray:
@@ -362,32 +370,24 @@ def _samples(
     attr: Sdf.AttributeSpec,
     stamps: list[float],
     values: np.ndarray,
-    clip: tuple[np.ndarray, np.ndarray, dict] | None = None,
+    keys: list | None = None,
+    arrays: dict | None = None,
 ) -> None:
     """values[i] at stamps[i], converted to the attribute's array type straight from numpy.
-    clip: (the template's values (F, ...), the template frame played at each stamp or -1,
-    a cache of Vt arrays by frame): where values[i] is that frame's exactly, its cached
-    array is written."""
+    Samples whose keys[i] is not None share the Vt array stored under it in arrays (the
+    same key must mean the same value)."""
     array_type = attr.typeName.type.pythonClass
     dtype = np.asarray(array_type()).dtype
     values = np.ascontiguousarray(values, dtype=dtype)
     path = attr.path
     convert = array_type.FromNumpy
-    if clip is None:
-        for t, frame in zip(stamps, values, strict=True):
-            layer.SetTimeSample(path, t, convert(frame))
-        return
-    source, played, arrays = clip
-    same = played >= 0
-    axes = tuple(range(1, values.ndim))
-    same[same] = (values[same] == source[played[same]]).all(axis=axes)
-    for t, frame, index, shared in zip(stamps, values, played.tolist(), same, strict=True):
-        if not shared:
-            layer.SetTimeSample(path, t, convert(frame))
-            continue
-        array = arrays.get(index)
-        if array is None:
-            array = arrays[index] = convert(np.ascontiguousarray(source[index], dtype=dtype))
+    for t, frame, key in zip(stamps, values, keys or [None] * len(values), strict=True):
+        if key is None:
+            array = convert(frame)
+        else:
+            array = arrays.get(key)
+            if array is None:
+                array = arrays[key] = convert(frame)
         layer.SetTimeSample(path, t, array)
 
 
