@@ -19,7 +19,7 @@ from scipy import sparse
 
 from motiongraph.analysis import MotionGraphLayer
 from motiongraph.analysis.segment import mesh_edges, vertex_adjacency
-from motiongraph.metrics import accelerations, largest_acceleration, lengths
+from motiongraph.metrics import largest_acceleration, lengths
 from motiongraph.stage_data import Template
 from motiongraph.synthesis.motion import Motion
 from motiongraph.synthesis.synthesize import GroupPlan
@@ -196,7 +196,10 @@ def _play(name, template, layer, walks, lines, rig: Rig) -> Motion:
         # Smoothing may bend an edge out of range again, and pulling it back may pop again:
         # a few rounds, each on the frames around what the last one changed, ending with
         # every edge in range.
-        smoothed = smooth_pops(points, rig.largest_acceleration)
+        # Three frames in a row that play on from one source frame move as the clip does:
+        # a pop can only be next to a mixed frame.
+        near = np.flatnonzero(np.convolve(mixed, np.ones(3), mode="same") > 0)
+        smoothed = smooth_pops(points, rig.largest_acceleration, near)
         for done in range(GUARD_ROUNDS + 1):
             if smoothed.size == 0 or rig.edges.size == 0:
                 break
@@ -290,20 +293,28 @@ def project_edges(points: np.ndarray, rig: Rig) -> np.ndarray:
     return out
 
 
-def smooth_pops(points: np.ndarray, largest: float) -> np.ndarray:
+def smooth_pops(points: np.ndarray, largest: float, frames: np.ndarray | None = None):
     """Where a vertex still accelerates harder than POP_GUARD x the clip's largest (a blend
     between timelines that move apart fast), smooth its path over the frames around, in
-    place: a local binomial filter, a few passes at most. Returns the frames it changed."""
+    place: a local binomial filter, a few passes at most. frames: the only output frames
+    that may pop (default: all). Returns the frames it changed."""
     limit = POP_GUARD * largest
+    length = len(points)
+    centres = np.arange(1, length - 1) if frames is None else frames
+    centres = centres[(centres > 0) & (centres < length - 1)]
     changed = []
     for _ in range(POP_PASSES):
-        accel = accelerations(points)  # (L - 2, V)
-        frames, vertices = np.nonzero(accel > limit)
-        if frames.size == 0:
+        if centres.size == 0:
             break
-        centre = frames + 1
+        step = points[centres + 1] - 2 * points[centres] + points[centres - 1]
+        rows, vertices = np.nonzero(lengths(step) > limit)  # (C, V) accelerations
+        if rows.size == 0:
+            break
+        centre = centres[rows]
         changed.append(centre)
-        around = np.clip(centre[:, None] + np.arange(-2, 3), 0, len(points) - 1)  # (P, 5)
+        around = np.clip(centre[:, None] + np.arange(-2, 3), 0, length - 1)  # (P, 5)
         window = points[around, vertices[:, None]]  # (P, 5, 3)
         points[centre, vertices] = (KERNEL[None, :, None] * window).sum(axis=1)
+        # Only accelerations next to a changed frame changed: every other was in bounds.
+        centres = np.unique(np.clip(centre[:, None] + np.arange(-1, 2), 1, length - 2))
     return np.unique(np.concatenate(changed)) if changed else np.zeros(0, dtype=np.int64)
