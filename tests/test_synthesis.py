@@ -180,3 +180,22 @@ def test_edge_projection_brings_every_edge_into_its_clip_range():
     np.testing.assert_array_equal(out[:, pinned], mixed[:, pinned])
     before = np.linalg.norm(mixed[:, edges[:, 1]] - mixed[:, edges[:, 0]], axis=2)
     assert np.any((before < low) | (before > high))  # there was something to fix
+
+
+def test_crossfades_prepared_in_one_batch_play_the_same_points():
+    from motiongraph.synthesis.playback import prepare_crossfades
+
+    tpl, layer = sheet_layer()
+    insts = instances(4, 150, np.tile([0.5, 0, 0], (150, 1)))
+    plans = plan_template(layer, tpl, insts, Settings(1.0, 0.1, 1, 24.0))
+    if layer.group_count != 1:  # prepared crossfades are for one-group templates
+        layer = analyze(type(tpl)(**{**tpl.__dict__, "vertex_groups": 1}))
+        plans = plan_template(layer, tpl, insts, Settings(1.0, 0.1, 1, 24.0))
+    one_by_one, batched = rig(tpl, layer), rig(tpl, layer)
+    prepare_crossfades(tpl, layer, plans, batched)
+    assert batched.crossfades  # the instances take transitions, and they were projected
+    for inst, plan in zip(insts, plans, strict=True):
+        a = play(inst.name, tpl, layer, plan, one_by_one).points
+        b = play(inst.name, tpl, layer, plan, batched).points
+        np.testing.assert_array_equal(a, b)
+    assert batched.crossfades.keys() == one_by_one.crossfades.keys()

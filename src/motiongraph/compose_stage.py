@@ -32,7 +32,7 @@ from motiongraph.errors import ContractError, ParameterError
 from motiongraph.run_state import STATE_NAME, Record, RunState, load_state, save_state
 from motiongraph.scene import DefaultForceArrow, Instance, design_scene
 from motiongraph.stage_data import Template
-from motiongraph.synthesis.playback import Rig, play, rig
+from motiongraph.synthesis.playback import Rig, play, prepare_crossfades, rig
 from motiongraph.synthesis.synthesize import GroupPlan, Settings, plan_template
 from motiongraph.usd.read import open_stage, read_stage
 from motiongraph.usd.write import (
@@ -359,6 +359,14 @@ def write_job(job: ChunkJob) -> int:
     if job.same_as is not None:
         return link_file(job.same_as, job.path)
     shared = _shared
+    for path in {inst.template for inst in job.instances}:
+        whole = [
+            plan
+            for inst, plan in zip(job.instances, job.plans, strict=True)
+            if inst.template == path and inst.name not in job.copies
+        ]
+        template, layer = shared.templates[path], shared.layers[path]
+        prepare_crossfades(template, layer, whole, shared.rigs[path])
     motions = [
         None
         if inst.name in job.copies and inst.name not in job.spans

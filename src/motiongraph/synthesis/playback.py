@@ -241,10 +241,38 @@ def _mix_into(out, values, element_weights, source, toward, w) -> None:
         out[:, support] += played
 
 
+def prepare_crossfades(
+    template: Template, layer: MotionGraphLayer, plans: list[list[GroupPlan]], rig: Rig
+) -> None:
+    """Project in one batch the crossfades that these instances of a one-group template will
+    play and the rig has not cached: one call over many frames costs far fewer numpy calls
+    than one per instance, and a frame's projection does not depend on its batch."""
+    if layer.group_count != 1 or rig.edges.size == 0:
+        return
+    poses: dict[tuple, tuple[int, int, float]] = {}
+    for plan in plans:
+        source, toward, weight = timelines(plan[0])
+        held = np.minimum(source, template.frame_count - 1)  # as _play holds a still loop
+        for u in np.flatnonzero(weight < 1):
+            key = _crossfade_key(source[u], toward[u], weight[u])
+            if key not in rig.crossfades:
+                poses.setdefault(key, (int(held[u]), int(toward[u]), float(weight[u])))
+    if not poses:
+        return
+    source, toward, weight = (np.array(column) for column in zip(*poses.values(), strict=True))
+    batch = np.zeros((len(poses), template.vertex_count, 3), dtype=np.float32)
+    _mix_into(batch, template.points, rig.weights[:, 0], source, toward, weight)  # as _play
+    rig.crossfades.update(zip(poses, project_edges(batch, rig), strict=True))
+
+
+def _crossfade_key(source, toward, weight) -> tuple[int, int, float]:
+    return int(source), int(toward), round(float(weight), 6)
+
+
 def _project_crossfades(points, frames, lines, rig: Rig) -> None:
     """Project the crossfade frames of a one-group instance, through the rig's cache."""
     source, toward, weight = lines
-    keys = [(int(source[u]), int(toward[u]), round(float(weight[u]), 6)) for u in frames]
+    keys = [_crossfade_key(source[u], toward[u], weight[u]) for u in frames]
     missing = {key: u for key, u in zip(keys, frames, strict=True) if key not in rig.crossfades}
     if missing:
         done = project_edges(points[list(missing.values())], rig)
