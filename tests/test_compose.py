@@ -155,3 +155,40 @@ def test_path_instances_travel_the_route_at_their_speed(tmp_path):
         steps = np.diff(positions[:, 0])
         moving = steps > 0
         np.testing.assert_allclose(steps[moving], 0.6 * 2.0 / 24, rtol=1e-4)
+
+
+def test_a_failed_chunk_leaves_no_worker_writing(monkeypatch):
+    """When one chunk fails, the error reaches the caller (who then removes the run's
+    files) only after every chunk already started has finished: none writes later."""
+    import threading
+    import time
+    from concurrent.futures import ThreadPoolExecutor
+
+    from motiongraph import compose_stage as compose_module
+
+    running, finished, lock = [0], [], threading.Lock()
+
+    def fake_write_job(job):
+        with lock:
+            running[0] += 1
+        try:
+            if job == 0:
+                raise RuntimeError("chunk 0 failed")
+            time.sleep(0.2)  # a chunk still being written when chunk 0 fails
+            finished.append(job)
+            return 1
+        finally:
+            with lock:
+                running[0] -= 1
+
+    monkeypatch.setattr(compose_module, "write_job", fake_write_job)
+    monkeypatch.setattr(compose_module, "_shared", None)
+    with ThreadPoolExecutor(2) as pool:
+        try:
+            list(compose_module._run([0, 1, 2, 3], "shared", pool))
+        except RuntimeError as error:
+            assert "chunk 0" in str(error)
+            assert running[0] == 0  # nothing is still writing
+        else:
+            raise AssertionError("the failed chunk was not reported")
+    assert 1 in finished and 3 not in finished  # the one running finished; queued ones never ran
