@@ -180,6 +180,9 @@ def test_edge_projection_brings_every_edge_into_its_clip_range():
     np.testing.assert_array_equal(out[:, pinned], mixed[:, pinned])
     before = np.linalg.norm(mixed[:, edges[:, 1]] - mixed[:, edges[:, 0]], axis=2)
     assert np.any((before < low) | (before > high))  # there was something to fix
+    one = mixed[:1].copy()
+    np.testing.assert_array_equal(project_edges(one, shared), out[:1])
+    np.testing.assert_array_equal(one, mixed[:1])  # its input is left as it was
 
 
 def test_crossfades_prepared_in_one_batch_play_the_same_points():
@@ -199,3 +202,47 @@ def test_crossfades_prepared_in_one_batch_play_the_same_points():
         b = play(inst.name, tpl, layer, plan, batched).points
         np.testing.assert_array_equal(a, b)
     assert batched.crossfades.keys() == one_by_one.crossfades.keys()
+
+
+def test_a_span_plays_what_the_whole_output_plays(monkeypatch):
+    """An edit replays only spans of an instance; with the pop guard working hard (a lower
+    limit than the default), every span still equals the whole playback there."""
+    from motiongraph.synthesis import playback
+
+    monkeypatch.setattr(playback, "POP_GUARD", 1.2)
+    tpl, layer = sheet_layer()
+    length = 300
+    target = _features(160)[(np.abs(np.arange(length) * 3 % 240 - 120) + 20).astype(int)]
+    insts = instances(2, length, target)
+    plans = plan_template(layer, tpl, insts, Settings(1.0, 0.05, 1, 24.0))
+    shared = rig(tpl, layer)
+    for inst, plan in zip(insts, plans, strict=True):
+        whole = play(inst.name, tpl, layer, plan, shared).points
+        for lo in range(0, length - 10, 11):
+            for width in (1, 20):
+                hi = min(length, lo + width)
+                part = play(inst.name, tpl, layer, plan, shared, (lo, hi)).points
+                np.testing.assert_array_equal(part, whole[lo:hi], err_msg=f"span {lo}-{hi}")
+
+
+def test_a_search_window_ends_past_the_holds_it_would_cut():
+    from motiongraph.synthesis.synthesize import _search_end
+
+    # A walk is only seen to arrive through a transition where its hold ends: a window
+    # ending inside an old hold could never rejoin the walk pinned there.
+    frames = 40
+    edges = make_edges(np.ones(frames, bool), np.array([20]), np.array([5]), [0.1], [5])
+    old = np.r_[np.arange(10, 19), np.arange(3, 14)]  # jumps at 9, holds frames 9..13
+
+    def rejoins(end):
+        costs = np.full((1, end, frames), BLOCKED, np.float32)
+        costs[0, np.arange(end), old[:end]] = 0
+        starts = np.full((1, frames), BLOCKED)
+        starts[0, old[0]] = 0
+        return bool((best_walks(costs, edges, starts)[0][0] == old[:end]).all())
+
+    assert not rejoins(12) and rejoins(14)
+    jumps = [np.array([9])]
+    assert _search_end(jumps, [0], 12, int(edges.holds[0]), old.size) == 14
+    assert _search_end(jumps, [0], 16, int(edges.holds[0]), old.size) == 16  # none cut
+    assert _search_end(jumps, [0], 12, int(edges.holds[0]), 13) == 13  # the output's end

@@ -17,7 +17,7 @@ import hashlib
 import os
 import time
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor, wait
+from concurrent.futures import ProcessPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from multiprocessing import get_context
@@ -332,10 +332,11 @@ def _run(jobs: list[ChunkJob], shared: Playback, pool: ProcessPoolExecutor | Non
     futures = [pool.submit(_write_task, job, shared) for job in jobs]
     try:
         yield from (future.result() for future in futures)
-    finally:  # a failed run removes its files: no worker may still be writing one
-        for future in futures:
-            future.cancel()
-        wait(futures)
+    except BaseException:
+        # A failed run removes its files: no worker may still be writing one. (Shutting
+        # down also waits for the workers of a broken pool, whose futures fail at once.)
+        pool.shutdown(wait=True, cancel_futures=True)
+        raise
 
 
 _shared: Playback | None = None  # this process's shared playback data (see _run)

@@ -206,8 +206,11 @@ def _play(name, template, layer, walks, lines, rig: Rig) -> Motion:
             points[smoothed] = project_edges(points[smoothed], rig)
             if done == GUARD_ROUNDS:
                 break
-            lo, hi = max(0, int(smoothed.min()) - 2), int(smoothed.max()) + 3
-            smoothed = lo + smooth_pops(points[lo:hi], rig.largest_acceleration)
+            # Projection moved only those frames: only accelerations next to them changed.
+            # (Over the whole array, not a slice of it, whose ends would be clamped: a
+            # span plays what the whole output plays.)
+            moved = np.unique(smoothed[:, None] + np.arange(-1, 2))
+            smoothed = smooth_pops(points, rig.largest_acceleration, moved)
     # Per axis: numpy reduces the middle axis of (L, V, 3) several times slower.
     extents = np.stack(
         [
@@ -287,7 +290,7 @@ def project_edges(points: np.ndarray, rig: Rig) -> np.ndarray:
     (pinned vertices stay). points: (K, V, 3). The passes work vertex-major, (V, K, 3), so
     an edge's ends are whole rows."""
     out = points.copy()
-    work = np.ascontiguousarray(points.transpose(1, 0, 2))
+    work = points.transpose(1, 0, 2).copy()  # (a copy even for one frame: out stays apart)
     active = np.arange(points.shape[0])  # the frames still being fixed
     classes = [
         (

@@ -437,7 +437,9 @@ def _replace(
     open_starts.
 
     A hold before the window keeps new transitions clear of the blends of old ones; two
-    holds after it let the new walk rejoin through an old transition there."""
+    holds after it let the new walk rejoin through an old transition there, and the search
+    ends past any old transition's hold it would cut (a walk can only be seen to arrive
+    through a transition where its hold ends)."""
     edges = problem.edges
     length = walks.shape[1]
     # Only the free frames in the window change: search from the first to the last of them.
@@ -445,7 +447,8 @@ def _replace(
     if free.size == 0:
         return
     lo, hi = lo + int(free[0]), lo + int(free[-1]) + 1
-    a, b = max(0, lo - edges.hold), min(length, hi + 2 * edges.hold)
+    a = max(0, lo - edges.hold)
+    b = _search_end(jumps, members, hi + 2 * edges.hold, edges.hold, length)
     frames = problem.costs.features.shape[0]
     pieces = max(1, members.size * (b - a) * frames // MEMORY_ELEMENTS + 1)
     inside = np.zeros(b - a, dtype=bool)
@@ -476,6 +479,14 @@ def _replace(
             walks[n, a:b] = new[i]
             kept = jumps[n][(jumps[n] <= a) | (jumps[n] >= b)]  # (no new one at a)
             jumps[n] = np.sort(np.r_[kept, new_jumps[i] + a])
+
+
+def _search_end(jumps, members, b: int, hold: int, length: int) -> int:
+    """b, or later: past the holds (at most `hold` frames from their jump) of the old
+    transitions of these instances that run across b. (One look: a hold that runs across
+    the new end keeps that instance's old walk, as any window it cannot rejoin does.)"""
+    across = np.concatenate([jumps[n][(jumps[n] > b - hold) & (jumps[n] < b)] for n in members])
+    return min(length, int(across.max()) + hold if across.size else b)
 
 
 def feature_distance(constraint: np.ndarray, features: np.ndarray) -> np.ndarray:
