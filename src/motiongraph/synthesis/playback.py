@@ -13,6 +13,7 @@ edge back inside the range of lengths it has in the source clip.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from scipy import sparse
@@ -53,6 +54,23 @@ class Rig:
     # Projected crossfade poses of a one-group template, by (from, toward, weight): every
     # duplicate that takes the same transition shares them.
     crossfades: dict = field(default_factory=dict, compare=False)
+
+    @cached_property
+    def edge_classes(self) -> list[tuple[np.ndarray, ...]]:
+        """Per colour class, what projection reads of its edges: their ends, range, share
+        of a correction and whether each end moves (gathered once per rig)."""
+        return [
+            (
+                self.edges[c, 0],
+                self.edges[c, 1],
+                self.shortest[c, None],
+                self.longest[c, None],
+                self.share[c, None],
+                self.movable[self.edges[c, 0], None, None],
+                self.movable[self.edges[c, 1], None, None],
+            )
+            for c in self.colours
+        ]
 
 
 def rig(template: Template, layer: MotionGraphLayer) -> Rig:
@@ -292,21 +310,9 @@ def project_edges(points: np.ndarray, rig: Rig) -> np.ndarray:
     out = points.copy()
     work = points.transpose(1, 0, 2).copy()  # (a copy even for one frame: out stays apart)
     active = np.arange(points.shape[0])  # the frames still being fixed
-    classes = [
-        (
-            rig.edges[c, 0],
-            rig.edges[c, 1],
-            rig.shortest[c, None],
-            rig.longest[c, None],
-            rig.share[c, None],
-            rig.movable[rig.edges[c, 0], None, None],
-            rig.movable[rig.edges[c, 1], None, None],
-        )
-        for c in rig.colours
-    ]
     for _ in range(PROJECTION_PASSES):
         worst = np.zeros(active.size)
-        for a, b, shortest, longest, share, move_a, move_b in classes:
+        for a, b, shortest, longest, share, move_a, move_b in rig.edge_classes:
             d = work[b] - work[a]  # (Ec, K, 3)
             length = lengths(d)
             excess = (length - np.clip(length, shortest, longest)) / np.maximum(length, 1e-12)

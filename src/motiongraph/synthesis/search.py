@@ -87,11 +87,11 @@ def best_walks(
     """
     count, length, frames = frame_costs.shape
     jumps = edges.costs[None, :] if jump_costs is None else jump_costs
-    costs = np.ascontiguousarray(np.broadcast_to(jumps, (count, edges.sources.size)))
     # Transitions sorted by the frame their hold ends on: one segment per arrival frame.
     order = np.argsort(edges.ends, kind="stable")
     sources, targets, ends = edges.sources[order], edges.targets[order], edges.ends[order]
-    holds, costs = edges.holds[order], costs[:, order]
+    holds = edges.holds[order]
+    costs = np.broadcast_to(jumps, (count, edges.sources.size))[:, order]  # (a copy)
     starts = np.flatnonzero(np.diff(np.r_[-1, ends]))
     arrival = ends[starts]  # the distinct frames a hold ends on
 

@@ -34,7 +34,7 @@ from scipy.spatial import cKDTree
 
 from motiongraph.analysis import GroupGraph, MotionGraphLayer
 from motiongraph.analysis.segment import border_mismatch, mesh_edges
-from motiongraph.metrics import NEAR_FRAMES, long_runs, repeated_mask
+from motiongraph.metrics import NEAR_FRAMES, lengths, long_runs, repeated_mask
 from motiongraph.scene.instance import Instance
 from motiongraph.stage_data import Template
 from motiongraph.synthesis.search import BLOCKED, Edges, best_walks, make_edges
@@ -213,7 +213,7 @@ class FrameCosts:
 
     def distance_played(self, walks: np.ndarray) -> np.ndarray:
         """(N, L) feature distance at the frames the walks play (0 where not solved yet)."""
-        played = np.linalg.norm(self.features[np.maximum(walks, 0)] - self.constraint, axis=2)
+        played = lengths(self.features[np.maximum(walks, 0)] - self.constraint)
         return np.where(walks >= 0, played, 0.0)
 
     def coupling_played(self, walks: np.ndarray) -> np.ndarray:

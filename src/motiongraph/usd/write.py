@@ -370,8 +370,8 @@ def _samples(
     attr: Sdf.AttributeSpec,
     stamps: list[float],
     values: np.ndarray,
-    keys: list | None = None,
-    arrays: dict | None = None,
+    keys: list,
+    arrays: dict,
 ) -> None:
     """values[i] at stamps[i], converted to the attribute's array type straight from numpy.
     Samples whose keys[i] is not None share the Vt array stored under it in arrays (the
@@ -381,7 +381,7 @@ def _samples(
     values = np.ascontiguousarray(values, dtype=dtype)
     path = attr.path
     convert = array_type.FromNumpy
-    for t, frame, key in zip(stamps, values, keys or [None] * len(values), strict=True):
+    for t, frame, key in zip(stamps, values, keys, strict=True):
         if key is None:
             array = convert(frame)
         else:
