@@ -1,37 +1,122 @@
-"""Measure what `compose` makes against the compose issue's quality bars, per template.
+"""Measure what `compose` makes against the real-motion issue's quality bars, in one table.
 
-    python benchmarks/quality_compose.py STAGE [--frames N] [--seed N]
+    python benchmarks/quality_compose.py [STAGE ...] [--frames N] [--seed N] [--full]
 
-Composes STAGE into a temporary folder and prints `motiongraph evaluate`'s table of it (the
-library's motiongraph.evaluate reads the result back from USD): per template and overall,
-pop and crack frames, constraint error (with how much of the gap between a loop from a
-random offset and the best frame-by-frame choice the synthesis closes), transitions per
-minute, coverage of the clip, neighbour overlap (the 4 nearest duplicates playing the same
-frames for half a second or more) and self-repetition (an earlier 2-second stretch played
-again), beside a loop from a random offset and a one-group motion graph on the same
-placements.
+Composes each STAGE (by default every sample stage and, where they are, both stages of
+../shared/realclips) into a temporary folder, runs `motiongraph evaluate` on it (the library
+reads the result back from USD) and prints one row per template: its vertex groups, pop and
+crack (edge strain) frames, the share of the gap between a loop from a random offset and the
+best frame-by-frame choice that the method closes, self-repetition (any replay of an earlier
+2-second stretch), neighbour overlap, transitions per minute per group, the share of
+vertex-frames that show a source frame as it is, and the same gap and self-repetition for
+the one-group motion graph on the same placements. The last column names every bar a row
+misses. --full also prints evaluate's whole table per stage.
 """
 
 from __future__ import annotations
 
 import argparse
 import tempfile
+import time
 from pathlib import Path
 
 from motiongraph.compose_stage import compose_stage
 from motiongraph.evaluate import evaluate, format_table
 
+ROOT = Path(__file__).resolve().parent.parent
+REAL = ROOT.parent / "shared" / "realclips"
+BARS = {  # figure: (bar, "max" or "min")
+    "pops": (0.0005, "max"),
+    "cracks": (0.0, "max"),
+    "gap": (0.5, "min"),
+    "repetition": (0.05, "max"),
+    "overlap": (0.02, "max"),
+    "transitionsPerMinute": (40.0, "max"),
+}
+
+
+def default_stages() -> list[Path]:
+    stages = sorted((ROOT / "sample_stages").glob("*/*.usda"))
+    return stages + sorted(REAL.glob("dev_*.usda"))
+
+
+def gap_closed(entry: dict, variant: str) -> float | None:
+    """How much of the gap from the loop to the best frame-by-frame choice is closed."""
+    loop, best = entry["loop"]["constraintError"], entry["bestConstraintError"]
+    if loop <= best:
+        return None
+    return (loop - entry[variant]["constraintError"]) / (loop - best)
+
+
+def rows_of(stage: Path, report: dict) -> list[dict]:
+    rows = []
+    for entry in report["templates"]:
+        method, single = entry["method"], entry["oneGroup"]
+        row = {
+            "stage": stage.stem,
+            "template": entry["path"].rsplit("/", 1)[-1],
+            "groups": entry["vertexGroups"],
+            "gap": gap_closed(entry, "method"),
+            "gap1": gap_closed(entry, "oneGroup"),
+            "repetition1": single["repetition"],
+            **{key: method[key] for key in BARS if key in method},
+            "asSource": method["asSource"],
+        }
+        row["misses"] = [
+            key
+            for key, (bar, side) in BARS.items()
+            if row[key] is not None
+            and (row[key] > bar + 1e-12 if side == "max" else row[key] < bar)
+        ]
+        rows.append(row)
+    return rows
+
+
+COLUMNS = (
+    ("stage", "stage", "{}"),
+    ("template", "template", "{}"),
+    ("groups", "groups", "{}"),
+    ("pops", "pops", "{:.2%}"),
+    ("cracks", "cracks", "{:.2%}"),
+    ("gap", "gap closed", "{:.0%}"),
+    ("gap1", "1-group gap", "{:.0%}"),
+    ("repetition", "self-rep", "{:.1%}"),
+    ("repetition1", "1-group self-rep", "{:.1%}"),
+    ("overlap", "overlap", "{:.2%}"),
+    ("transitionsPerMinute", "trans/min", "{:.0f}"),
+    ("asSource", "as source", "{:.0%}"),
+)
+
+
+def format_rows(rows: list[dict]) -> str:
+    head = "| " + " | ".join(title for _, title, _ in COLUMNS) + " | misses |"
+    lines = [head, "|" + "---|" * (len(COLUMNS) + 1)]
+    for row in rows:
+        cells = ["-" if row[key] is None else form.format(row[key]) for key, _, form in COLUMNS]
+        lines.append("| " + " | ".join(cells) + f" | {', '.join(row['misses']) or '-'} |")
+    return "\n".join(lines)
+
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("stage")
+    parser.add_argument("stages", nargs="*", type=Path)
     parser.add_argument("--frames", type=int)
     parser.add_argument("--seed", type=int)
+    parser.add_argument("--full", action="store_true", help="also print evaluate's tables")
     args = parser.parse_args()
-    with tempfile.TemporaryDirectory() as tmp:
-        out = Path(tmp) / "out.usda"
-        compose_stage(args.stage, out, frames=args.frames, seed=args.seed)
-        print(format_table(evaluate(out)))
+    rows = []
+    for stage in args.stages or default_stages():
+        with tempfile.TemporaryDirectory() as tmp:
+            out = Path(tmp) / "out.usda"
+            start = time.perf_counter()
+            compose_stage(stage, out, frames=args.frames, seed=args.seed)
+            report = evaluate(out)
+            print(f"{stage}: composed and evaluated in {time.perf_counter() - start:.1f} s")
+            if args.full:
+                print(format_table(report))
+            rows += rows_of(stage, report)
+    print()
+    print(format_rows(rows))
 
 
 if __name__ == "__main__":

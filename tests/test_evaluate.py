@@ -86,11 +86,13 @@ def test_untouched_output_has_every_figure_for_the_method_and_both_baselines(out
             "coverage",
             "overlap",
             "repetition",
+            "asSource",
         }
         assert 0 < figures["coverage"] <= 1
         assert figures["constraintError"] >= entry["bestConstraintError"] - 1e-9
-    # the loop plays source frames only: nothing to crack
-    assert entry["loop"]["cracks"] == 0
+    # the loop plays source frames only: nothing to crack, nothing but the source shown
+    assert entry["loop"]["cracks"] == 0 and entry["loop"]["asSource"] == 1
+    assert entry["method"]["asSource"] < 1  # its transitions blend
     text = format_table(report)
     assert TEMPLATE in text and "overall: 4 instances" in text and "one group" in text
 

@@ -25,7 +25,32 @@ def test_repeats_of_an_earlier_stretch_are_found():
     frames = np.r_[np.arange(0, 30), np.arange(100, 110), np.arange(0, 30)]
     mask = metrics.repeated_mask(frames, stretch=20)
     assert not mask[:40].any() and mask[40:].all()
+
+
+def test_a_short_cycle_played_again_at_once_counts_though_the_playings_overlap():
+    # 269..298 -> 60..70 -> 269..298 -> 60..70 -> 269..298: a 41-frame loop, played twice
+    cycle = np.r_[np.arange(269, 299), np.arange(60, 71)]
+    frames = np.r_[np.arange(100), cycle, cycle, np.arange(269, 299), np.arange(71, 200)]
+    mask = metrics.repeated_mask(frames, stretch=48)
+    # The stretch from the second playing on (frame 141) replays the one from frame 100:
+    # its 48 frames overlap the first playing's, and 71 frames in all are seen twice.
+    np.testing.assert_array_equal(np.flatnonzero(mask), np.arange(141, 212))
+
+
+def test_a_loop_repeats_everything_after_its_first_playing():
+    assert metrics.repeat_share(np.arange(480) % 100, stretch=48) == 380 / 480
+    held = np.full(100, 7)  # a frozen frame replays itself
+    assert metrics.repeat_share(held, stretch=48) == 99 / 100
+
+
+def test_a_walk_with_no_repeats_has_none():
     assert metrics.repeat_share(np.arange(70), stretch=20) == 0.0
+    # Frames seen twice, but never 20 in a row in the same order.
+    frames = np.r_[np.arange(0, 60), np.arange(41, 100), np.arange(22, 41), np.arange(200, 230)]
+    assert metrics.repeat_share(frames, stretch=20) == 0.0
+    # Groups that replay at different times are no repeat of the whole instance.
+    loop = np.arange(480) % 100
+    assert metrics.repeat_share(np.stack([loop, np.arange(480)], axis=1), stretch=48) == 0.0
 
 
 def test_pops_and_cracks_against_the_clip():

@@ -24,8 +24,11 @@ Figures, per template and overall (the mean over instances, unless said otherwis
 - overlap: share of frames in which an instance and one of its 4 nearest duplicates of the
   same template play the same frames (every group within 2) for half a second or more,
   averaged over those pairs (metrics.overlap_share);
-- repetition: share of frames that replay, frame for frame, an earlier 2-second stretch of
-  the same instance (metrics.repeat_share).
+- repetition: share of frames that lie in a replay, frame for frame, of an earlier 2-second
+  stretch of the same instance, whether or not the two playings overlap
+  (metrics.repeat_share);
+- asSource: share of vertex-frames that show a source frame as it is, not a blend or a
+  correction (metrics.source_share): every crossfade softens the source's detail.
 
 Baselines on the same placements and constraints:
 
@@ -79,6 +82,7 @@ FIGURES = (
     ("coverage", "coverage of the clip", "higher", "{:.1%}"),
     ("overlap", "neighbour overlap", "lower", "{:.2%}"),
     ("repetition", "self-repetition", "lower", "{:.2%}"),
+    ("asSource", "source frames as they are", "higher", "{:.1%}"),
 )
 PER_INSTANCE = (
     "pops",
@@ -87,6 +91,7 @@ PER_INSTANCE = (
     "transitionsPerMinute",
     "overlap",
     "repetition",
+    "asSource",
 )
 RECORDED = ("seed", "frames", "constraintWeight", "transitionWeight")
 
@@ -109,11 +114,13 @@ class ComposeOutput:
 @dataclass
 class Played:
     """What one variant plays for one instance: (L, G) 0-based template frames, and the
-    pop and crack shares of its points (measured as they are made, then dropped)."""
+    pop, crack and as-source shares of its points (measured as they are made, then
+    dropped)."""
 
     frames: np.ndarray
     pops: float
     cracks: float
+    as_source: float
 
 
 def read_output(output: str | os.PathLike) -> ComposeOutput:
@@ -232,6 +239,7 @@ def _played(frames: np.ndarray, points: np.ndarray, template: Template) -> Playe
         frames=frames,
         pops=metrics.pop_share(points, template.points),
         cracks=metrics.crack_share(points, template.points, edges),
+        as_source=metrics.source_share(points, template.points, frames),
     )
 
 
@@ -322,6 +330,7 @@ def _figures(
                 "transitionsPerMinute": transitions_per_minute(run.frames, fps),
                 "overlap": float(np.mean(pairs)) if pairs else None,
                 "repetition": metrics.repeat_share(run.frames, repeat_frames),
+                "asSource": run.as_source,
             }
         )
     figures = _mean_rows(rows)

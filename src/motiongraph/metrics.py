@@ -46,6 +46,17 @@ def crack_share(points: np.ndarray, source: np.ndarray, edges: np.ndarray) -> fl
     return float(np.mean(((out < low) | (out > high)).any(axis=1)))
 
 
+def source_share(points: np.ndarray, source: np.ndarray, frames: np.ndarray) -> float:
+    """Share of vertex-frames whose position is that vertex's in one of the source frames the
+    groups play then, as it is (to float32 rounding): not blended, mixed or corrected."""
+    frames = np.atleast_2d(np.asarray(frames).T).T
+    scale = float(np.abs(source).max()) or 1.0
+    exact = np.zeros(points.shape[:2], dtype=bool)
+    for column in frames.T:
+        exact |= (np.abs(points - source[column]) <= 1e-6 * scale).all(axis=2)
+    return float(exact.mean())
+
+
 def same_frames(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """(L,) whether two instances play the same frames (every group within NEAR_FRAMES)."""
     a, b = np.atleast_2d(a.T).T, np.atleast_2d(b.T).T
@@ -74,20 +85,22 @@ def overlap_share(a: np.ndarray, b: np.ndarray, stretch: int) -> float:
 
 def repeated_mask(frames: np.ndarray, stretch: int) -> np.ndarray:
     """(L,) the output frames that lie in a `stretch`-long run of frames the instance
-    already played, frame for frame (every group), earlier and not overlapping."""
+    already played, frame for frame (every group), earlier: whether or not the two
+    playings overlap (a short cycle played twice at once is the most visible repeat)."""
     frames = np.atleast_2d(frames.T).T
     length = frames.shape[0]
     repeated = np.zeros(length, dtype=bool)
-    if length < 2 * stretch:
+    if length <= stretch:
         return repeated
-    first: dict[bytes, int] = {}
-    rows = np.ascontiguousarray(frames)
-    for u in range(length - stretch + 1):
-        key = rows[u : u + stretch].tobytes()
-        seen = first.setdefault(key, u)
-        if seen <= u - stretch:
-            repeated[u : u + stretch] = True
-    return repeated
+    windows = np.lib.stride_tricks.sliding_window_view(frames, stretch, axis=0)
+    rows = np.ascontiguousarray(windows).reshape(windows.shape[0], -1)
+    _, first, inverse = np.unique(rows, axis=0, return_index=True, return_inverse=True)
+    later = np.flatnonzero(first[inverse.ravel()] < np.arange(rows.shape[0]))
+    # Mark [u, u + stretch) of every later playing: a difference array, then a running sum.
+    marks = np.zeros(length + 1, dtype=np.int64)
+    np.add.at(marks, later, 1)
+    np.add.at(marks, later + stretch, -1)
+    return np.cumsum(marks[:-1]) > 0
 
 
 def repeat_share(frames: np.ndarray, stretch: int) -> float:
