@@ -167,8 +167,8 @@ def test_blends_are_short_for_exact_matches_and_longer_for_rough_ones():
     points = np.stack([base, 0 * base, 0 * base], axis=2)
     rough = points.copy()
     rough[60:] += 0.3 * np.sin(2 * np.pi * t[60:] / 7)[:, :, None]
-    exact = blend_lengths(points, np.array([30]), np.array([31 + period]))
-    loose = blend_lengths(rough, np.array([30]), np.array([31 + 2 * period]))
+    exact, _ = blend_lengths(points, np.array([30]), np.array([31 + period]))
+    loose, _ = blend_lengths(rough, np.array([30]), np.array([31 + 2 * period]))
     assert exact[0] == 1
     assert loose[0] > exact[0] and loose[0] % 2 == 1
 

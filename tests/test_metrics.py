@@ -40,13 +40,21 @@ def test_a_short_cycle_played_again_at_once_counts_though_the_playings_overlap()
 def test_a_loop_repeats_everything_after_its_first_playing():
     assert metrics.repeat_share(np.arange(480) % 100, stretch=48) == 380 / 480
     held = np.full(100, 7)  # a frozen frame replays itself
-    assert metrics.repeat_share(held, stretch=48) == 99 / 100
+    assert metrics.repeat_share(held, stretch=48) == 97 / 100  # from 3 frames on
+
+
+def test_a_replay_a_frame_or_two_off_still_counts():
+    cycle = np.r_[np.arange(269, 299), np.arange(60, 71)]
+    frames = np.r_[np.arange(100), cycle, cycle + 2, np.arange(200, 260)]
+    mask = metrics.repeated_mask(frames, stretch=30)
+    np.testing.assert_array_equal(np.flatnonzero(mask), np.arange(141, 182))
+    assert not metrics.repeated_mask(np.r_[np.arange(100), cycle, cycle + 3], stretch=30).any()
 
 
 def test_a_walk_with_no_repeats_has_none():
     assert metrics.repeat_share(np.arange(70), stretch=20) == 0.0
-    # Frames seen twice, but never 20 in a row in the same order.
-    frames = np.r_[np.arange(0, 60), np.arange(41, 100), np.arange(22, 41), np.arange(200, 230)]
+    # Frames seen twice, but never 20 in a row in the same order (even 2 frames off).
+    frames = np.r_[np.arange(0, 60), np.arange(45, 100), np.arange(22, 41), np.arange(200, 230)]
     assert metrics.repeat_share(frames, stretch=20) == 0.0
     # Groups that replay at different times are no repeat of the whole instance.
     loop = np.arange(480) % 100

@@ -84,23 +84,21 @@ def overlap_share(a: np.ndarray, b: np.ndarray, stretch: int) -> float:
 
 
 def repeated_mask(frames: np.ndarray, stretch: int) -> np.ndarray:
-    """(L,) the output frames that lie in a `stretch`-long run of frames the instance
-    already played, frame for frame (every group), earlier: whether or not the two
-    playings overlap (a short cycle played twice at once is the most visible repeat)."""
-    frames = np.atleast_2d(frames.T).T
+    """(L,) the output frames that lie in a `stretch`-long run that replays, frame for frame
+    (every group within NEAR_FRAMES, as for neighbours), a run the instance played earlier:
+    whether or not the two playings overlap (a short cycle played twice at once is the most
+    visible repeat). The earlier run starts more than NEAR_FRAMES before, so playing on is
+    never a replay of itself."""
+    frames = np.atleast_2d(np.asarray(frames).T).T.astype(np.int64)
     length = frames.shape[0]
-    repeated = np.zeros(length, dtype=bool)
-    if length <= stretch:
-        return repeated
-    windows = np.lib.stride_tricks.sliding_window_view(frames, stretch, axis=0)
-    rows = np.ascontiguousarray(windows).reshape(windows.shape[0], -1)
-    _, first, inverse = np.unique(rows, axis=0, return_index=True, return_inverse=True)
-    later = np.flatnonzero(first[inverse.ravel()] < np.arange(rows.shape[0]))
-    # Mark [u, u + stretch) of every later playing: a difference array, then a running sum.
-    marks = np.zeros(length + 1, dtype=np.int64)
-    np.add.at(marks, later, 1)
-    np.add.at(marks, later + stretch, -1)
-    return np.cumsum(marks[:-1]) > 0
+    shifts = np.arange(NEAR_FRAMES + 1, length - stretch + 1)  # how much later the replay
+    if shifts.size == 0:
+        return np.zeros(length, dtype=bool)
+    # near[k, u]: at u the instance plays what it played shifts[k] frames before.
+    index = np.arange(length)[None] - shifts[:, None]
+    earlier = frames[np.maximum(index, 0)]  # (K, L, G)
+    near = (np.abs(earlier - frames[None]) <= NEAR_FRAMES).all(axis=2) & (index >= 0)
+    return long_runs(near, stretch).any(axis=0)
 
 
 def repeat_share(frames: np.ndarray, stretch: int) -> float:

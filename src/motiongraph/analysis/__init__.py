@@ -8,18 +8,19 @@ import time
 import numpy as np
 
 from motiongraph.analysis.graph import GroupGraph, MotionGraphLayer, build_graph, static_graph
-from motiongraph.analysis.segment import (
-    merge_inseparable,
-    mesh_edges,
-    segment_vertices,
-    vertex_adjacency,
+from motiongraph.analysis.segment import segment_vertices, vertex_adjacency
+from motiongraph.analysis.transitions import (
+    MAX_HALF_REACH,
+    REACH_BUDGET,
+    blend_lengths,
+    find_candidates,
+    reaching_candidates,
 )
-from motiongraph.analysis.transitions import blend_lengths, find_candidates
 from motiongraph.analysis.velocity import windowed_speed_matrix
 from motiongraph.stage_data import Template
 
 # Bump when a change to the analysis makes earlier cached results wrong.
-ANALYSIS_VERSION = 7
+ANALYSIS_VERSION = 8
 CANDIDATES_PER_FRAME = 4  # the cheapest candidates examined, per frame of the clip
 TRANSITIONS_PER_FRAME = 3  # at most this many leave any one frame: the cheapest
 PROBE_VERTICES = 1500  # vertices on which blends and strain are judged
@@ -60,7 +61,6 @@ def analyze(template: Template, timings: dict[str, float] | None = None) -> Moti
     adjacency = vertex_adjacency(
         vertex_count, template.face_vertex_counts, template.face_vertex_indices, points[0]
     )
-    edges = mesh_edges(template)
     segmentation = segment_vertices(
         windowed_speed_matrix(points, template.window),
         adjacency,
@@ -69,9 +69,9 @@ def analyze(template: Template, timings: dict[str, float] | None = None) -> Moti
         components=template.components,
         seed=ANALYSIS_SEED,
     )
+    # Groups play asynchronously even where they share a border (a flag's bands): playback
+    # mixes the poses around it and keeps every edge in range, smoothly over time.
     labels = segmentation.labels
-    if template.vertex_groups == 0:  # automatic groups only: a count the user chose stands
-        labels = merge_inseparable(labels, points, edges)
     segmented = time.perf_counter()
     groups = []
     for label in range(int(labels.max()) + 1):
@@ -80,15 +80,21 @@ def analyze(template: Template, timings: dict[str, float] | None = None) -> Moti
         if np.ptp(group_points, axis=0).max() == 0:
             groups.append(static_graph(vertices, frames))
             continue
-        candidates = find_candidates(group_points, template.window, min_jump(template.window))
+        jump = min_jump(template.window)
+        candidates = find_candidates(group_points, template.window, jump)
         candidates = candidates.cheapest(CANDIDATES_PER_FRAME * frames, TRANSITIONS_PER_FRAME)
         # Blends are hardest where the motion is largest: on a big group, judge them on its
         # most moving vertices, which keeps the cost independent of the mesh size.
-        probe = _most_moving(group_points, PROBE_VERTICES)
-        blends = blend_lengths(group_points[:, probe], candidates.sources, candidates.targets)
+        probe = group_points[:, _most_moving(group_points, PROBE_VERTICES)]
+        blends, _ = blend_lengths(probe, candidates.sources, candidates.targets)
         # (Edges a crossfade stretches are pulled back by playback's edge projection, and
         # what a too-short crossfade leaves of a pop is smoothed by its pop guard.)
-        graph = build_graph(vertices, frames, candidates, blends)
+        reach = reaching_candidates(group_points, template.window, jump)
+        reach_blends, smooth = blend_lengths(
+            probe, reach.sources, reach.targets, MAX_HALF_REACH, REACH_BUDGET
+        )
+        extra = (reach.subset(np.flatnonzero(smooth)), reach_blends[smooth])
+        graph = build_graph(vertices, frames, candidates, blends, extra)
         groups.append(graph)
     if timings is not None:
         timings["segment"] = segmented - clock

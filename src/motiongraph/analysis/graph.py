@@ -75,7 +75,9 @@ def _adjacency(frames: int, sources, targets, kept=None) -> sparse.csr_matrix:
     return sparse.csr_matrix((np.ones(rows.size), (rows, cols)), shape=(frames, frames))
 
 
-def _largest_strong_part(frames: int, sources, targets) -> np.ndarray:
+def _largest_strong_part(frames: int, sources, targets, extra=None) -> np.ndarray:
+    if extra is not None:
+        sources, targets = np.r_[sources, extra.sources], np.r_[targets, extra.targets]
     count, parts = csgraph.connected_components(
         _adjacency(frames, sources, targets), directed=True, connection="strong"
     )
@@ -90,12 +92,16 @@ def build_graph(
     frames: int,
     candidates: Candidates,
     blends: np.ndarray,
+    extra: tuple[Candidates, np.ndarray] | None = None,
 ) -> GroupGraph:
     """Accept the cheapest candidates up to the threshold, more if the graph would keep too
-    little of the clip, and prune to the largest strongly connected part.
+    little of the clip, and the `extra` ones whatever they cost (jumps whose blends were
+    found smooth), then prune to the largest strongly connected part.
 
-    blends: per candidate, its blend length.
+    blends: per candidate, its blend length (and per extra candidate).
     """
+    if extra is not None and extra[0].costs.size == 0:
+        extra = None
     order = np.argsort(candidates.costs, kind="stable")
     candidates = Candidates(
         candidates.sources[order],
@@ -105,13 +111,16 @@ def build_graph(
     )
     blends = blends[order]
     cheap = int(np.count_nonzero(candidates.costs <= RELATIVE_THRESHOLD * candidates.natural_cost))
-    count = _smallest_count(frames, candidates, cheap)
+    count = _smallest_count(frames, candidates, cheap, extra and extra[0])
     sources, targets = candidates.sources[:count], candidates.targets[:count]
+    costs, blends = candidates.costs[:count], blends[:count]
+    if extra is not None:
+        sources, targets = np.r_[sources, extra[0].sources], np.r_[targets, extra[0].targets]
+        costs, blends = np.r_[costs, extra[0].costs], np.r_[blends, extra[1]]
     kept = _largest_strong_part(frames, sources, targets)
     inside = kept[sources] & kept[targets]
     sources, targets = sources[inside], targets[inside]
-    costs = candidates.costs[:count][inside]
-    blends = blends[:count][inside]
+    costs, blends = costs[inside], blends[inside]
     natural = candidates.natural_cost
     threshold = RELATIVE_THRESHOLD
     if count > cheap and natural > 0:  # raised to keep enough of the clip
@@ -127,13 +136,18 @@ def build_graph(
     )
 
 
-def _smallest_count(frames: int, candidates: Candidates, cheap: int) -> int:
-    """The fewest cheapest candidates (at least `cheap`) whose graph keeps MIN_KEPT_SHARE.
+def _smallest_count(
+    frames: int, candidates: Candidates, cheap: int, extra: Candidates | None
+) -> int:
+    """The fewest cheapest candidates (at least `cheap`) whose graph, with the extra ones,
+    keeps MIN_KEPT_SHARE.
 
     Coverage only grows as edges are added, so a binary search finds it."""
 
     def share(count: int) -> float:
-        kept = _largest_strong_part(frames, candidates.sources[:count], candidates.targets[:count])
+        kept = _largest_strong_part(
+            frames, candidates.sources[:count], candidates.targets[:count], extra
+        )
         return float(kept.mean())
 
     total = candidates.costs.size

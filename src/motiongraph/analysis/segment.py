@@ -17,12 +17,11 @@ from motiongraph.analysis.transitions import squared_distances
 EXPLAINED_VARIANCE = 0.9  # components: fewest that explain this share of V^'s variance
 MAX_COMPONENTS = 10
 RANK_TOLERANCE = 1e-8  # principal variances below this share of the largest are noise
-MAX_GROUPS = 6  # groups: the k in [2, MAX_GROUPS] with the best silhouette of A's rows
+MAX_GROUPS = 3  # groups: the k in [2, MAX_GROUPS] with the best silhouette of A's rows
 MIN_SILHOUETTE = 0.25  # below this no split is convincing, and the template is one group
 SILHOUETTE_SAMPLE = 2000
 MIN_GROUP_SHARE = 0.05  # smaller groups merge into a neighbour: too small to move alone
 SMOOTHING_PASSES = 4
-SEPARABLE = 1.0  # groups whose border drifts more than 1 edge length (rms) apart merge
 
 
 @dataclass(frozen=True)
@@ -268,19 +267,3 @@ def border_mismatch(
             mismatch = squared_distances(flat) / band.size / max(edge**2, 1e-24)
             result[g, h] = (mismatch, int(band.size))
     return result
-
-
-def merge_inseparable(
-    labels: np.ndarray, points: np.ndarray, edges: np.ndarray, limit: float = SEPARABLE
-) -> np.ndarray:
-    """Merge groups whose shared border, between two unrelated frames of the clip, is on
-    average more than sqrt(limit) edge lengths apart: such parts (the bands of a flag) cannot
-    play different frames without tearing, so they must move as one group."""
-    while True:
-        mismatch = border_mismatch(points, labels, edges)
-        worst = {pair: float(m.mean()) for pair, (m, _) in mismatch.items()}
-        if not worst or max(worst.values()) <= limit:
-            return _renumber(labels)
-        g, h = max(worst, key=worst.get)
-        labels = np.where(labels == g, h, labels)
-        labels = _renumber(labels)

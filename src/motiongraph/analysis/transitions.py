@@ -21,7 +21,10 @@ from scipy import ndimage
 POSITION_WEIGHT = 1.0  # alpha
 VELOCITY_WEIGHT = 1.0  # beta
 MINIMUM_FOOTPRINT = (1, 3)  # local minima along each row: every source frame's best targets
-MAX_HALF_BLEND = 8  # a blend spans at most 2 * 8 + 1 frames
+MAX_HALF_BLEND = 8  # a blend spans at most 2 * 8 + 1 frames...
+MAX_HALF_REACH = 16  # ...or 2 * 16 + 1 for a jump into another part of the clip
+REACH_BUDGET = 0.5  # what a long blend between unlike poses may add: projection adds more
+REACH_SPAN = 24  # from every frame, a jump into each stretch of this many frames is tried
 ACCELERATION_BUDGET = 1.25  # a blend may add 1.25x the group's largest acceleration (a pop: 1.5x)
 
 
@@ -40,7 +43,9 @@ class Candidates:
         first = np.searchsorted(self.sources[order], self.sources[order])
         rank = np.empty(self.sources.size, dtype=np.int64)
         rank[order] = np.arange(order.size) - first
-        keep = np.flatnonzero(rank < per_source)[:count]
+        return self.subset(np.flatnonzero(rank < per_source)[:count])
+
+    def subset(self, keep: np.ndarray) -> Candidates:
         return Candidates(
             self.sources[keep], self.targets[keep], self.costs[keep], self.natural_cost
         )
@@ -87,13 +92,37 @@ def find_candidates(points: np.ndarray, window: int, min_jump: int) -> Candidate
     """Every local minimum of D (in its 3 x 3 neighbourhood) that jumps at least min_jump
     frames away from where the clip would have gone."""
     cost, natural_cost = cost_matrix(points, window)
-    frames = points.shape[0]
     is_minimum = cost == ndimage.minimum_filter(cost, size=MINIMUM_FOOTPRINT, mode="nearest")
     # A flat neighbourhood is no minimum: it would admit every jump of a static group.
     is_minimum &= cost < ndimage.maximum_filter(cost, size=MINIMUM_FOOTPRINT, mode="nearest")
     a, b = np.nonzero(is_minimum)
     keep = np.abs(b - a) >= min_jump
-    a, b = a[keep], b[keep]
+    return _candidates(cost, natural_cost, a[keep], b[keep], window, points.shape[0])
+
+
+def reaching_candidates(points: np.ndarray, window: int, min_jump: int) -> Candidates:
+    """From every frame, the cheapest jump into each REACH_SPAN-frame stretch of the clip.
+
+    The local minima of D join frames of like pose, and in a clip driven by a changing
+    force those are frames of like force: a walk on them alone cannot get from a calm
+    stretch to a gusty one in time. These reach every part of the clip; the ones a blend of
+    up to 2 * MAX_HALF_REACH + 1 frames keeps smooth are worth having."""
+    cost, natural_cost = cost_matrix(points, window)
+    size = cost.shape[0]
+    offsets = np.arange(size)
+    reachable = np.abs(offsets[None] - offsets[:, None]) >= min_jump
+    bins = -(-size // REACH_SPAN)
+    padded = np.full((size, bins * REACH_SPAN), np.inf)
+    padded[:, :size] = np.where(reachable, cost, np.inf)
+    padded = padded.reshape(size, bins, REACH_SPAN)
+    best = padded.argmin(axis=2)  # (size, bins)
+    found = np.isfinite(np.take_along_axis(padded, best[..., None], axis=2)[..., 0])
+    a, b = np.nonzero(found)
+    return _candidates(cost, natural_cost, a, b * REACH_SPAN + best[a, b], window, points.shape[0])
+
+
+def _candidates(cost, natural_cost, a, b, window: int, frames: int) -> Candidates:
+    """Candidates from D's indices (a replaced by b), cheapest first."""
     costs = cost[a, b]
     order = np.argsort(costs, kind="stable")
     # D index a is frame a + n, the frame replaced: the jump happens after frame a + n - 1.
@@ -108,8 +137,15 @@ def find_candidates(points: np.ndarray, window: int, min_jump: int) -> Candidate
     )
 
 
-def blend_lengths(points: np.ndarray, sources: np.ndarray, targets: np.ndarray) -> np.ndarray:
-    """Frames of crossfade (odd, centred on the jump) for each transition.
+def blend_lengths(
+    points: np.ndarray,
+    sources: np.ndarray,
+    targets: np.ndarray,
+    longest: int = MAX_HALF_BLEND,
+    budget: float = ACCELERATION_BUDGET,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Frames of crossfade (odd, centred on the jump) for each transition, and whether it
+    keeps under the budget.
 
     The blend mixes the old timeline (i + 1 + u) into the new one (t + u), u in [-h, h],
     with a smoothstep weight over 2h + 2 steps. The acceleration it adds is about
@@ -117,20 +153,20 @@ def blend_lengths(points: np.ndarray, sources: np.ndarray, targets: np.ndarray) 
     the jump (the pre- and post-playing costs) and L = 2h + 2. h is the shortest half-width
     that keeps this under ACCELERATION_BUDGET times the group's largest source acceleration,
     so a close match blends briefly and a looser one over more frames. Where no h up to
-    MAX_HALF_BLEND (or the room the clip's ends leave) keeps under it, the blend is the
-    longest there is room for, and playback's pop guard smooths what is left.
+    `longest` (or the room the clip's ends leave) keeps under it, the blend is the longest
+    there is room for, and playback's pop guard smooths what is left.
     """
     frames = points.shape[0]
     pts = points.astype(np.float32)
     steps = np.diff(pts, axis=0)
     accel = _largest_norm(steps[1:] - steps[:-1])
-    budget = ACCELERATION_BUDGET * max(float(accel.max()), 1e-12)
+    budget = budget * max(float(accel.max()), 1e-12)
     old = sources + 1
     room = np.minimum.reduce([old, targets, frames - 1 - old, frames - 1 - targets])
-    room = np.clip(room - 1, 0, MAX_HALF_BLEND)  # leave a frame for the velocity mismatch
+    room = np.clip(room - 1, 0, longest)  # leave a frame for the velocity mismatch
 
     # Largest mismatch of position and of velocity at each offset u, over the vertices.
-    offsets = np.arange(-MAX_HALF_BLEND, MAX_HALF_BLEND + 1)
+    offsets = np.arange(-longest, longest + 1)
     position = np.zeros((sources.size, offsets.size))
     velocity = np.zeros((sources.size, offsets.size))
     for column, u in enumerate(offsets):
@@ -140,16 +176,18 @@ def blend_lengths(points: np.ndarray, sources: np.ndarray, targets: np.ndarray) 
         velocity[:, column] = _largest_norm(steps[t] - steps[o])
 
     half = np.full(sources.size, -1)
-    for h in range(MAX_HALF_BLEND + 1):
-        span = slice(MAX_HALF_BLEND - h, MAX_HALF_BLEND + h + 1)
+    smooth = np.zeros(sources.size, dtype=bool)
+    for h in range(longest + 1):
+        span = slice(longest - h, longest + h + 1)
         steps = 2 * h + 2
         added = (
             6 * position[:, span].max(axis=1) / steps**2 + 3 * velocity[:, span].max(axis=1) / steps
         )
         fits = (half < 0) & ((added <= budget) | (h >= room))
+        smooth |= (half < 0) & (added <= budget) & (h <= room)
         half[fits] = h
     half[half < 0] = room[half < 0]
-    return (2 * np.minimum(half, room) + 1).astype(np.int32)
+    return (2 * np.minimum(half, room) + 1).astype(np.int32), smooth
 
 
 def _largest_norm(vectors: np.ndarray) -> np.ndarray:

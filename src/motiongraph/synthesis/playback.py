@@ -29,11 +29,16 @@ BORDER_RINGS = 3  # rings of mesh neighbours over which adjacent groups mix
 PROJECTION_PASSES = 200  # at most; a frame takes 8 on average (400 flags)
 POP_GUARD = 1.4  # smooth where a vertex accelerates past 1.4x the clip's largest
 POP_PASSES = 4
+CORRECTION_PASSES = 3  # temporal smoothing of edge projection's corrections...
+CORRECTION_ROUNDS = 4  # ...in this many rounds
 GUARD_ROUNDS = 2  # rounds of edge projection and pop smoothing after the first smoothing
-# Frames played beyond each end of a span (see play): each pass of the pop guard reads two
-# frames either side of those it smooths, so past this margin a span plays what the whole
-# output plays.
-SPAN_MARGIN = 2 * POP_PASSES * (GUARD_ROUNDS + 1) + 2
+# Frames played beyond each end of a span (see play): each pass of the pop guard, and of
+# the smoothing of projection's corrections, reads two frames either side of those it
+# changes, so past this margin a span plays what the whole output plays.
+# (Which frames are projected depends on the mixed ones 2 x CORRECTION_PASSES away.)
+SPAN_MARGIN = (
+    2 * POP_PASSES * (GUARD_ROUNDS + 1) + 2 * CORRECTION_PASSES * (CORRECTION_ROUNDS + 1) + 2
+)
 KERNEL = np.array([1, 4, 6, 4, 1], dtype=np.float32) / 16
 PROJECTION_SLACK = 0.03  # projection keeps edges within 3% of their range in the clip
 PROJECTION_TOLERANCE = 0.005  # an edge this close to its range counts as inside it
@@ -206,9 +211,19 @@ def _play(name, template, layer, walks, lines, rig: Rig) -> Motion:
             size = lengths(values)[..., None]
             extra[data.name][mixed] = values / np.where(size > 0, size, 1.0)
     if mixed.any() and rig.edges.size:
+        before = points.copy()
         if len(walks) == 1:
             _project_crossfades(points, np.flatnonzero(mixed), lines[0], rig)
         else:
+            points[mixed] = project_edges(points[mixed], rig)
+        # Projection corrects each frame alone, and its corrections jump from frame to
+        # frame where the mixed poses fold differently: smoothed over time, they do not pop
+        # but leave edges a little out of range, so they are made again from there (each
+        # round's corrections smaller).
+        mixed = np.convolve(mixed, np.ones(4 * CORRECTION_PASSES + 1), mode="same") > 0
+        for _ in range(CORRECTION_ROUNDS):
+            points[:] = before + smooth_in_time(points - before, CORRECTION_PASSES)
+            before[mixed] = points[mixed]
             points[mixed] = project_edges(points[mixed], rig)
     if mixed.any():
         # Smoothing may bend an edge out of range again, and pulling it back may pop again:
@@ -328,6 +343,15 @@ def project_edges(points: np.ndarray, rig: Rig) -> np.ndarray:
             return out
     out[active] = work.transpose(1, 0, 2)
     return out
+
+
+def smooth_in_time(values: np.ndarray, passes: int) -> np.ndarray:
+    """values (L, ...) filtered along time by the binomial KERNEL `passes` times (zero
+    beyond the ends: a correction fades in and out)."""
+    for _ in range(passes):
+        padded = np.concatenate([np.zeros_like(values[:2]), values, np.zeros_like(values[:2])])
+        values = sum(k * padded[i : i + len(values)] for i, k in enumerate(KERNEL))
+    return values
 
 
 def smooth_pops(points: np.ndarray, largest: float, frames: np.ndarray | None = None):

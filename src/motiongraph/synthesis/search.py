@@ -31,7 +31,9 @@ class Edges:
     sources: np.ndarray  # (J,) transitions: after this frame...
     targets: np.ndarray  # (J,) ...play this one
     costs: np.ndarray  # (J,) transition cost
-    holds: np.ndarray  # (J,) frames crossfaded, and played on, from the target
+    holds: np.ndarray  # (J,) frames played on from the target before the next jump
+    blends: np.ndarray  # (J,) frames crossfaded from the target on (at most the hold)
+    playable: np.ndarray  # (F,) bool: frames from which a walk can go on for ever
 
     @property
     def ends(self) -> np.ndarray:
@@ -40,35 +42,73 @@ class Edges:
 
     @property
     def hold(self) -> int:
-        """The longest hold: how far one transition's crossfade reaches."""
+        """The longest hold: how far one transition constrains the walk after it."""
         return int(self.holds.max(initial=1))
 
+    @property
+    def blend(self) -> int:
+        """The longest blend: how far one transition's crossfade reaches."""
+        return int(self.blends.max(initial=1))
 
-def make_edges(kept: np.ndarray, sources, targets, costs, blends) -> Edges:
+
+def make_edges(kept: np.ndarray, sources, targets, costs, blends, min_hold: int = 1) -> Edges:
     """Edges of a pruned graph from its transitions (after frame s, play t, blended over
     `blends` frames centred on t, as the analysis measures them).
 
     A crossfade shows, at each of its frames, its target's timeline more than its
     source's from its middle on; the walk records the target's frames throughout. So the
     search takes each transition half a blend early: after s - h it plays t - h, for a blend
-    of 2h + 1 frames, which shows the same poses. Transitions whose hold would leave the
-    kept frames are dropped, and of two that become the same jump the cheaper is kept."""
+    of 2h + 1 frames, which shows the same poses. After a jump the walk plays on for its
+    blend and at least `min_hold` frames (so it makes at most one transition per min_hold
+    frames). Transitions whose hold would leave the kept frames are dropped, then the frames
+    from which no walk goes on for ever (holds can cut a kept frame's every way out), and of
+    two transitions that become the same jump the cheaper is kept."""
     frames = kept.size
     blends = np.asarray(blends, np.int64)
     half = blends // 2
     sources, targets = np.asarray(sources) - half, np.asarray(targets) - half
-    holds = 2 * half + 1
-    natural = np.full(frames, BLOCKED)
-    natural[1:][kept[1:] & kept[:-1]] = 0.0
+    blends = 2 * half + 1
+    holds = np.maximum(blends, min_hold)
     ok = (sources >= 0) & (targets >= 0) & (targets + holds <= frames)
-    ok[ok] = [bool(kept[t : t + h].all()) for t, h in zip(targets[ok], holds[ok], strict=True)]
+    sources, targets, holds = sources[ok], targets[ok], holds[ok]
+    blends, costs = blends[ok], np.asarray(costs)[ok]
+    playable, ok = _playable(kept, sources, targets, holds)
+    natural = np.full(frames, BLOCKED)
+    natural[1:][playable[1:] & playable[:-1]] = 0.0
     costs = np.asarray(costs, np.float64)
     order = np.lexsort((costs, targets, sources))
     order = order[ok[order]]
     pair = sources[order] * frames + targets[order]
     order = order[np.r_[True, pair[1:] != pair[:-1]]] if order.size else order
     order.sort()
-    return Edges(natural, sources[order], targets[order], costs[order], holds[order])
+    return Edges(
+        natural,
+        sources[order],
+        targets[order],
+        costs[order],
+        holds[order],
+        blends[order],
+        playable,
+    )
+
+
+def _playable(kept: np.ndarray, sources, targets, holds) -> tuple[np.ndarray, np.ndarray]:
+    """The kept frames from which a walk can go on for ever (by playing on to a playable
+    frame, or by a transition whose whole hold is playable), and which transitions lead
+    there: removed until none is left to remove."""
+    frames = kept.size
+    playable = kept.copy()
+    while True:
+        # Prefix sums tell whether a hold [t, t + h) is playable throughout.
+        sums = np.r_[0, np.cumsum(playable)]
+        ok = playable[sources] & (sums[targets + holds] - sums[targets] == holds)
+        way_out = np.zeros(frames, dtype=bool)
+        way_out[:-1] = playable[1:]
+        way_out[sources[ok]] = True
+        alive = playable & way_out
+        if np.array_equal(alive, playable):
+            return playable, ok
+        playable = alive
 
 
 def best_walks(

@@ -5,7 +5,10 @@ For every group of a template, all its instances are solved together:
 1. first pass: each instance starts on a frame drawn from those whose feature best meets
    its constraint at the first frame, and walks the graph at least cost
    E = C_T + alpha C_C + beta N_T (transition cost, constraint cost, transitions), with its
-   own small random spread of transition costs so that duplicates choose differently;
+   own small random spread of transition costs so that duplicates choose differently,
+   over a receding horizon that also charges for replaying what it already played; after
+   each transition a walk plays on for at least PLAY_SECONDS (natural motion, not constant
+   blending);
 2. a global pass, by repeated subsequence replacement: the windows of the output where an
    instance plays what a neighbour plays (within a couple of frames, for half a second or
    more) or replays a 2-second stretch of its own are re-solved, with everything outside
@@ -17,8 +20,9 @@ For every group of a template, all its instances are solved together:
    cannot chase each other.
 
 Groups are planned in order. A later group also pays, per frame, for the mismatch along its
-border with the groups planned before it; an instance whose group still cannot agree with
-its neighbour group plays that group's frames (the source motion itself, which never tears).
+border with the groups planned before it, and it pays for replaying only where those groups
+replay too: the first of several groups follows its constraint freely, and the later ones
+keep the instance as a whole from repeating (playback bends the groups into each other).
 
 Random streams are seeded from the scene seed and the instance's name, so results do not
 depend on order or on the number of workers.
@@ -40,16 +44,19 @@ from motiongraph.stage_data import Template
 from motiongraph.synthesis.search import BLOCKED, Edges, best_walks, make_edges
 
 START_TOLERANCE = 0.2  # start frames within this feature distance of the best are drawn from
+BLEND_COST = 0.02  # per frame crossfaded: a blend softens the source's detail
 COST_SPREAD = 0.3  # log-normal spread of each instance's transition costs
 NEIGHBOURS = 4  # nearest duplicates of the same template compared in the global pass
 NEIGHBOUR_PENALTY = 0.6  # per output frame and neighbour playing the same frame
-REPEAT_PENALTY = 0.05  # per output frame replaying a frame played far away in time
+REPEAT_PENALTY = 0.2  # per output frame replaying, within NEAR_FRAMES, a frame played before
+LEAD_REPEAT = 0.0  # the share of it that the first of several groups pays
 REPEAT_BREAKING = 3.0  # how much dearer a repeat is in the pass that breaks up long ones
 REPEAT_SECONDS = 2.0  # "far away": a repeat of a stretch at least this long is visible
+HORIZON_SECONDS = 4.0  # the first pass solves this far ahead, and keeps half of it
+PLAY_SECONDS = 1.5  # a walk plays on this long after each transition: at most 40 a minute
 WINDOW_SECONDS = 4.0  # the length of a replaced subsequence
 OVERLAP_SECONDS = 0.5  # playing a neighbour's frames this long is visible
-COUPLING_WEIGHT = 10.0  # per output frame, per squared edge length of border mismatch
-COUPLING_LIMIT = 0.1  # mean coupling cost above which a group plays its partner's frames
+COUPLING_WEIGHT = 0.3  # per output frame, per squared edge length of border mismatch
 UNSOLVED = -1_000_000  # the frame of a walk not solved yet: no frame is near it
 MEMORY_ELEMENTS = 3_000_000  # instances solved per batch: about this many cost entries
 MARGIN_SECONDS = 1.0  # an edit re-solves this far beyond each end of a changed stretch...
@@ -125,15 +132,7 @@ def plan_template(
             group.kept,
             settings.constraint_weight,
             [(borders[g, h][0], walks[h]) for h in range(g) if (g, h) in borders],
-        )
-        partner = _partner(borders, g)
-        # An edited instance whose group played its partner's frames goes on doing so (its
-        # earlier walk is the partner's, not one of this group's graph).
-        follows = np.array(
-            [
-                e is not None and partner is not None and _same_plan(e.plans[g], e.plans[partner])
-                for e in earlier
-            ]
+            np.stack(walks) if walks else np.zeros((0, *constraint.shape[:2]), np.int64),
         )
         plans = _plan_group(
             group,
@@ -142,33 +141,15 @@ def plan_template(
             neighbours,
             settings,
             [None if e is None else e.plans[g] for e in earlier],
-            changed & ~follows[:, None],
+            changed,
             active,
+            # The first of several groups may replay: the later ones, which pay for replaying
+            # only where it does, keep the instance as a whole from repeating.
+            REPEAT_PENALTY * (LEAD_REPEAT if g == 0 and layer.group_count > 1 else 1.0),
         )
-        if partner is not None:
-            # Where the border cannot agree, play what the partner plays: the source
-            # motion itself, which never tears. (Only for a new walk: an edited one keeps
-            # its earlier choice, so nothing changes outside the frames the edit opened.)
-            frames = np.maximum(np.stack([plan.frames for plan in plans]), 0)
-            torn = costs.coupling_played(frames).mean(axis=1)
-            follows |= np.array([e is None for e in earlier]) & (torn > COUPLING_LIMIT)
-            plans = [
-                per_group[partner][n] if follow else plan
-                for n, (plan, follow) in enumerate(zip(plans, follows, strict=True))
-            ]
         walks.append(np.stack([plan.frames for plan in plans]))
         per_group.append(plans)
     return [[per_group[g][n] for g in range(len(layer.groups))] for n in range(len(instances))]
-
-
-def _same_plan(a: GroupPlan, b: GroupPlan) -> bool:
-    return all(np.array_equal(getattr(a, f), getattr(b, f)) for f in ("frames", "jumps", "blends"))
-
-
-def _partner(borders: dict[tuple[int, int], tuple[np.ndarray, int]], g: int) -> int | None:
-    """The earlier group that group g shares the most border with."""
-    touching = [h for (a, h) in borders if a == g]
-    return min(touching, key=lambda h: (-borders[g, h][1], h)) if touching else None
 
 
 def border_costs(
@@ -198,6 +179,7 @@ class FrameCosts:
     kept: np.ndarray  # (F,)
     alpha: float
     borders: list[tuple[np.ndarray, np.ndarray]]  # ((F, F) cost of f against f', (N, L) f')
+    lead: np.ndarray  # (G', N, L) the walks of the groups planned before
 
     def __call__(self, chunk: np.ndarray, a: int, b: int) -> np.ndarray:
         """(C, b - a, F) costs of these instances at output frames [a, b)."""
@@ -215,13 +197,6 @@ class FrameCosts:
         """(N, L) feature distance at the frames the walks play (0 where not solved yet)."""
         played = lengths(self.features[np.maximum(walks, 0)] - self.constraint)
         return np.where(walks >= 0, played, 0.0)
-
-    def coupling_played(self, walks: np.ndarray) -> np.ndarray:
-        """(N, L) border mismatch at the frames the walks play."""
-        total = np.zeros(walks.shape)
-        for matrix, played in self.borders:
-            total += matrix[walks, played]
-        return total
 
     def best_distance(self) -> np.ndarray:
         """(N, L) the least feature distance over the kept frames."""
@@ -244,17 +219,27 @@ def _plan_group(
     earlier: list[GroupPlan | None],
     changed: np.ndarray,
     active: np.ndarray,
+    repeat: float,
 ) -> list[GroupPlan]:
     count, length = costs.constraint.shape[:2]
     frames = costs.features.shape[0]
-    # Transition costs relative to the group's threshold: every accepted transition costs at
-    # most 1 (+ beta), whatever the template's own scale of frame-to-frame change.
-    relative = group.costs / max(group.threshold, 1e-9)
-    edges = make_edges(group.kept, group.sources, group.targets, relative, group.blends)
+    # Transition costs relative to the group's threshold, whatever the template's own scale
+    # of frame-to-frame change: at most 1 (+ beta) for a jump between like poses. A jump the
+    # analysis accepted for a long, smooth blend shows as that blend: it costs per frame.
+    relative = np.minimum(group.costs / max(group.threshold, 1e-9), 1.0)
+    relative += BLEND_COST * group.blends
+    edges = make_edges(
+        group.kept,
+        group.sources,
+        group.targets,
+        relative,
+        group.blends,
+        _min_hold(settings, group.kept.size),
+    )
     spread = np.stack([np.exp(COST_SPREAD * r.standard_normal(edges.sources.size)) for r in rngs])
     jump_costs = edges.costs[None] * spread + settings.transition_weight
     first = feature_distance(costs.constraint[:, :1], costs.features)[:, 0]  # (N, F)
-    first[:, ~group.kept] = np.inf
+    first[:, ~edges.playable] = np.inf
     starts = np.full((count, frames), BLOCKED)
     open_starts = np.full((count, frames), BLOCKED)  # every frame a walk may start on
     coupled = costs.coupled
@@ -265,26 +250,18 @@ def _plan_group(
         starts[n, allowed if coupled else rng.choice(allowed)] = 0.0
     unsolved = np.array([plan is None for plan in earlier])
     edited = ~unsolved & changed.any(axis=1)
-    free = _free(active & (unsolved | edited)[:, None], edges.hold)
+    free = _free(active & (unsolved | edited)[:, None], edges.blend)
 
     walks = np.full((count, length), UNSOLVED, dtype=np.int64)
     jumps: list[np.ndarray] = [np.zeros(0, dtype=np.int64)] * count
     for n, plan in enumerate(earlier):
         if plan is not None:
             walks[n], jumps[n] = plan.frames, plan.jumps
+    problem = _Problem(costs, edges, jump_costs, neighbours, settings, open_starts, free, repeat)
     # First pass, one colour class after another: each class already avoids what the
     # neighbours solved before it play (an unsolved walk is far from every frame).
-    batch = max(1, MEMORY_ELEMENTS // (length * frames))
     for members in _colour_classes(neighbours, np.flatnonzero(unsolved)):
-        for chunk in np.array_split(members, max(1, -(-members.size // batch))):
-            if chunk.size == 0:
-                continue
-            cube = costs(chunk, 0, length)
-            cube += _neighbour_penalty(walks, chunk, neighbours, 0, length, frames)
-            walks[chunk], found = best_walks(cube, edges, starts[chunk], jump_costs[chunk])
-            for n, times in zip(chunk, found, strict=True):
-                jumps[n] = times
-    problem = _Problem(costs, edges, jump_costs, neighbours, settings, open_starts, free)
+        _first_pass(walks, jumps, members, problem, starts)
     # An edited walk is re-solved over each stretch of its free frames, first of all. Where
     # it cannot close half the gap from its earlier walk to the best frames for its changed
     # constraint (its graph needs a longer run-up to get there), the margin is widened.
@@ -292,12 +269,12 @@ def _plan_group(
     before = costs.distance_played(walks)
     best = costs.best_distance() if edited.any() else np.zeros((count, length))
     judged = changed & (walks >= 0)  # frames past an earlier end have nothing to compare
-    retry, margin = edited & (not coupled), _margin(settings)
+    retry, margin = edited.copy(), _margin(settings)
     for widened in range(WIDENINGS + 1):
         for lo, hi, members in _stretches(free, retry):
             for part in _colour_classes(neighbours, members):
                 _replace(walks, jumps, part, lo, hi, problem)
-        retry &= (
+        retry &= (not coupled) & (
             _mean(costs.distance_played(walks), judged)
             > _mean(best + 0.5 * (before - best), judged) + 1e-6
         )
@@ -305,7 +282,7 @@ def _plan_group(
             break
         margin *= WIDENING
         active[retry] = _dilate(changed[retry], margin)
-        free[retry] = _free(active[retry], edges.hold)
+        free[retry] = _free(active[retry], edges.blend)
 
     window = max(int(WINDOW_SECONDS * settings.fps), 2 * edges.hold + 1)
     # The global pass: re-solve the windows where an instance plays what a neighbour plays
@@ -314,7 +291,7 @@ def _plan_group(
     # moved no figure past its bar and cost as much again.) Only free frames count and
     # change.
     overlap, stretch = int(OVERLAP_SECONDS * settings.fps), int(REPEAT_SECONDS * settings.fps)
-    conflicts = np.stack([repeated_mask(walk, stretch) for walk in walks])
+    conflicts = _replayed(walks, costs.lead, stretch, problem.repeat)
     if neighbours.shape[1]:
         same = np.abs(walks[:, None, :] - walks[neighbours]) <= NEAR_FRAMES  # (N, K, L)
         conflicts |= long_runs(same, overlap).any(axis=1)
@@ -325,13 +302,13 @@ def _plan_group(
             _replace(walks, jumps, members, lo, hi, problem)
     # The last pass re-solves each replay on its own (its first playing stays outside the
     # window, where playing it again costs), with repeats dearer.
-    repeats = np.stack([repeated_mask(walk, stretch) for walk in walks]) & free
+    repeats = _replayed(walks, costs.lead, stretch, problem.repeat) & free
     for lo, hi, members in _stretches(repeats, repeats.any(axis=1)):
         for part in _colour_classes(neighbours, members):
-            _replace(walks, jumps, part, lo, hi, problem, REPEAT_PENALTY * REPEAT_BREAKING, far=0)
+            _replace(walks, jumps, part, lo, hi, problem, REPEAT_BREAKING, far=0)
     blend_of = {
         (int(a), int(b)): int(c)
-        for a, b, c in zip(edges.sources, edges.targets, edges.holds, strict=True)
+        for a, b, c in zip(edges.sources, edges.targets, edges.blends, strict=True)
     }
     return [
         plan
@@ -359,6 +336,13 @@ class _Problem:
     settings: Settings
     open_starts: np.ndarray  # (N, F) the frames a walk may start on
     free: np.ndarray  # (N, L) the frames a walk may change
+    repeat: float  # the cost of replaying a frame, per output frame
+
+
+def _min_hold(settings: Settings, frames: int) -> int:
+    """Output frames a walk plays on after each transition, at the least (at most a quarter
+    of a short clip, whose graph would otherwise have too few ways on)."""
+    return max(1, min(int(round(PLAY_SECONDS * settings.fps)), frames // 4))
 
 
 def _margin(settings: Settings) -> int:
@@ -426,7 +410,7 @@ def _replace(
     lo,
     hi,
     problem: _Problem,
-    repeat_weight: float = REPEAT_PENALTY,
+    repeat_weight: float = 1.0,
     far: int | None = None,
 ) -> None:
     """Re-solve output frames [lo, hi) of these instances with the rest of their walks
@@ -459,9 +443,12 @@ def _replace(
         costs = problem.costs(chunk, a, b)
         costs += _neighbour_penalty(walks, chunk, problem.neighbours, a, b, frames)
         reach = int(REPEAT_SECONDS * problem.settings.fps) if far is None else far
-        costs += repeat_weight * _plays_outside(walks[chunk], a, b, frames, reach)
+        lead = problem.costs.lead[:, chunk]
+        weight = repeat_weight * problem.repeat
+        costs += weight * _plays_outside(walks[chunk], lead, a, b, frames, reach)
         # Pin the walk where it may not change: only its own frame is playable there.
-        pinned = ~(inside[None] & problem.free[chunk, a:b])  # (C, b - a)
+        # (A frame not solved yet, past an earlier output's end, is free wherever it is.)
+        pinned = ~(inside[None] & problem.free[chunk, a:b]) & (walks[chunk, a:b] >= 0)
         rows, times = np.nonzero(pinned)
         played = walks[chunk][rows, times + a]
         own = costs[rows, times, played]
@@ -479,6 +466,51 @@ def _replace(
             walks[n, a:b] = new[i]
             kept = jumps[n][(jumps[n] <= a) | (jumps[n] >= b)]  # (no new one at a)
             jumps[n] = np.sort(np.r_[kept, new_jumps[i] + a])
+
+
+def _first_pass(walks, jumps, members, problem: _Problem, starts: np.ndarray) -> None:
+    """Walks for these unsolved instances, by a search over a receding horizon: each
+    HORIZON_SECONDS window is solved from where the walk so far ends (its last hold
+    pinned), against everything the walk already played (replaying a frame costs
+    REPEAT_PENALTY, so no stretch is played twice where a fresh one serves), and its first
+    half is kept. Looking a whole window ahead lets a walk set out for frames it needs."""
+    edges, fps = problem.edges, problem.settings.fps
+    length, frames = walks.shape[1], problem.costs.features.shape[0]
+    window = max(int(HORIZON_SECONDS * fps), 2 * edges.hold + 2)
+    step = window // 2
+    for a in range(0, length, step):
+        lo, b = max(0, a - edges.hold), min(length, a + window)
+        keep = length if b == length else a + step
+        pieces = max(1, members.size * (b - lo) * frames // MEMORY_ELEMENTS + 1)
+        for chunk in np.array_split(members, pieces):
+            if chunk.size == 0:
+                continue
+            costs = problem.costs(chunk, lo, b)
+            costs += _neighbour_penalty(walks, chunk, problem.neighbours, lo, b, frames)
+            if a == 0:
+                first = starts[chunk]
+            else:
+                lead = problem.costs.lead[:, chunk]
+                weight = problem.repeat
+                costs += weight * _plays_outside(walks[chunk], lead, lo, b, frames, 0)
+                _pin(costs, walks[chunk, lo:a])
+                first = np.full((chunk.size, frames), BLOCKED)
+                first[np.arange(chunk.size), walks[chunk, lo]] = 0.0
+            new, new_jumps = best_walks(costs, edges, first, problem.jump_costs[chunk])
+            walks[chunk, a:keep] = new[:, a - lo : keep - lo]
+            for i, n in enumerate(chunk):
+                times = new_jumps[i] + lo
+                jumps[n] = np.r_[jumps[n], times[(times >= a) & (times < keep)]]
+        if keep == length:
+            break
+
+
+def _pin(costs: np.ndarray, played: np.ndarray) -> None:
+    """Make costs (C, W, F) allow only the frames `played` (C, P) on their first P frames."""
+    rows, times = np.indices(played.shape)
+    own = costs[rows, times, played]
+    costs[:, : played.shape[1]] += BLOCKED
+    costs[rows, times, played] = own
 
 
 def _search_end(jumps, members, b: int, hold: int, length: int) -> int:
@@ -512,18 +544,51 @@ def _neighbour_penalty(walks, chunk, neighbours, a, b, frames) -> np.ndarray:
     return penalty
 
 
-def _plays_outside(walks: np.ndarray, a: int, b: int, frames: int, far: int) -> np.ndarray:
-    """How often the walk plays frame f at least `far` output frames outside [a, b) (where
-    the walk stays as it is): (C, 1, F), the same for every frame inside."""
-    length = walks.shape[1]
+def _replayed(walks: np.ndarray, lead: np.ndarray, stretch: int, weight: float) -> np.ndarray:
+    """(N, L) the frames where an instance, this group with the ones planned before it,
+    replays a stretch (none where replaying costs nothing: nothing to re-solve)."""
+    if weight == 0:
+        return np.zeros(walks.shape, dtype=bool)
+    return np.stack(
+        [
+            repeated_mask(np.stack([*lead[:, n], walk], axis=1), stretch)
+            for n, walk in enumerate(walks)
+        ]
+    )
+
+
+def _plays_outside(
+    walks: np.ndarray, lead: np.ndarray, a: int, b: int, frames: int, far: int
+) -> np.ndarray:
+    """How often playing frame f inside [a, b) replays, within NEAR_FRAMES, what the walk
+    plays at least `far` output frames outside it (where it stays as it is): (C, 1, F),
+    the same for every frame inside. With the walks of groups planned before (lead,
+    (G', C, L)), only the outside frames where those groups play what they play inside
+    count, (C, b - a, F): the instance as a whole replays only where every group does."""
+    count, length = walks.shape
     outside = np.ones(length, dtype=bool)
     outside[max(0, a - far) : b + far] = False
-    rows = np.repeat(np.arange(walks.shape[0]), np.count_nonzero(outside))
-    played = walks[:, outside].ravel()
+    out = np.flatnonzero(outside)
+    if lead.shape[0] == 0:
+        rows = np.repeat(np.arange(count), out.size)
+        times = np.zeros_like(rows)
+        played = walks[:, out].ravel()
+        width = 1
+    else:
+        inside = lead[:, :, a:b]  # (G', C, W)
+        same = (np.abs(inside[..., :, None] - lead[:, :, None, out]) <= NEAR_FRAMES).all(axis=0)
+        rows, times, at = np.nonzero(same)  # (C, W, O): instance, frame inside, outside
+        played = walks[rows, out[at]]
+        width = b - a
     solved = played >= 0  # frames an extended output has not solved yet play nothing
-    flat = rows[solved] * frames + played[solved]
-    counts = np.bincount(flat, minlength=walks.shape[0] * frames).astype(np.float32)
-    return counts.reshape(walks.shape[0], 1, frames)
+    flat = (rows[solved] * width + times[solved]) * frames + played[solved]
+    counts = np.bincount(flat, minlength=count * width * frames).astype(np.float32)
+    counts = counts.reshape(count, width, frames)
+    # Spread over the frames within NEAR_FRAMES: a replay a frame off is still a replay.
+    sums = np.concatenate([np.zeros((count, width, 1), np.float32), counts.cumsum(2)], 2)
+    hi = np.minimum(np.arange(frames) + NEAR_FRAMES + 1, frames)
+    lo = np.maximum(np.arange(frames) - NEAR_FRAMES, 0)
+    return sums[:, :, hi] - sums[:, :, lo]
 
 
 def _neighbours(instances: list[Instance]) -> np.ndarray:
