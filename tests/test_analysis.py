@@ -186,3 +186,16 @@ def test_point_clouds_without_faces_are_analysed():
     points, _, left = two_part_sheet()
     layer = analyze(template(points))
     assert layer.group_count >= 1 and layer.labels.shape == left.shape
+
+
+def test_reaching_candidates_jump_from_every_frame_into_every_stretch_of_the_clip():
+    from motiongraph.analysis.transitions import REACH_SPAN, reaching_candidates
+
+    t = np.arange(120)[:, None]
+    points = np.stack([np.sin(t / 7.0), np.cos(t / 11.0), 0 * t], axis=2) * np.ones((1, 4, 1))
+    found = reaching_candidates(points, window=1, min_jump=6)
+    assert (np.abs(found.targets - found.sources - 1) >= 6).all()
+    stretches = -(-(120 - 2) // REACH_SPAN)
+    for source in (10, 60, 110):
+        mine = found.targets[found.sources == source]
+        assert np.unique((mine - 1) // REACH_SPAN).size >= stretches - 1  # (one is too near)

@@ -246,3 +246,62 @@ def test_a_search_window_ends_past_the_holds_it_would_cut():
     assert _search_end(jumps, [0], 12, int(edges.holds[0]), old.size) == 14
     assert _search_end(jumps, [0], 16, int(edges.holds[0]), old.size) == 16  # none cut
     assert _search_end(jumps, [0], 12, int(edges.holds[0]), 13) == 13  # the output's end
+
+
+def test_a_walk_plays_on_for_the_least_hold_after_every_jump():
+    rng = np.random.default_rng(7)
+    frames, length = 12, 14
+    edges = make_edges(
+        np.ones(frames, dtype=bool),
+        np.array([5, 7, 10, 11, 9]),
+        np.array([1, 2, 5, 3, 4]),
+        np.array([0.3, 0.1, 0.2, 0.4, 0.25]),
+        np.array([1, 3, 5, 3, 3]),
+        min_hold=4,
+    )
+    np.testing.assert_array_equal(edges.holds, [4, 4, 5, 4])
+    np.testing.assert_array_equal(edges.blends, [1, 3, 5, 3])  # crossfades stay as short
+    for _ in range(8):
+        costs = rng.uniform(0, 1, (1, length, frames))
+        starts = np.full((1, frames), BLOCKED)
+        starts[0, 2] = 0
+        walks, jumps = best_walks(costs, edges, starts)
+        cost, walk = brute_force(costs[0], edges, 2)
+        np.testing.assert_array_equal(walks[0], walk)
+        assert (np.diff(jumps[0]) >= 4).all()
+
+
+def test_frames_whose_every_way_on_is_cut_by_a_hold_are_not_playable():
+    # Frames 0..9: 3 -> 0 loops 0..3; the only jump out of 4..9 lands on 7 and would hold
+    # 7..9 and a frame past the clip, so it goes, and 4..9 lead nowhere but the end.
+    edges = make_edges(
+        np.ones(10, dtype=bool),
+        np.array([3, 8]),
+        np.array([0, 7]),
+        np.array([0.1, 0.1]),
+        np.array([1, 1]),
+        min_hold=4,
+    )
+    np.testing.assert_array_equal(edges.playable, [1, 1, 1, 1, 0, 0, 0, 0, 0, 0])
+    np.testing.assert_array_equal(edges.sources, [3])
+    assert edges.natural[4] == BLOCKED
+
+
+def test_a_later_group_pays_for_replaying_only_where_the_groups_before_it_replay():
+    from motiongraph.synthesis.synthesize import _plays_outside
+
+    length, frames = 40, 50
+    walk = np.arange(length)[None] % frames
+    lead = np.zeros((1, 1, length), dtype=np.int64)
+    lead[0, 0, :10] = 7  # the first group plays frame 7 at 0..9 ...
+    lead[0, 0, 30:] = 7  # ... and again inside the window [30, 40)
+    alone = _plays_outside(walk, lead[:0], 30, 40, frames, far=0)
+    # Alone, every frame played outside counts, for itself and the frames within 2 of it.
+    assert alone.shape == (1, 1, frames) and alone[0, 0, 5] == 5 and alone[0, 0, 31] == 1
+    penalty = _plays_outside(walk, lead, 30, 40, frames, far=0)
+    assert penalty.shape == (1, 10, frames)
+    # Replaying frames 0..9 (within 2) costs where the first group replays: everywhere inside.
+    assert penalty[0, 0, 4] == 5 and penalty[0, 0, 11] == 1 and penalty[0, 0, 12] == 0
+    lead[0, 0, 35:] = 20  # no longer a replay of the first group's frames from 35 on
+    penalty = _plays_outside(walk, lead, 30, 40, frames, far=0)
+    assert penalty[0, 4].any() and not penalty[0, 5:].any()
