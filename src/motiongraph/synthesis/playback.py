@@ -22,6 +22,7 @@ from motiongraph.analysis import MotionGraphLayer
 from motiongraph.analysis.segment import mesh_edges, vertex_adjacency
 from motiongraph.metrics import largest_acceleration, lengths
 from motiongraph.stage_data import Template
+from motiongraph.synthesis.kernels import project_frames
 from motiongraph.synthesis.motion import Motion
 from motiongraph.synthesis.synthesize import GroupPlan
 
@@ -61,21 +62,17 @@ class Rig:
     crossfades: dict = field(default_factory=dict, compare=False)
 
     @cached_property
-    def edge_classes(self) -> list[tuple[np.ndarray, ...]]:
-        """Per colour class, what projection reads of its edges: their ends, range, share
-        of a correction and whether each end moves (gathered once per rig)."""
-        return [
-            (
-                self.edges[c, 0],
-                self.edges[c, 1],
-                self.shortest[c, None],
-                self.longest[c, None],
-                self.share[c, None],
-                self.movable[self.edges[c, 0], None, None],
-                self.movable[self.edges[c, 1], None, None],
-            )
-            for c in self.colours
-        ]
+    def projection(self) -> tuple[np.ndarray, ...]:
+        """The edges in colour-class order, as the projection kernel reads them: their two
+        ends, range and share of a correction (gathered once per rig)."""
+        order = np.concatenate([*self.colours, np.zeros(0, np.int64)]).astype(np.int64)
+        return (
+            np.ascontiguousarray(self.edges[order, 0], dtype=np.int64),
+            np.ascontiguousarray(self.edges[order, 1], dtype=np.int64),
+            np.ascontiguousarray(self.shortest[order], dtype=np.float32),
+            np.ascontiguousarray(self.longest[order], dtype=np.float32),
+            np.ascontiguousarray(self.share[order], dtype=np.float32),
+        )
 
 
 def rig(template: Template, layer: MotionGraphLayer) -> Rig:
@@ -318,30 +315,22 @@ def _project_crossfades(points, frames, lines, rig: Rig) -> None:
 
 def project_edges(points: np.ndarray, rig: Rig) -> np.ndarray:
     """Move vertices so that every edge's length lies within its range in the source clip
-    (PROJECTION_SLACK inside the crack limit): passes over the frames that still break it,
-    each correcting one colour class of edges after another, each edge both its ends
-    (pinned vertices stay). points: (K, V, 3). The passes work vertex-major, (V, K, 3), so
-    an edge's ends are whole rows."""
-    out = points.copy()
-    work = points.transpose(1, 0, 2).copy()  # (a copy even for one frame: out stays apart)
-    active = np.arange(points.shape[0])  # the frames still being fixed
-    for _ in range(PROJECTION_PASSES):
-        worst = np.zeros(active.size)
-        for a, b, shortest, longest, share, move_a, move_b in rig.edge_classes:
-            d = work[b] - work[a]  # (Ec, K, 3)
-            length = lengths(d)
-            excess = (length - np.clip(length, shortest, longest)) / np.maximum(length, 1e-12)
-            np.maximum(worst, np.abs(excess).max(axis=0), out=worst)
-            fix = (excess * share)[:, :, None] * d  # pull a toward b and b toward a
-            work[a] += fix * move_a
-            work[b] -= fix * move_b
-        broken = worst > PROJECTION_TOLERANCE
-        if not broken.all():
-            out[active[~broken]] = work[:, ~broken].transpose(1, 0, 2)
-            work, active = work[:, broken], active[broken]
-        if active.size == 0:
-            return out
-    out[active] = work.transpose(1, 0, 2)
+    (PROJECTION_SLACK inside the crack limit): passes over each frame until it no longer
+    breaks it, each correcting one colour class of edges after another, each edge both its
+    ends (pinned vertices stay). points: (K, V, 3); returns a corrected copy."""
+    out = np.array(points, dtype=np.float32, order="C")  # (a copy: points stay apart)
+    starts, stops, shortest, longest, share = rig.projection
+    project_frames(
+        out,
+        starts,
+        stops,
+        shortest,
+        longest,
+        share,
+        rig.movable,
+        PROJECTION_PASSES,
+        PROJECTION_TOLERANCE,
+    )
     return out
 
 
