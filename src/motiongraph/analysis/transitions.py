@@ -18,6 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
+from motiongraph.kernels import largest_mismatches
+
 POSITION_WEIGHT = 1.0  # alpha
 VELOCITY_WEIGHT = 1.0  # beta
 MINIMUM_FOOTPRINT = (1, 3)  # local minima along each row: every source frame's best targets
@@ -166,14 +168,14 @@ def blend_lengths(
     room = np.clip(room - 1, 0, longest)  # leave a frame for the velocity mismatch
 
     # Largest mismatch of position and of velocity at each offset u, over the vertices.
-    offsets = np.arange(-longest, longest + 1)
-    position = np.zeros((sources.size, offsets.size))
-    velocity = np.zeros((sources.size, offsets.size))
-    for column, u in enumerate(offsets):
-        o = np.clip(old + u, 0, frames - 2)
-        t = np.clip(targets + u, 0, frames - 2)
-        position[:, column] = _largest_norm(pts[t] - pts[o])
-        velocity[:, column] = _largest_norm(steps[t] - steps[o])
+    offsets = np.arange(-longest, longest + 1, dtype=np.int64)
+    position, velocity = largest_mismatches(
+        np.ascontiguousarray(pts),
+        np.ascontiguousarray(steps),
+        np.asarray(old, np.int64),
+        np.asarray(targets, np.int64),
+        offsets,
+    )
 
     half = np.full(sources.size, -1)
     smooth = np.zeros(sources.size, dtype=bool)

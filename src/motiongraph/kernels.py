@@ -4,10 +4,10 @@ plain arrays out, compiled once per machine (cache=True)."""
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, parallel=True)
 def project_frames(
     points: np.ndarray,  # (K, V, 3) float32, corrected in place
     starts: np.ndarray,  # (E,) int64 edge ends, in colour-class order...
@@ -22,8 +22,8 @@ def project_frames(
     """Gauss-Seidel edge projection, frame by frame, until no edge of a frame is more than
     `tolerance` (relative) outside its range or `passes` run out. Edges of one colour class
     share no vertex, so taking them one by one in class order is the same as taking each
-    class at once."""
-    for k in range(points.shape[0]):
+    class at once. Frames run on all cores."""
+    for k in prange(points.shape[0]):  # frames are independent
         frame = points[k]
         for _ in range(passes):
             worst = 0.0
@@ -46,3 +46,35 @@ def project_frames(
                 frame[j, 2] -= move_j * dz
             if worst <= tolerance:
                 break
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def largest_mismatches(
+    points: np.ndarray,  # (F, V, 3) float32
+    steps: np.ndarray,  # (F - 1, V, 3) float32 frame-to-frame steps
+    old: np.ndarray,  # (C,) int64 the frame each timeline would have played...
+    new: np.ndarray,  # (C,) int64 ...and the frame it plays instead
+    offsets: np.ndarray,  # (U,) int64
+) -> tuple[np.ndarray, np.ndarray]:
+    """(C, U) the largest distance, over the vertices, between the two timelines' positions
+    and between their steps, offsets[u] frames from the jump (frames clipped to the clip)."""
+    frames, vertices = points.shape[0], points.shape[1]
+    position = np.zeros((old.size, offsets.size))
+    velocity = np.zeros((old.size, offsets.size))
+    for c in prange(old.size):
+        for column in range(offsets.size):
+            o = min(max(old[c] + offsets[column], 0), frames - 2)
+            t = min(max(new[c] + offsets[column], 0), frames - 2)
+            far, fast = 0.0, 0.0
+            for v in range(vertices):
+                dx = points[t, v, 0] - points[o, v, 0]
+                dy = points[t, v, 1] - points[o, v, 1]
+                dz = points[t, v, 2] - points[o, v, 2]
+                far = max(far, dx * dx + dy * dy + dz * dz)
+                dx = steps[t, v, 0] - steps[o, v, 0]
+                dy = steps[t, v, 1] - steps[o, v, 1]
+                dz = steps[t, v, 2] - steps[o, v, 2]
+                fast = max(fast, dx * dx + dy * dy + dz * dz)
+            position[c, column] = np.sqrt(far)
+            velocity[c, column] = np.sqrt(fast)
+    return position, velocity
