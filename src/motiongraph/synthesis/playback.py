@@ -30,7 +30,7 @@ BORDER_RINGS = 3  # rings of mesh neighbours over which adjacent groups mix
 PROJECTION_PASSES = 200  # at most; a frame takes 8 on average (400 flags)
 POP_GUARD = 1.4  # smooth where a vertex accelerates past 1.4x the clip's largest
 POP_PASSES = 4
-CORRECTION_PASSES = 3  # temporal smoothing of edge projection's corrections...
+CORRECTION_PASSES = 5  # temporal smoothing of edge projection's corrections...
 CORRECTION_ROUNDS = 4  # ...in this many rounds
 GUARD_ROUNDS = 2  # rounds of edge projection and pop smoothing after the first smoothing
 # Frames played beyond each end of a span (see play): each pass of the pop guard, and of
