@@ -78,3 +78,29 @@ def largest_mismatches(
             position[c, column] = np.sqrt(far)
             velocity[c, column] = np.sqrt(fast)
     return position, velocity
+
+
+@njit(cache=True, nogil=True)
+def replayed_frames(frames: np.ndarray, stretch: int, near: int) -> np.ndarray:
+    """(L,) the frames of frames (L, G) that lie in a `stretch`-long run replaying, every
+    group within `near`, the run played some shift > near frames before."""
+    length, groups = frames.shape
+    marks = np.zeros(length + 1, dtype=np.int64)
+    for shift in range(near + 1, length - stretch + 1):
+        run = 0
+        for u in range(shift, length):
+            same = True
+            for g in range(groups):
+                if abs(frames[u, g] - frames[u - shift, g]) > near:
+                    same = False
+                    break
+            run = run + 1 if same else 0
+            if run >= stretch:  # [u - stretch + 1, u] replays: mark it
+                marks[u - run + 1 if run == stretch else u] += 1
+                marks[u + 1] -= 1
+    out = np.zeros(length, dtype=np.bool_)
+    total = 0
+    for u in range(length):
+        total += marks[u]
+        out[u] = total > 0
+    return out

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from motiongraph.kernels import replayed_frames
+
 POP_FACTOR = 1.5  # a pop: a vertex accelerating more than 1.5x the clip's largest
 CRACK_SLACK = 0.05  # a crack: an edge 5% outside the range of lengths it has in the clip
 NEAR_FRAMES = 2  # "the same frame": within two frames
@@ -89,16 +91,8 @@ def repeated_mask(frames: np.ndarray, stretch: int) -> np.ndarray:
     whether or not the two playings overlap (a short cycle played twice at once is the most
     visible repeat). The earlier run starts more than NEAR_FRAMES before, so playing on is
     never a replay of itself."""
-    frames = np.atleast_2d(np.asarray(frames).T).T.astype(np.int64)
-    length = frames.shape[0]
-    shifts = np.arange(NEAR_FRAMES + 1, length - stretch + 1)  # how much later the replay
-    if shifts.size == 0:
-        return np.zeros(length, dtype=bool)
-    # near[k, u]: at u the instance plays what it played shifts[k] frames before.
-    index = np.arange(length)[None] - shifts[:, None]
-    earlier = frames[np.maximum(index, 0)]  # (K, L, G)
-    near = (np.abs(earlier - frames[None]) <= NEAR_FRAMES).all(axis=2) & (index >= 0)
-    return long_runs(near, stretch).any(axis=0)
+    frames = np.ascontiguousarray(np.atleast_2d(np.asarray(frames).T).T, dtype=np.int64)
+    return replayed_frames(frames, stretch, NEAR_FRAMES)
 
 
 def repeat_share(frames: np.ndarray, stretch: int) -> float:

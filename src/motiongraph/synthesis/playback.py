@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
-from scipy import sparse
+from scipy import ndimage, sparse
 
 from motiongraph.analysis import MotionGraphLayer
 from motiongraph.analysis.segment import mesh_edges, vertex_adjacency
@@ -338,8 +338,7 @@ def smooth_in_time(values: np.ndarray, passes: int) -> np.ndarray:
     """values (L, ...) filtered along time by the binomial KERNEL `passes` times (zero
     beyond the ends: a correction fades in and out)."""
     for _ in range(passes):
-        padded = np.concatenate([np.zeros_like(values[:2]), values, np.zeros_like(values[:2])])
-        values = sum(k * padded[i : i + len(values)] for i, k in enumerate(KERNEL))
+        values = ndimage.convolve1d(values, KERNEL, axis=0, mode="constant")
     return values
 
 
