@@ -116,6 +116,7 @@ def best_walks(
     edges: Edges,
     start_costs: np.ndarray,
     jump_costs: np.ndarray | None = None,
+    feasible: list | None = None,
 ) -> tuple[np.ndarray, list[np.ndarray]]:
     """The cheapest walk of each instance.
 
@@ -123,7 +124,8 @@ def best_walks(
     start_costs: (N, F) extra cost of starting on frame f (BLOCKED where not allowed).
     jump_costs: (N, J) per-instance transition costs (default: edges.costs).
     Returns the walks (N, L) of template frames and, per instance, the output frames at
-    which a transition's target is played (its jump times).
+    which a transition's target is played (its jump times). feasible, if given, receives
+    (N,) whether each walk plays only allowed frames (costs below BLOCKED).
     """
     count, length, frames = frame_costs.shape
     jumps = edges.costs[None, :] if jump_costs is None else jump_costs
@@ -151,6 +153,8 @@ def best_walks(
         best = np.minimum.reduceat(arrive, starts, axis=1)  # (N, arrivals)
         np.minimum(current[:, arrival], best, out=best)
         current[:, arrival] = best
+    if feasible is not None:
+        feasible.append(value[:, -1].min(axis=1) < BLOCKED)
     return search.trace(starts, ends)
 
 

@@ -52,7 +52,7 @@ REPEAT_PENALTY = 0.2  # per output frame replaying, within NEAR_FRAMES, a frame 
 LEAD_REPEAT = 0.0  # the share of it that the first of several groups pays
 REPEAT_BREAKING = 3.0  # how much dearer a repeat is in the pass that breaks up long ones
 REPEAT_SECONDS = 2.0  # "far away": a repeat of a stretch at least this long is visible
-HORIZON_SECONDS = 8.0  # the first pass solves this far ahead, and keeps half of it
+HORIZON_SECONDS = 6.0  # the first pass solves this far ahead, and keeps half of it
 PLAY_SECONDS = 1.5  # a walk plays on this long after each transition: at most 40 a minute
 WINDOW_SECONDS = 4.0  # the length of a replaced subsequence
 OVERLAP_SECONDS = 0.5  # playing a neighbour's frames this long is visible
@@ -475,34 +475,56 @@ def _first_pass(walks, jumps, members, problem: _Problem, starts: np.ndarray) ->
     REPEAT_PENALTY, so no stretch is played twice where a fresh one serves), and its first
     half is kept. Looking a whole window ahead lets a walk set out for frames it needs."""
     edges, fps = problem.edges, problem.settings.fps
-    length, frames = walks.shape[1], problem.costs.features.shape[0]
+    length = walks.shape[1]
     window = max(int(HORIZON_SECONDS * fps), 2 * edges.hold + 2)
     step = window // 2
+    stuck = []  # walks a window could not continue (its holds would run past the end)
     for a in range(0, length, step):
-        lo, b = max(0, a - edges.hold), min(length, a + window)
+        b = min(length, a + window)
         keep = length if b == length else a + step
-        pieces = max(1, members.size * (b - lo) * frames // MEMORY_ELEMENTS + 1)
-        for chunk in np.array_split(members, pieces):
-            if chunk.size == 0:
-                continue
-            costs = problem.costs(chunk, lo, b)
-            costs += _neighbour_penalty(walks, chunk, problem.neighbours, lo, b, frames)
-            if a == 0:
-                first = starts[chunk]
-            else:
-                lead = problem.costs.lead[:, chunk]
-                weight = problem.repeat
-                costs += weight * _plays_outside(walks[chunk], lead, lo, b, frames, 0)
-                _pin(costs, walks[chunk, lo:a])
-                first = np.full((chunk.size, frames), BLOCKED)
-                first[np.arange(chunk.size), walks[chunk, lo]] = 0.0
-            new, new_jumps = best_walks(costs, edges, first, problem.jump_costs[chunk])
-            walks[chunk, a:keep] = new[:, a - lo : keep - lo]
-            for i, n in enumerate(chunk):
-                times = new_jumps[i] + lo
-                jumps[n] = np.r_[jumps[n], times[(times >= a) & (times < keep)]]
+        stuck += list(_horizon(walks, jumps, members, problem, starts, a, b, keep))
+        members = np.setdiff1d(members, stuck)
         if keep == length:
             break
+    # Those are solved over the whole output at once, as a search that sees the end does.
+    if stuck:
+        stuck = np.array(sorted(stuck))
+        walks[stuck] = UNSOLVED
+        for n in stuck:
+            jumps[n] = np.zeros(0, dtype=np.int64)
+        _horizon(walks, jumps, stuck, problem, starts, 0, length, length)
+
+
+def _horizon(walks, jumps, members, problem: _Problem, starts, a: int, b: int, keep: int):
+    """Solve output frames [a, b) of these walks from where they are (the hold before a
+    pinned) and keep [a, keep); returns the instances no walk could continue."""
+    edges, frames = problem.edges, problem.costs.features.shape[0]
+    lo = max(0, a - edges.hold)
+    pieces = max(1, members.size * (b - lo) * frames // MEMORY_ELEMENTS + 1)
+    stuck = []
+    for chunk in np.array_split(members, pieces):
+        if chunk.size == 0:
+            continue
+        costs = problem.costs(chunk, lo, b)
+        costs += _neighbour_penalty(walks, chunk, problem.neighbours, lo, b, frames)
+        if a == 0:
+            first = starts[chunk]
+        else:
+            lead = problem.costs.lead[:, chunk]
+            costs += problem.repeat * _plays_outside(walks[chunk], lead, lo, b, frames, 0)
+            _pin(costs, walks[chunk, lo:a])
+            first = np.full((chunk.size, frames), BLOCKED)
+            first[np.arange(chunk.size), walks[chunk, lo]] = 0.0
+        feasible: list = []
+        new, new_jumps = best_walks(costs, edges, first, problem.jump_costs[chunk], feasible)
+        for i, n in enumerate(chunk):
+            if not feasible[0][i] and b - a < walks.shape[1]:
+                stuck.append(int(n))
+                continue
+            walks[n, a:keep] = new[i, a - lo : keep - lo]
+            times = new_jumps[i] + lo
+            jumps[n] = np.r_[jumps[n], times[(times >= a) & (times < keep)]]
+    return stuck
 
 
 def _pin(costs: np.ndarray, played: np.ndarray) -> None:
