@@ -52,7 +52,13 @@ def test_best_walks_match_brute_force():
     np.testing.assert_array_equal(edges.sources, [5, 6, 8, 10])
     np.testing.assert_array_equal(edges.targets, [1, 1, 3, 2])
     np.testing.assert_array_equal(edges.holds, [1, 3, 5, 3])
-    for _ in range(8):
+    assert len(list(searches_like_brute_force(edges, rng, length, frames))) == 8
+
+
+def searches_like_brute_force(edges, rng, length, frames, rounds=8):
+    """Search random costs from frame 2 and check each walk costs what brute force finds;
+    yields each walk's jump times."""
+    for _ in range(rounds):
         costs = rng.uniform(0, 1, (1, length, frames))
         starts = np.full((1, frames), BLOCKED)
         starts[0, 2] = 0
@@ -63,6 +69,7 @@ def test_best_walks_match_brute_force():
             for u in jumps[0]
         )
         assert np.isclose(got, cost), (walks[0], walk)
+        yield jumps[0]
 
 
 def sheet_layer(frames=160):
@@ -261,14 +268,8 @@ def test_a_walk_plays_on_for_the_least_hold_after_every_jump():
     )
     np.testing.assert_array_equal(edges.holds, [4, 4, 5, 4])
     np.testing.assert_array_equal(edges.blends, [1, 3, 5, 3])  # crossfades stay as short
-    for _ in range(8):
-        costs = rng.uniform(0, 1, (1, length, frames))
-        starts = np.full((1, frames), BLOCKED)
-        starts[0, 2] = 0
-        walks, jumps = best_walks(costs, edges, starts)
-        cost, walk = brute_force(costs[0], edges, 2)
-        np.testing.assert_array_equal(walks[0], walk)
-        assert (np.diff(jumps[0]) >= 4).all()
+    for jumps in searches_like_brute_force(edges, rng, length, frames):
+        assert (np.diff(jumps) >= 4).all()
 
 
 def test_frames_whose_every_way_on_is_cut_by_a_hold_are_not_playable():
