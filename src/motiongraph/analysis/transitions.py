@@ -25,7 +25,7 @@ VELOCITY_WEIGHT = 1.0  # beta
 MINIMUM_FOOTPRINT = (1, 3)  # local minima along each row: every source frame's best targets
 MAX_HALF_BLEND = 8  # a blend spans at most 2 * 8 + 1 frames...
 MAX_HALF_REACH = 16  # ...or 2 * 16 + 1 for a jump into another part of the clip
-REACH_BUDGET = 0.5  # what a long blend between unlike poses may add: projection adds more
+REACH_BUDGET = 0.75  # what a long blend between unlike poses may add: projection adds more
 REACH_SPAN = 24  # from every frame, a jump into each stretch of this many frames is tried
 ACCELERATION_BUDGET = 1.25  # a blend may add 1.25x the group's largest acceleration (a pop: 1.5x)
 
