@@ -306,3 +306,16 @@ def test_a_later_group_pays_for_replaying_only_where_the_groups_before_it_replay
     lead[0, 0, 35:] = 20  # no longer a replay of the first group's frames from 35 on
     penalty = _plays_outside(walk, lead, 30, 40, frames, far=0)
     assert penalty[0, 4].any() and not penalty[0, 5:].any()
+
+
+def test_an_output_shorter_than_the_smoothing_reach_plays_its_blends():
+    from motiongraph.synthesis.synthesize import GroupPlan
+
+    tpl, layer = sheet_layer()
+    length = 12  # fewer frames than projection's corrections are smoothed over
+    frames = np.r_[np.arange(10, 15), np.arange(40, 47)]
+    plan = GroupPlan(frames, np.array([5]), np.array([5]))  # a jump, crossfaded over 5
+    motion = play("S_0000", tpl, layer, [plan] * layer.group_count, rig(tpl, layer))
+    assert motion.points.shape == (length, tpl.vertex_count, 3)
+    assert np.isfinite(motion.points).all()
+    assert not np.array_equal(motion.points[6], tpl.points[41])  # blended, not cut

@@ -217,7 +217,8 @@ def _play(name, template, layer, walks, lines, rig: Rig) -> Motion:
         # frame where the mixed poses fold differently: smoothed over time, they do not pop
         # but leave edges a little out of range, so they are made again from there (each
         # round's corrections smaller).
-        mixed = np.convolve(mixed, np.ones(4 * CORRECTION_PASSES + 1), mode="same") > 0
+        reach = 4 * CORRECTION_PASSES + 1  # (a filter: convolve's "same" outgrows short outputs)
+        mixed = ndimage.maximum_filter1d(mixed.astype(np.uint8), reach, mode="constant") > 0
         for _ in range(CORRECTION_ROUNDS):
             points[:] = before + smooth_in_time(points - before, CORRECTION_PASSES)
             before[mixed] = points[mixed]
