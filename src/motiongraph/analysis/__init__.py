@@ -13,6 +13,7 @@ from motiongraph.analysis.transitions import (
     MAX_HALF_REACH,
     REACH_BUDGET,
     blend_lengths,
+    cost_matrix,
     find_candidates,
     reaching_candidates,
 )
@@ -81,7 +82,8 @@ def analyze(template: Template, timings: dict[str, float] | None = None) -> Moti
             groups.append(static_graph(vertices, frames))
             continue
         jump = min_jump(template.window)
-        candidates = find_candidates(group_points, template.window, jump)
+        costs = cost_matrix(group_points, template.window)  # one for both kinds of jump
+        candidates = find_candidates(group_points, template.window, jump, costs)
         candidates = candidates.cheapest(CANDIDATES_PER_FRAME * frames, TRANSITIONS_PER_FRAME)
         # Blends are hardest where the motion is largest: on a big group, judge them on its
         # most moving vertices, which keeps the cost independent of the mesh size.
@@ -89,7 +91,7 @@ def analyze(template: Template, timings: dict[str, float] | None = None) -> Moti
         blends, _ = blend_lengths(probe, candidates.sources, candidates.targets)
         # (Edges a crossfade stretches are pulled back by playback's edge projection, and
         # what a too-short crossfade leaves of a pop is smoothed by its pop guard.)
-        reach = reaching_candidates(group_points, template.window, jump)
+        reach = reaching_candidates(group_points, template.window, jump, costs)
         reach_blends, smooth = blend_lengths(
             probe, reach.sources, reach.targets, MAX_HALF_REACH, REACH_BUDGET
         )

@@ -90,10 +90,13 @@ def cost_matrix(points: np.ndarray, window: int) -> tuple[np.ndarray, float]:
     return cost, natural_cost
 
 
-def find_candidates(points: np.ndarray, window: int, min_jump: int) -> Candidates:
+def find_candidates(
+    points: np.ndarray, window: int, min_jump: int, costs: tuple | None = None
+) -> Candidates:
     """Every local minimum of D (in its 3 x 3 neighbourhood) that jumps at least min_jump
-    frames away from where the clip would have gone."""
-    cost, natural_cost = cost_matrix(points, window)
+    frames away from where the clip would have gone. costs: cost_matrix(points, window),
+    when the caller has it already."""
+    cost, natural_cost = costs or cost_matrix(points, window)
     is_minimum = cost == ndimage.minimum_filter(cost, size=MINIMUM_FOOTPRINT, mode="nearest")
     # A flat neighbourhood is no minimum: it would admit every jump of a static group.
     is_minimum &= cost < ndimage.maximum_filter(cost, size=MINIMUM_FOOTPRINT, mode="nearest")
@@ -102,14 +105,16 @@ def find_candidates(points: np.ndarray, window: int, min_jump: int) -> Candidate
     return _candidates(cost, natural_cost, a[keep], b[keep], window, points.shape[0])
 
 
-def reaching_candidates(points: np.ndarray, window: int, min_jump: int) -> Candidates:
+def reaching_candidates(
+    points: np.ndarray, window: int, min_jump: int, costs: tuple | None = None
+) -> Candidates:
     """From every frame, the cheapest jump into each REACH_SPAN-frame stretch of the clip.
 
     The local minima of D join frames of like pose, and in a clip driven by a changing
     force those are frames of like force: a walk on them alone cannot get from a calm
     stretch to a gusty one in time. These reach every part of the clip; the ones a blend of
     up to 2 * MAX_HALF_REACH + 1 frames keeps smooth are worth having."""
-    cost, natural_cost = cost_matrix(points, window)
+    cost, natural_cost = costs or cost_matrix(points, window)
     size = cost.shape[0]
     offsets = np.arange(size)
     reachable = np.abs(offsets[None] - offsets[:, None]) >= min_jump
