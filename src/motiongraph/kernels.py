@@ -104,3 +104,38 @@ def replayed_frames(frames: np.ndarray, stretch: int, near: int) -> np.ndarray:
         total += marks[u]
         out[u] = total > 0
     return out
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def walk_values(
+    frame_costs: np.ndarray,  # (N, L, F) cost of playing frame f at output frame u
+    value: np.ndarray,  # (N, L, F) float64 least cost of a walk playing f at u; row 0 given
+    diagonal: np.ndarray,  # (N, L, F + 1) float64 running sums along play-on; row 0 given
+    natural: np.ndarray,  # (F,) cost of reaching f by playing on
+    sources: np.ndarray,  # (J,) int64 transitions, in the order of the frame their hold ends on
+    targets: np.ndarray,  # (J,) int64
+    holds: np.ndarray,  # (J,) int64
+    costs: np.ndarray,  # (N, J) float64 per instance
+    blocked: float,  # the cost of frame 0 being reached by playing on
+) -> None:
+    """The search's forward pass (see synthesis/search.py), instance by instance on all
+    cores. Each sum is taken in the order the search's trace takes it, so the trace can
+    match a value exactly."""
+    count, length, frames = frame_costs.shape
+    for n in prange(count):
+        for u in range(1, length):
+            for f in range(frames):
+                diagonal[n, u, f + 1] = frame_costs[n, u, f] + diagonal[n, u - 1, f]
+            value[n, u, 0] = blocked + frame_costs[n, u, 0]
+            for f in range(1, frames):
+                value[n, u, f] = (value[n, u - 1, f - 1] + natural[f]) + frame_costs[n, u, f]
+            for j in range(sources.size):
+                depart = u - holds[j]
+                if depart < 0:
+                    continue  # it cannot have departed yet
+                end = targets[j] + holds[j] - 1
+                arrive = value[n, depart, sources[j]] + costs[n, j]
+                arrive += diagonal[n, u, end + 1]
+                arrive -= diagonal[n, depart, targets[j]]
+                if arrive < value[n, u, end]:
+                    value[n, u, end] = arrive

@@ -19,6 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from motiongraph.kernels import walk_values
+
 BLOCKED = 1e7  # the cost of a frame a walk may not play (finite, so differences stay exact)
 TRACE_REACH = 32  # output frames the trace checks for playing on at once
 
@@ -135,7 +137,6 @@ def best_walks(
     holds = edges.holds[order]
     costs = np.broadcast_to(jumps, (count, edges.sources.size))[:, order]  # (a copy)
     starts = np.flatnonzero(np.diff(np.r_[-1, ends]))
-    arrival = ends[starts]  # the distinct frames a hold ends on
 
     # value: the least cost of a walk that plays f at u; diagonal: running sums of frame
     # costs along play-on diagonals (a hold's cost is one difference of two). Both are kept
@@ -145,14 +146,9 @@ def best_walks(
     value[:, 0] = frame_costs[:, 0] + start_costs
     diagonal[:, 0, 1:] = frame_costs[:, 0]
     search = _Search(frame_costs, value, diagonal, edges.natural, sources, targets, holds, costs)
-    for u in range(1, length):
-        current = search.play_on(u)
-        if ends.size == 0:
-            continue
-        arrive = search.arrivals(u)  # (N, J)
-        best = np.minimum.reduceat(arrive, starts, axis=1)  # (N, arrivals)
-        np.minimum(current[:, arrival], best, out=best)
-        current[:, arrival] = best
+    walk_values(
+        frame_costs, value, diagonal, edges.natural, sources, targets, holds, costs, 2 * BLOCKED
+    )
     if feasible is not None:
         feasible.append(value[:, -1].min(axis=1) < BLOCKED)
     return search.trace(starts, ends)
@@ -171,15 +167,6 @@ class _Search:
     targets: np.ndarray
     holds: np.ndarray
     costs: np.ndarray  # (N, J)
-
-    def play_on(self, u: int) -> np.ndarray:
-        """Fill output frame u's diagonal sums and play-on values; returns value[:, u]."""
-        self.diagonal[:, u, 1:] = self.frame_costs[:, u] + self.diagonal[:, u - 1, :-1]
-        current = self.value[:, u]
-        current[:, 0] = 2 * BLOCKED  # no frame before the first to play on from
-        current[:, 1:] = self.value[:, u - 1, :-1] + self.natural[1:]
-        current += self.frame_costs[:, u]
-        return current
 
     def arrivals(self, u: int, js: np.ndarray | None = None, row: int | None = None):
         """The cost of arriving at u through each transition (or these ones, for one row):
