@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from motiongraph.analysis import analyze
-from motiongraph.stage_data import Template
+from motiongraph.core.stage_data import Template
 from motiongraph.usd.read import read_stage
 
 ROOT = Path(__file__).resolve().parent.parent

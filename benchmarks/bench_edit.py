@@ -22,8 +22,8 @@ from pathlib import Path
 from bench_compose import make_field
 from pxr import Gf, Usd
 
-from motiongraph import compose_stage as compose_module
-from motiongraph.compose_stage import compose_stage
+from motiongraph.compose import compose_stage as compose_module
+from motiongraph.compose.compose_stage import compose_stage
 
 ARROW = "/World/WindWest"
 

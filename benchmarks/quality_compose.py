@@ -20,8 +20,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from motiongraph.compose_stage import compose_stage
-from motiongraph.evaluate import evaluate, format_table
+from motiongraph.compose.compose_stage import compose_stage
+from motiongraph.measure.evaluate import evaluate, format_table
 
 ROOT = Path(__file__).resolve().parent.parent
 REAL = ROOT.parent / "shared" / "realclips"

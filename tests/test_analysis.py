@@ -9,7 +9,7 @@ from motiongraph.analysis import analyze
 from motiongraph.analysis.segment import make_coherent, vertex_adjacency
 from motiongraph.analysis.transitions import blend_lengths, cost_matrix, find_candidates
 from motiongraph.analysis.velocity import windowed_speed_matrix
-from motiongraph.stage_data import Template
+from motiongraph.core.stage_data import Template
 
 
 def template(points, counts=None, indices=None, **settings) -> Template:

@@ -7,8 +7,8 @@ import numpy as np
 from pxr import Usd, UsdGeom
 from stages import make_stage
 
-from motiongraph.analyze_stage import analyze_stage
 from motiongraph.cli import main
+from motiongraph.compose.analyze_stage import analyze_stage
 
 
 def test_layer_round_trips_the_analysis(tmp_path):

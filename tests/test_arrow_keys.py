@@ -5,7 +5,7 @@ from pxr import Gf, Sdf, Usd, UsdGeom
 from stages import make_stage
 
 from motiongraph.cli import main
-from motiongraph.compose_stage import compose_stage
+from motiongraph.compose.compose_stage import compose_stage
 from motiongraph.usd.read import read_stage
 
 WIND = "/World/Wind"  # make_stage's arrow: force keys at 1 and 50, translate (0, 0, 0)

@@ -13,9 +13,9 @@ from stages import (
     turning_stage,
 )
 
-from motiongraph import metrics
 from motiongraph.cli import main
-from motiongraph.compose_stage import compose_stage
+from motiongraph.compose.compose_stage import compose_stage
+from motiongraph.core import metrics
 from motiongraph.scene import design_scene
 from motiongraph.usd.read import read_stage
 
@@ -164,7 +164,7 @@ def test_a_failed_chunk_leaves_no_worker_writing(monkeypatch):
     import time
     from concurrent.futures import ThreadPoolExecutor
 
-    from motiongraph import compose_stage as compose_module
+    from motiongraph.compose import compose_stage as compose_module
 
     running, finished, lock = [0], [], threading.Lock()
 

@@ -14,11 +14,11 @@ from stages import (
     turning_stage,
 )
 
-from motiongraph import compose_stage as compose_module
-from motiongraph import metrics
 from motiongraph.cli import main
-from motiongraph.compose_stage import compose_stage
-from motiongraph.errors import StageFileError
+from motiongraph.compose import compose_stage as compose_module
+from motiongraph.compose.compose_stage import compose_stage
+from motiongraph.core import metrics
+from motiongraph.core.errors import StageFileError
 from motiongraph.scene import design_scene
 from motiongraph.synthesis.playback import SPAN_MARGIN
 from motiongraph.usd.read import read_stage

@@ -16,9 +16,9 @@ import pytest
 from pxr import Gf, Sdf, Usd, UsdGeom, Vt
 from stages import define_template, make_stage
 
-from motiongraph.analyze_stage import analyze_stage
 from motiongraph.cli import main
-from motiongraph.errors import ContractError
+from motiongraph.compose.analyze_stage import analyze_stage
+from motiongraph.core.errors import ContractError
 from motiongraph.usd.read import read_stage
 
 SHEET = "/Templates/Sheet"

@@ -13,9 +13,9 @@ from pxr import Sdf, Vt
 from stages import make_stage
 
 from motiongraph.cli import main
-from motiongraph.compose_stage import compose_stage
-from motiongraph.errors import MotionGraphError
-from motiongraph.evaluate import (
+from motiongraph.compose.compose_stage import compose_stage
+from motiongraph.core.errors import MotionGraphError
+from motiongraph.measure.evaluate import (
     evaluate,
     format_table,
     loop_frames,

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from motiongraph import metrics
+from motiongraph.core import metrics
 
 
 def test_long_runs_keeps_only_runs_of_the_stretch():

@@ -11,12 +11,12 @@ from PIL import Image, ImageSequence
 from pxr import Gf, Usd, UsdGeom, Vt
 from stages import make_stage
 
-from motiongraph import render
 from motiongraph.cli import main
-from motiongraph.compose_stage import compose_stage
-from motiongraph.errors import MotionGraphError
-from motiongraph.preview import parse_frames, preview
+from motiongraph.compose.compose_stage import compose_stage
+from motiongraph.core.errors import MotionGraphError
 from motiongraph.usd.scene_geometry import FALLBACK_COLOUR, fan_triangles, triangle_colours
+from motiongraph.viz import render
+from motiongraph.viz.preview import parse_frames, preview
 
 BACKGROUND = np.array(render.BACKGROUND, dtype=np.uint8)
 SIZE = (320, 180)

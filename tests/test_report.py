@@ -13,8 +13,8 @@ from PIL import Image
 from stages import make_stage
 
 from motiongraph.cli import main
-from motiongraph.compose_stage import compose_stage
-from motiongraph.report import plot, report
+from motiongraph.compose.compose_stage import compose_stage
+from motiongraph.viz.report import plot, report
 
 CHROMIUM_INSTALL_SECONDS = 300
 

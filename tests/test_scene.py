@@ -3,13 +3,8 @@
 import numpy as np
 import pytest
 
-from motiongraph.errors import ContractError, ParameterError
-from motiongraph.scene import DefaultForceArrow, design_scene, flow_at
-from motiongraph.scene.axes import UP_INDEX, heading_angles, heading_directions, rotate_about_up
-from motiongraph.scene.flow import DEFAULT_FORCE, FLOW_EPS, default_arrow
-from motiongraph.scene.orientation import max_turn_per_frame
-from motiongraph.scene.scatter import footprint_radius, place_scatters
-from motiongraph.stage_data import (
+from motiongraph.core.errors import ContractError, ParameterError
+from motiongraph.core.stage_data import (
     ForceArrow,
     Keys,
     Path,
@@ -18,6 +13,11 @@ from motiongraph.stage_data import (
     StageData,
     Template,
 )
+from motiongraph.scene import DefaultForceArrow, design_scene, flow_at
+from motiongraph.scene.axes import UP_INDEX, heading_angles, heading_directions, rotate_about_up
+from motiongraph.scene.flow import DEFAULT_FORCE, FLOW_EPS, default_arrow
+from motiongraph.scene.orientation import max_turn_per_frame
+from motiongraph.scene.scatter import footprint_radius, place_scatters
 
 UP_AXES = ("Y", "Z")
 

@@ -3,9 +3,9 @@
 from pxr import Gf, Usd
 from stages import make_stage
 
-from motiongraph.compose_stage import compose_stage
+from motiongraph.cli.watch import watch
+from motiongraph.compose.compose_stage import compose_stage
 from motiongraph.usd.dependencies import watched_files
-from motiongraph.watch import watch
 
 
 def test_watch_recomposes_after_each_save_and_survives_a_broken_stage(tmp_path):
@@ -60,13 +60,13 @@ def test_the_watch_list_holds_every_layer_the_stage_uses(tmp_path):
 
 
 def test_ctrl_c_ends_the_watch_cleanly(tmp_path, monkeypatch, capsys):
-    import motiongraph.watch
+    import motiongraph.cli.watch
     from motiongraph.cli import main
 
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(motiongraph.watch, "watch", interrupted)
+    monkeypatch.setattr(motiongraph.cli.watch, "watch", interrupted)
     file = make_stage(tmp_path, frames=30)
     out = tmp_path / "out.usda"
     assert main(["compose", str(file), "-o", str(out), "--watch", "-q"]) == 0

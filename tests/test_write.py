@@ -10,9 +10,9 @@ import pytest
 from pxr import Gf, Sdf, Usd, UsdGeom, Vt
 from stages import make_stage
 
-from motiongraph.errors import StageFileError
+from motiongraph.core.errors import StageFileError
+from motiongraph.core.stage_data import ForceArrow, Keys
 from motiongraph.scene.instance import Instance
-from motiongraph.stage_data import ForceArrow, Keys
 from motiongraph.synthesis.motion import Motion
 from motiongraph.usd import write
 from motiongraph.usd.read import read_stage

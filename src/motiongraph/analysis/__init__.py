@@ -18,7 +18,7 @@ from motiongraph.analysis.transitions import (
     reaching_candidates,
 )
 from motiongraph.analysis.velocity import windowed_speed_matrix
-from motiongraph.stage_data import Template
+from motiongraph.core.stage_data import Template
 
 # Bump when a change to the analysis makes earlier cached results wrong.
 ANALYSIS_VERSION = 8

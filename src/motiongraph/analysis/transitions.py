@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
-from motiongraph.kernels import largest_mismatches
+from motiongraph.core.kernels import largest_mismatches
 
 POSITION_WEIGHT = 1.0  # alpha
 VELOCITY_WEIGHT = 1.0  # beta

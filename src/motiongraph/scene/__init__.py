@@ -16,7 +16,8 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from motiongraph.errors import ParameterError
+from motiongraph.core.errors import ParameterError
+from motiongraph.core.stage_data import ForceArrow, Path, StageData
 from motiongraph.scene.axes import check_up_axis
 from motiongraph.scene.constraints import dynamic_constraints, static_constraints
 from motiongraph.scene.flow import (
@@ -29,7 +30,6 @@ from motiongraph.scene.instance import Instance
 from motiongraph.scene.orientation import feature_heading, static_yaws
 from motiongraph.scene.paths import travel
 from motiongraph.scene.scatter import Placement, place_scatters
-from motiongraph.stage_data import ForceArrow, Path, StageData
 
 __all__ = [
     "DefaultForceArrow",

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from motiongraph.errors import ParameterError
+from motiongraph.core.errors import ParameterError
 
 UP_INDEX = {"Y": 1, "Z": 2}
 # (a, b): the horizontal axes with a x b = up, so a turn by +90 degrees takes a to b.

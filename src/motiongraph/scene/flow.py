@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from motiongraph.stage_data import ForceArrow, Keys
+from motiongraph.core.stage_data import ForceArrow, Keys
 
 # eps keeps the weight of an arrow finite at its own position. A fixed value in squared stage
 # units, not one relative to the scene's extent, so that the flow at a point never depends on

@@ -17,7 +17,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
-from motiongraph.errors import ContractError
+from motiongraph.core.errors import ContractError
+from motiongraph.core.stage_data import Template
 from motiongraph.scene.axes import (
     DIRECTION_TOLERANCE,
     heading_angles,
@@ -25,7 +26,6 @@ from motiongraph.scene.axes import (
     horizontal_lengths,
     wrap_degrees,
 )
-from motiongraph.stage_data import Template
 
 ORIENTATIONS = ("fixed", "alignToFlow", "followFlow")
 # followFlow: sigma of the low-pass filter on the target yaw, in seconds (of time codes at

@@ -25,7 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from motiongraph.errors import ContractError
+from motiongraph.core.errors import ContractError
+from motiongraph.core.stage_data import Path, Template
 from motiongraph.scene.axes import (
     heading_angles,
     heading_directions,
@@ -33,7 +34,6 @@ from motiongraph.scene.axes import (
     horizontal_lengths,
 )
 from motiongraph.scene.orientation import feature_heading
-from motiongraph.stage_data import Path, Template
 
 # The heading averages the tangent over this much travel at full speed (maxSpeed): a corner
 # of the polyline is taken over about half a second.

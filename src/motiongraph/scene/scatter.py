@@ -25,9 +25,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from motiongraph.errors import ContractError
+from motiongraph.core.errors import ContractError
+from motiongraph.core.stage_data import Scatter, Template
 from motiongraph.scene.axes import horizontal_coordinates
-from motiongraph.stage_data import Scatter, Template
 
 # Candidates tried for one instance before the region counts as full. They are drawn in
 # batches that start small (most instances fit at the first try) and double up to BATCH.

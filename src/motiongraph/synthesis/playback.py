@@ -20,9 +20,9 @@ from scipy import ndimage, sparse
 
 from motiongraph.analysis import MotionGraphLayer
 from motiongraph.analysis.segment import mesh_edges, vertex_adjacency
-from motiongraph.kernels import project_frames
-from motiongraph.metrics import largest_acceleration, lengths
-from motiongraph.stage_data import Template
+from motiongraph.core.kernels import project_frames
+from motiongraph.core.metrics import largest_acceleration, lengths
+from motiongraph.core.stage_data import Template
 from motiongraph.synthesis.motion import Motion
 from motiongraph.synthesis.synthesize import GroupPlan
 

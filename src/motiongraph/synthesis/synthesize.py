@@ -38,9 +38,9 @@ from scipy.spatial import cKDTree
 
 from motiongraph.analysis import GroupGraph, MotionGraphLayer
 from motiongraph.analysis.segment import border_mismatch, mesh_edges
-from motiongraph.metrics import NEAR_FRAMES, lengths, long_runs, repeated_mask
+from motiongraph.core.metrics import NEAR_FRAMES, lengths, long_runs, repeated_mask
+from motiongraph.core.stage_data import Template
 from motiongraph.scene.instance import Instance
-from motiongraph.stage_data import Template
 from motiongraph.synthesis.search import BLOCKED, Edges, best_walks, make_edges
 
 START_TOLERANCE = 0.2  # start frames within this feature distance of the best are drawn from

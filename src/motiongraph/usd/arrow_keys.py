@@ -15,8 +15,8 @@ from collections.abc import Iterator
 
 from pxr import Sdf, Usd, UsdGeom
 
-from motiongraph.atomic import atomic_file
-from motiongraph.errors import ContractError, ParameterError, StageFileError
+from motiongraph.core.atomic import atomic_file
+from motiongraph.core.errors import ContractError, ParameterError, StageFileError
 from motiongraph.usd.files import relative_path
 from motiongraph.usd.read import ARROW_TYPE, LENGTH_TOLERANCE, NS, open_stage
 

@@ -9,8 +9,8 @@ from collections.abc import Iterator
 
 from pxr import Sdf, Usd
 
-from motiongraph.atomic import atomic_file
-from motiongraph.errors import StageFileError
+from motiongraph.core.atomic import atomic_file
+from motiongraph.core.errors import StageFileError
 
 
 def check_not_input(output: str, stage: Usd.Stage) -> None:

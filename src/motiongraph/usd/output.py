@@ -6,7 +6,7 @@ import os
 
 import numpy as np
 
-from motiongraph.errors import ContractError, StageFileError
+from motiongraph.core.errors import ContractError, StageFileError
 from motiongraph.usd.read import open_stage
 from motiongraph.usd.write import INSTANCES_SCOPE, ROOT_PRIM, SOURCE_FRAMES, instance_path
 

@@ -14,8 +14,8 @@ import re
 import numpy as np
 from pxr import Pcp, Sdf, Tf, Usd, UsdGeom
 
-from motiongraph.errors import ContractError, StageFileError
-from motiongraph.stage_data import (
+from motiongraph.core.errors import ContractError, StageFileError
+from motiongraph.core.stage_data import (
     ForceArrow,
     Keys,
     Path,

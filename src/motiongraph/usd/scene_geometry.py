@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from pxr import Gf, Sdf, Usd, UsdGeom
 
-from motiongraph.errors import ContractError, ParameterError
+from motiongraph.core.errors import ContractError, ParameterError
 from motiongraph.usd.output import OutputStage
 from motiongraph.usd.read import ARROW_TYPE, PATH_TYPE
 from motiongraph.usd.write import INSTANCES_SCOPE, ROOT_PRIM

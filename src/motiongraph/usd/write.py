@@ -65,13 +65,13 @@ from typing import TYPE_CHECKING
 import numpy as np
 from pxr import Gf, Sdf, Tf, Usd, UsdGeom, Vt
 
-from motiongraph.atomic import atomic_file
-from motiongraph.errors import ParameterError, StageFileError
+from motiongraph.core.atomic import atomic_file
+from motiongraph.core.errors import ParameterError, StageFileError
 from motiongraph.usd.files import atomic_layer, check_not_input, provenance, relative_path
 
 if TYPE_CHECKING:  # plain data classes; only their attributes are used here
+    from motiongraph.core.stage_data import ForceArrow, Keys, StageData, Template
     from motiongraph.scene.instance import Instance
-    from motiongraph.stage_data import ForceArrow, Keys, StageData, Template
     from motiongraph.synthesis.motion import Motion
 
 ROOT_PRIM = "/MotionGraph"

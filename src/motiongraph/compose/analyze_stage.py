@@ -10,8 +10,8 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from motiongraph.analysis import MotionGraphLayer, analyze, data_hash
-from motiongraph.errors import ContractError
-from motiongraph.stage_data import StageData
+from motiongraph.core.errors import ContractError
+from motiongraph.core.stage_data import StageData
 from motiongraph.usd.analysis_layer import read_analysis, write_analysis_layer
 from motiongraph.usd.read import open_stage, read_stage
 

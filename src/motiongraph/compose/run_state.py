@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from motiongraph.analysis import GroupGraph, MotionGraphLayer
-from motiongraph.atomic import atomic_file
+from motiongraph.core.atomic import atomic_file
 from motiongraph.scene.instance import Instance
 from motiongraph.synthesis.synthesize import GroupPlan
 

@@ -15,7 +15,7 @@ import os
 import time
 from collections.abc import Callable
 
-from motiongraph.errors import MotionGraphError
+from motiongraph.core.errors import MotionGraphError
 from motiongraph.usd.dependencies import reload_layers, watched_files
 
 POLL_SECONDS = 0.3

@@ -7,7 +7,7 @@ import os
 import secrets
 from collections.abc import Iterator
 
-from motiongraph.errors import StageFileError
+from motiongraph.core.errors import StageFileError
 
 
 @contextlib.contextmanager

@@ -10,7 +10,7 @@ import sys
 import click
 
 from motiongraph import PLUGIN_DIR, __version__
-from motiongraph.errors import MotionGraphError
+from motiongraph.core.errors import MotionGraphError
 
 COUNTED = re.compile(r"^(?P<label>.*?)\(?(?P<done>\d+)/(?P<total>\d+)\)?(?P<rest>.*)$")
 
@@ -66,7 +66,7 @@ def cli() -> None:
 def analyze_command(stage: str, output: str, quiet: bool) -> None:
     """Segment each template of STAGE into vertex groups and build one motion graph per
     group; write them as a layer over STAGE that usdview can open."""
-    from motiongraph.analyze_stage import analyze_stage
+    from motiongraph.compose.analyze_stage import analyze_stage
 
     result = analyze_stage(stage, output, command=_command_line(), progress=_progress(quiet))
     groups = sum(layer.group_count for layer in result.layers.values())
@@ -82,7 +82,7 @@ def analyze_command(stage: str, output: str, quiet: bool) -> None:
 def inspect_command(stage: str, as_json: bool) -> None:
     """Describe the templates (vertex groups, motion graphs), arrows, paths and scatters of
     STAGE, an input stage or an analysis layer."""
-    from motiongraph.inspect_stage import format_text, inspect_stage
+    from motiongraph.measure.inspect_stage import format_text, inspect_stage
 
     report = inspect_stage(stage)
     click.echo(json.dumps(report, indent=2) if as_json else format_text(report))
@@ -121,7 +121,7 @@ def compose_command(
     When OUTPUT holds an earlier result of STAGE, only what changed since is re-synthesized
     and rewritten: the frames an arrow edit touched, the instances of an edited template,
     the instances a scatter added."""
-    from motiongraph.compose_stage import compose_stage
+    from motiongraph.compose.compose_stage import compose_stage
 
     def run(fresh: bool = fresh) -> str:
         result = compose_stage(
@@ -139,8 +139,8 @@ def compose_command(
     if not watch:
         click.echo(run())
         return
+    from motiongraph.cli.watch import watch as watch_stage
     from motiongraph.usd.dependencies import watched_files
-    from motiongraph.watch import watch as watch_stage
 
     try:
         click.echo(run())
@@ -171,7 +171,7 @@ def evaluate_command(output: str, as_json: bool) -> None:
     """Measure OUTPUT, a stage made by `motiongraph compose`, per template and overall:
     pops, cracks, constraint error, transitions, coverage, neighbour overlap and
     self-repetition, beside a loop from a random offset and a one-group motion graph."""
-    from motiongraph.evaluate import evaluate, format_table
+    from motiongraph.measure.evaluate import evaluate, format_table
 
     report = evaluate(output)
     click.echo(json.dumps(report, indent=2) if as_json else format_table(report))
@@ -209,8 +209,8 @@ def preview_command(
 ) -> None:
     """Render OUTPUT, a stage made by `motiongraph compose`, to an image: its instances
     shaded in their display colours, with the force arrows and path routes on top."""
-    from motiongraph.errors import ParameterError
-    from motiongraph.preview import parse_frames, parse_size, preview
+    from motiongraph.core.errors import ParameterError
+    from motiongraph.viz.preview import parse_frames, parse_size, preview
 
     if frame is not None and frame_range is not None:
         raise ParameterError("give --frame or --frames, not both")
@@ -245,7 +245,7 @@ def report_command(output: str, file: str) -> None:
     """Write one self-contained HTML page about OUTPUT, a stage made by `motiongraph
     compose`: vertex groups, cost matrices, source frames and constraints of a few
     instances, the evaluate table and preview frames."""
-    from motiongraph.report import report
+    from motiongraph.viz.report import report
 
     result = report(output, file)
     click.echo(

@@ -6,8 +6,8 @@ import os
 
 import numpy as np
 
-from motiongraph.analyze_stage import analyze_stage
-from motiongraph.stage_data import Keys
+from motiongraph.compose.analyze_stage import analyze_stage
+from motiongraph.core.stage_data import Keys
 
 
 def inspect_stage(file: str | os.PathLike) -> dict:

@@ -1,7 +1,7 @@
 """Library call behind `motiongraph preview`: a quick look at an output of compose.
 
 It renders the instances of chosen output frames with the software renderer of
-motiongraph.render (flat Lambert shading of each mesh's displayColor under a fixed key
+motiongraph.viz.render (flat Lambert shading of each mesh's displayColor under a fixed key
 light, z-buffered), draws the force arrows and path routes on top as guide lines, and writes
 
 - FILE.png with one frame: that frame;
@@ -24,10 +24,10 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from motiongraph import render
-from motiongraph.atomic import atomic_file
-from motiongraph.errors import MotionGraphError, ParameterError
+from motiongraph.core.atomic import atomic_file
+from motiongraph.core.errors import MotionGraphError, ParameterError
 from motiongraph.usd.scene_geometry import SceneGeometry
+from motiongraph.viz import render
 
 FORMATS = {".png": "PNG", ".gif": "GIF"}
 DEFAULT_SIZE = (960, 540)

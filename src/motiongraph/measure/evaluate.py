@@ -52,13 +52,13 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from motiongraph import metrics
 from motiongraph.analysis import analyze
 from motiongraph.analysis.segment import mesh_edges
-from motiongraph.compose_stage import inputs_hash
-from motiongraph.errors import ContractError
+from motiongraph.compose.compose_stage import inputs_hash
+from motiongraph.core import metrics
+from motiongraph.core.errors import ContractError
+from motiongraph.core.stage_data import StageData, Template
 from motiongraph.scene import Instance, design_scene
-from motiongraph.stage_data import StageData, Template
 from motiongraph.synthesis.playback import play, rig
 from motiongraph.synthesis.synthesize import (
     NEIGHBOURS,

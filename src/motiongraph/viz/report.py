@@ -22,14 +22,14 @@ import time
 
 import numpy as np
 
-from motiongraph import render
 from motiongraph.analysis import analyze
 from motiongraph.analysis.transitions import cost_matrix
-from motiongraph.atomic import atomic_file
-from motiongraph.errors import ParameterError
-from motiongraph.evaluate import FIGURES, VARIANTS, evaluate, read_output, sections
-from motiongraph.preview import _pillow, render_frames
+from motiongraph.core.atomic import atomic_file
+from motiongraph.core.errors import ParameterError
+from motiongraph.measure.evaluate import FIGURES, VARIANTS, evaluate, read_output, sections
 from motiongraph.usd.scene_geometry import fan_triangles
+from motiongraph.viz import render
+from motiongraph.viz.preview import _pillow, render_frames
 
 MAX_INSTANCES = 3  # instances whose source frames and constraints are plotted
 PREVIEW_FRAMES = 3

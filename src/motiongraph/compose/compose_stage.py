@@ -26,12 +26,12 @@ import numpy as np
 
 from motiongraph import __version__
 from motiongraph.analysis import MotionGraphLayer
-from motiongraph.analyze_stage import analyze_templates
-from motiongraph.edits import find_edit, fresh_reason, template_hash
-from motiongraph.errors import ContractError, ParameterError
-from motiongraph.run_state import STATE_NAME, Record, RunState, load_state, save_state
+from motiongraph.compose.analyze_stage import analyze_templates
+from motiongraph.compose.edits import find_edit, fresh_reason, template_hash
+from motiongraph.compose.run_state import STATE_NAME, Record, RunState, load_state, save_state
+from motiongraph.core.errors import ContractError, ParameterError
+from motiongraph.core.stage_data import Template
 from motiongraph.scene import DefaultForceArrow, Instance, design_scene
-from motiongraph.stage_data import Template
 from motiongraph.synthesis.playback import Rig, play, prepare_crossfades, rig
 from motiongraph.synthesis.synthesize import GroupPlan, Settings, plan_template
 from motiongraph.usd.read import open_stage, read_stage

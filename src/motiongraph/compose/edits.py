@@ -24,9 +24,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from motiongraph.run_state import Record, RunState
+from motiongraph.compose.run_state import Record, RunState
+from motiongraph.core.stage_data import Template
 from motiongraph.scene.instance import Instance
-from motiongraph.stage_data import Template
 from motiongraph.synthesis.playback import SPAN_MARGIN, timelines
 from motiongraph.synthesis.synthesize import UNSOLVED, Earlier, GroupPlan
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from motiongraph.kernels import replayed_frames
+from motiongraph.core.kernels import replayed_frames
 
 POP_FACTOR = 1.5  # a pop: a vertex accelerating more than 1.5x the clip's largest
 CRACK_SLACK = 0.05  # a crack: an edge 5% outside the range of lengths it has in the clip

@@ -1,0 +1,1 @@
+"""compose: the analysis of a stage's templates, compose's phases, edits and run state."""

@@ -1,0 +1,1 @@
+"""Plain data and shared helpers: no pxr, imported by every layer above."""

@@ -1,0 +1,1 @@
+"""Figures about stages and outputs: inspect (of an analysis) and evaluate (of an output)."""

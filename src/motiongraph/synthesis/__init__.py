@@ -1,0 +1,1 @@
+"""Synthesis: plans walks on the motion graphs and plays them back into points (pure numpy)."""

@@ -1,0 +1,1 @@
+"""Pictures of outputs: the software renderer, preview images and the HTML report."""
