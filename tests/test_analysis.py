@@ -6,9 +6,10 @@ from scipy.sparse import csgraph
 from stages import grid_faces, wave_points
 
 from motiongraph.analysis import analyze
-from motiongraph.analysis.segment import make_coherent, vertex_adjacency
+from motiongraph.analysis.segment import make_coherent
 from motiongraph.analysis.transitions import blend_lengths, cost_matrix, find_candidates
 from motiongraph.analysis.velocity import windowed_speed_matrix
+from motiongraph.core.mesh_edges import vertex_adjacency
 from motiongraph.core.stage_data import Template
 
 

@@ -95,7 +95,7 @@ def test_an_edited_result_meets_the_quality_bars_of_a_fresh_one(tmp_path):
     compose_stage(file, fresh)
     data = read_stage(file)
     source = data.templates["/Templates/Sheet"].points
-    from motiongraph.analysis.segment import mesh_edges
+    from motiongraph.core.mesh_edges import mesh_edges
 
     edges = mesh_edges(data.templates["/Templates/Sheet"])
     for output in (out, fresh):

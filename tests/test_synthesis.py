@@ -160,7 +160,7 @@ def test_timelines_crossfade_from_a_jump_on():
 
 
 def test_edge_projection_brings_every_edge_into_its_clip_range():
-    from motiongraph.analysis.segment import mesh_edges
+    from motiongraph.core.mesh_edges import mesh_edges
     from motiongraph.synthesis.playback import PROJECTION_TOLERANCE, edge_colours, project_edges
 
     tpl, layer = sheet_layer()

@@ -8,7 +8,7 @@ import time
 import numpy as np
 
 from motiongraph.analysis.graph import GroupGraph, MotionGraphLayer, build_graph, static_graph
-from motiongraph.analysis.segment import segment_vertices, vertex_adjacency
+from motiongraph.analysis.segment import segment_vertices
 from motiongraph.analysis.transitions import (
     MAX_HALF_REACH,
     REACH_BUDGET,
@@ -18,6 +18,7 @@ from motiongraph.analysis.transitions import (
     reaching_candidates,
 )
 from motiongraph.analysis.velocity import windowed_speed_matrix
+from motiongraph.core.mesh_edges import vertex_adjacency
 from motiongraph.core.stage_data import Template
 
 # Bump when a change to the analysis makes earlier cached results wrong.

@@ -13,7 +13,6 @@ whose instances are all kept is linked from the earlier run, not written.
 
 from __future__ import annotations
 
-import hashlib
 import os
 import time
 from collections.abc import Callable
@@ -30,6 +29,7 @@ from motiongraph.compose.analyze_stage import analyze_templates
 from motiongraph.compose.edits import find_edit, fresh_reason, template_hash
 from motiongraph.compose.run_state import STATE_NAME, Record, RunState, load_state, save_state
 from motiongraph.core.errors import ContractError, ParameterError
+from motiongraph.core.hashing import inputs_hash
 from motiongraph.core.stage_data import Template
 from motiongraph.scene import DefaultForceArrow, Instance, design_scene
 from motiongraph.synthesis.playback import Rig, play, prepare_crossfades, rig
@@ -392,12 +392,3 @@ def write_job(job: ChunkJob) -> int:
         template_types=shared.template_types,
         copies=job.copies,
     )
-
-
-def inputs_hash(files: list[str], settings: dict) -> str:
-    """A hash of every file the input stage uses and of the settings used."""
-    digest = hashlib.sha256(repr(sorted(settings.items())).encode())
-    for path in sorted(f for f in files if f and os.path.isfile(f)):
-        with open(path, "rb") as handle:
-            digest.update(hashlib.sha256(handle.read()).digest())
-    return digest.hexdigest()

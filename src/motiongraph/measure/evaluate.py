@@ -53,10 +53,10 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from motiongraph.analysis import analyze
-from motiongraph.analysis.segment import mesh_edges
-from motiongraph.compose.compose_stage import inputs_hash
 from motiongraph.core import metrics
 from motiongraph.core.errors import ContractError
+from motiongraph.core.hashing import inputs_hash
+from motiongraph.core.mesh_edges import mesh_edges
 from motiongraph.core.stage_data import StageData, Template
 from motiongraph.scene import Instance, design_scene
 from motiongraph.synthesis.playback import play, rig

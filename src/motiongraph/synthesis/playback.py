@@ -19,8 +19,8 @@ import numpy as np
 from scipy import ndimage, sparse
 
 from motiongraph.analysis import MotionGraphLayer
-from motiongraph.analysis.segment import mesh_edges, vertex_adjacency
 from motiongraph.core.kernels import project_frames
+from motiongraph.core.mesh_edges import mesh_edges, vertex_adjacency
 from motiongraph.core.metrics import largest_acceleration, lengths
 from motiongraph.core.stage_data import Template
 from motiongraph.synthesis.motion import Motion

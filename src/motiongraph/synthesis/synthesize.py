@@ -37,7 +37,8 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from motiongraph.analysis import GroupGraph, MotionGraphLayer
-from motiongraph.analysis.segment import border_mismatch, mesh_edges
+from motiongraph.analysis.segment import border_mismatch
+from motiongraph.core.mesh_edges import mesh_edges
 from motiongraph.core.metrics import NEAR_FRAMES, lengths, long_runs, repeated_mask
 from motiongraph.core.stage_data import Template
 from motiongraph.scene.instance import Instance

@@ -25,9 +25,10 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from motiongraph.core.atomic import atomic_file
-from motiongraph.core.errors import MotionGraphError, ParameterError
+from motiongraph.core.errors import ParameterError
 from motiongraph.usd.scene_geometry import SceneGeometry
 from motiongraph.viz import render
+from motiongraph.viz.pillow import pillow_image
 
 FORMATS = {".png": "PNG", ".gif": "GIF"}
 DEFAULT_SIZE = (960, 540)
@@ -91,7 +92,7 @@ def preview(
     world point lands in the image.
     """
     clock = time.perf_counter()
-    image_module = _pillow()
+    image_module = pillow_image("preview")
     file = os.fspath(file)
     extension = os.path.splitext(file)[1].lower()
     if extension not in FORMATS:
@@ -236,16 +237,6 @@ def _render(
         "seconds": seconds,
         "elapsed": time.perf_counter() - clock,
     }
-
-
-def _pillow():
-    try:
-        from PIL import Image
-    except ImportError:
-        raise MotionGraphError(
-            "preview needs Pillow to write images: pip install 'motiongraph[viz]'"
-        ) from None
-    return Image
 
 
 def _check_size(size: Sequence[int]) -> tuple[int, int]:

@@ -29,7 +29,8 @@ from motiongraph.core.errors import ParameterError
 from motiongraph.measure.evaluate import FIGURES, VARIANTS, evaluate, read_output, sections
 from motiongraph.usd.scene_geometry import fan_triangles
 from motiongraph.viz import render
-from motiongraph.viz.preview import _pillow, render_frames
+from motiongraph.viz.pillow import pillow_image
+from motiongraph.viz.preview import render_frames
 
 MAX_INSTANCES = 3  # instances whose source frames and constraints are plotted
 PREVIEW_FRAMES = 3
@@ -83,7 +84,7 @@ def report(output: str | os.PathLike, file: str | os.PathLike) -> dict:
     JSON-ready summary: file, output, templates, groups, instances (plotted), images,
     bytes and seconds."""
     clock = time.perf_counter()
-    _pillow()  # fail early without Pillow
+    pillow_image("report")  # fail early without Pillow
     file = os.fspath(file)
     if os.path.splitext(file)[1].lower() not in (".html", ".htm"):
         raise ParameterError(f"{file}: report writes an .html file")
@@ -297,7 +298,7 @@ def _polyline(image: np.ndarray, px: np.ndarray, py: np.ndarray, colour) -> None
 def png_uri(image: np.ndarray) -> str:
     """A data:image/png;base64 URI of an (H, W, 3) uint8 image."""
     buffer = io.BytesIO()
-    _pillow().fromarray(np.ascontiguousarray(image)).save(buffer, format="PNG")
+    pillow_image("report").fromarray(np.ascontiguousarray(image)).save(buffer, format="PNG")
     return "data:image/png;base64," + base64.b64encode(buffer.getvalue()).decode("ascii")
 
 
