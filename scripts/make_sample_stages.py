@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 from pxr import Gf, Sdf, Usd, UsdGeom, Vt
 
-import motiongraph  # noqa: F401  (registers the motionGraph schema plugin)
+import motiongraph.usd  # noqa: F401  (registers the motionGraph schema plugin)
 
 ROOT = Path(__file__).resolve().parent.parent
 OUT = ROOT / "sample_stages"

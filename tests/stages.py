@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 from pxr import Gf, Sdf, Usd, UsdGeom, Vt
 
-import motiongraph  # noqa: F401  (registers the schema)
+import motiongraph.usd  # noqa: F401  (registers the schema)
 
 
 def wave_points(nu: int = 8, nv: int = 5, frames: int = 60, seed: int = 0) -> np.ndarray:

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 from pxr import Usd, UsdGeom
 
-import motiongraph
+import motiongraph.usd
 
 ROOT = Path(__file__).resolve().parent.parent
 TYPES = ["MotionGraphForceArrow", "MotionGraphPath", "MotionGraphScatter", "MotionGraphScene"]
@@ -91,6 +91,6 @@ def test_plugin_path_works_for_other_usd_applications(tmp_path):
         "sys.exit(0 if Usd.SchemaRegistry().FindConcretePrimDefinition("
         "'MotionGraphScene') else 3)"
     )
-    env = {"PXR_PLUGINPATH_NAME": str(motiongraph.PLUGIN_DIR), "PATH": ""}
+    env = {"PXR_PLUGINPATH_NAME": str(motiongraph.usd.PLUGIN_DIR), "PATH": ""}
     result = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True)
     assert result.returncode == 0, result.stderr

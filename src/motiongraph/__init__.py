@@ -1,14 +1,11 @@
 """motiongraph: background crowds for OpenUSD by improved motion graphs.
 
-Importing the package registers the motionGraph schema plugin with USD, so stages opened
-afterwards know MotionGraphTemplateAPI, MotionGraphForceArrow and the other types.
+Importing the package loads nothing of USD: the pure layers (core, analysis, scene,
+synthesis) work without pxr. Importing motiongraph.usd (which every reader and writer does)
+registers the motionGraph schema plugin with USD.
 """
-
-from motiongraph.usd.plugin import PLUGIN_DIR, register_schema
 
 __version__ = "0.1.0"
 CONTRACT_VERSION = 1
 
-register_schema()
-
-__all__ = ["CONTRACT_VERSION", "PLUGIN_DIR", "__version__", "register_schema"]
+__all__ = ["CONTRACT_VERSION", "__version__"]

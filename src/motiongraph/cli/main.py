@@ -9,7 +9,7 @@ import sys
 
 import click
 
-from motiongraph import PLUGIN_DIR, __version__
+from motiongraph import __version__
 from motiongraph.core.errors import MotionGraphError
 
 COUNTED = re.compile(r"^(?P<label>.*?)\(?(?P<done>\d+)/(?P<total>\d+)\)?(?P<rest>.*)$")
@@ -351,6 +351,8 @@ def arrow_remove_command(stage: str, prim_path: str, layer: str, in_place: bool,
 @cli.command("plugin-path")
 def plugin_path_command() -> None:
     """Print the folder of the motionGraph schema plugin, for PXR_PLUGINPATH_NAME."""
+    from motiongraph.usd.plugin import PLUGIN_DIR
+
     click.echo(str(PLUGIN_DIR))
 
 

@@ -12,7 +12,7 @@ PLUGIN_DIR = Path(__file__).resolve().parent.parent / "schema"
 def register_schema() -> None:
     """Register the plugin with USD; a second call is harmless.
 
-    USD reads schema plugins when its schema registry is first used, so import motiongraph
+    USD reads schema plugins when its schema registry is first used, so import motiongraph.usd
     before opening stages (or set PXR_PLUGINPATH_NAME to PLUGIN_DIR).
     """
     Plug.Registry().RegisterPlugins(str(PLUGIN_DIR / "plugInfo.json"))

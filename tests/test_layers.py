@@ -1,0 +1,47 @@
+"""The layering: the pure packages load without pxr (import-linter checks the imports
+statically in CI; this checks what a real import loads)."""
+
+import subprocess
+import sys
+
+PURE = [
+    "motiongraph",
+    "motiongraph.core.atomic",
+    "motiongraph.core.errors",
+    "motiongraph.core.hashing",
+    "motiongraph.core.kernels",
+    "motiongraph.core.mesh_edges",
+    "motiongraph.core.metrics",
+    "motiongraph.core.stage_data",
+    "motiongraph.analysis",
+    "motiongraph.analysis.graph",
+    "motiongraph.analysis.segment",
+    "motiongraph.analysis.transitions",
+    "motiongraph.analysis.velocity",
+    "motiongraph.scene",
+    "motiongraph.synthesis.motion",
+    "motiongraph.synthesis.playback",
+    "motiongraph.synthesis.search",
+    "motiongraph.synthesis.synthesize",
+]
+
+
+def _loaded_pxr(modules: list[str]) -> list[str]:
+    code = (
+        "import importlib, sys\n"
+        f"for name in {modules!r}:\n"
+        "    importlib.import_module(name)\n"
+        "print(' '.join(sorted(m for m in sys.modules if m == 'pxr' or m.startswith('pxr.'))))"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    return result.stdout.split()
+
+
+def test_the_pure_packages_load_no_pxr():
+    assert _loaded_pxr(PURE) == []
+
+
+def test_the_usd_package_does_load_pxr():
+    """The check above sees pxr when it is loaded."""
+    assert "pxr.Plug" in _loaded_pxr(["motiongraph.usd"])
