@@ -19,7 +19,8 @@ from pathlib import Path
 import numpy as np
 from pxr import Sdf, Usd, Vt
 
-from motiongraph.compose.compose_stage import CHUNK_INSTANCES, compose_stage
+from motiongraph.compose.chunks import CHUNK_INSTANCES
+from motiongraph.compose.compose_stage import compose_stage
 from motiongraph.usd.read import read_stage
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -22,7 +22,7 @@ from pathlib import Path
 from bench_compose import make_field
 from pxr import Gf, Usd
 
-from motiongraph.compose import compose_stage as compose_module
+from motiongraph.compose.cache import PlaybackCache
 from motiongraph.compose.compose_stage import compose_stage
 
 ARROW = "/World/WindWest"
@@ -65,20 +65,21 @@ def main() -> None:
         names = ("incremental cold", "incremental warm", "fresh cold", "fresh warm")
         times: dict[str, list[float]] = {name: [] for name in names}
         results = {}
+        cache = PlaybackCache()  # rigs and crossfades, as compose --watch keeps them
         for _ in range(args.rounds):
             for kind in ("cold", "warm"):
                 set_last_key(file, original)
-                compose_stage(file=file, output=out, fresh=True)
+                compose_stage(file=file, output=out, fresh=True, cache=cache)
                 set_last_key(file, edited)
                 if kind == "cold":
-                    compose_module._RIGS.clear()
+                    cache = PlaybackCache()
                 name = f"incremental {kind}"
-                seconds, results[name] = timed(file=file, output=out)
+                seconds, results[name] = timed(file=file, output=out, cache=cache)
                 times[name].append(seconds)
-            compose_module._RIGS.clear()
+            cache = PlaybackCache()
             for kind in ("cold", "warm"):  # the second fresh compose finds the first's cache
                 name = f"fresh {kind}"
-                seconds, results[name] = timed(file=file, output=fresh, fresh=True)
+                seconds, results[name] = timed(file=file, output=fresh, fresh=True, cache=cache)
                 times[name].append(seconds)
         for name, result in results.items():
             phases = ", ".join(f"{k} {v:.2f} s" for k, v in result.seconds.items())

@@ -164,11 +164,12 @@ def test_a_failed_chunk_leaves_no_worker_writing(monkeypatch):
     import time
     from concurrent.futures import ThreadPoolExecutor
 
-    from motiongraph.compose import compose_stage as compose_module
+    from motiongraph.compose import chunks
+    from motiongraph.compose.executor import Workers
 
     running, finished, lock = [0], [], threading.Lock()
 
-    def fake_write_job(job):
+    def fake_write_job(job, shared):
         with lock:
             running[0] += 1
         try:
@@ -181,11 +182,10 @@ def test_a_failed_chunk_leaves_no_worker_writing(monkeypatch):
             with lock:
                 running[0] -= 1
 
-    monkeypatch.setattr(compose_module, "write_job", fake_write_job)
-    monkeypatch.setattr(compose_module, "_shared", None)
+    monkeypatch.setattr(chunks, "write_task", fake_write_job)
     with ThreadPoolExecutor(2) as pool:
         try:
-            list(compose_module._run([0, 1, 2, 3], "shared", pool))
+            list(chunks.play_and_write([0, 1, 2, 3], "shared", Workers(pool)))
         except RuntimeError as error:
             assert "chunk 0" in str(error)
             assert running[0] == 0  # nothing is still writing

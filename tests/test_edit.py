@@ -15,7 +15,7 @@ from stages import (
 )
 
 from motiongraph.cli import main
-from motiongraph.compose import compose_stage as compose_module
+from motiongraph.compose import chunks
 from motiongraph.compose.compose_stage import compose_stage
 from motiongraph.core import metrics
 from motiongraph.core.errors import StageFileError
@@ -222,7 +222,7 @@ def test_a_failed_edit_leaves_the_earlier_output_as_it_was(tmp_path, monkeypatch
     def broken(*args, **kwargs):
         raise StageFileError("disk full")
 
-    monkeypatch.setattr(compose_module, "write_chunk", broken)
+    monkeypatch.setattr(chunks, "write_chunk", broken)
     with pytest.raises(StageFileError):
         compose_stage(file, out)
     assert os.listdir(folder) == runs and out.read_bytes() == root

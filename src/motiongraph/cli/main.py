@@ -121,7 +121,10 @@ def compose_command(
     When OUTPUT holds an earlier result of STAGE, only what changed since is re-synthesized
     and rewritten: the frames an arrow edit touched, the instances of an edited template,
     the instances a scatter added."""
+    from motiongraph.compose.cache import PlaybackCache
     from motiongraph.compose.compose_stage import compose_stage
+
+    cache = PlaybackCache()  # a --watch recompose replays the crossfades it knows
 
     def run(fresh: bool = fresh) -> str:
         result = compose_stage(
@@ -133,6 +136,7 @@ def compose_command(
             fresh=fresh,
             command=_command_line(),
             progress=_progress(quiet),
+            cache=cache,
         )
         return _compose_summary(output, result)
 

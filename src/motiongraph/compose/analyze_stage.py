@@ -13,6 +13,7 @@ from motiongraph.analysis import MotionGraphLayer, analyze, data_hash
 from motiongraph.core.errors import ContractError
 from motiongraph.core.stage_data import StageData
 from motiongraph.usd.analysis_layer import read_analysis, write_analysis_layer
+from motiongraph.usd.files import check_output_path
 from motiongraph.usd.read import open_stage, read_stage
 
 if TYPE_CHECKING:
@@ -35,6 +36,8 @@ def analyze_stage(
 ) -> StageAnalysis:
     """Analyse every template of the stage; write the analysis layer to `output` if given."""
     start = time.perf_counter()
+    if output is not None:
+        check_output_path(os.fspath(output), os.fspath(file))
     stage = open_stage(file)
     data = read_stage(stage)
     if not data.templates:

@@ -12,6 +12,38 @@ from pxr import Sdf, Usd
 from motiongraph.core.atomic import atomic_file
 from motiongraph.core.errors import StageFileError
 
+USD_EXTENSIONS = ".usd, .usda and .usdc"
+
+
+def check_output_path(output: str, input_file: str | None = None) -> None:
+    """Refuse, before any work, an output that cannot be written: not a USD file name,
+    the input file itself, a folder, or in a folder that cannot be made. (check_not_input
+    then refuses any other file the input uses, once the stage is open.)"""
+    _check_usd_name(output)
+    target = os.path.realpath(output)
+    if input_file is not None and target == os.path.realpath(input_file):
+        raise StageFileError(
+            f"{output}: is the input stage; input files are never written, choose another "
+            "output path"
+        )
+    if os.path.isdir(target):
+        raise StageFileError(f"{output}: is a folder; name the file to write")
+    folder = os.path.dirname(target)
+    while not os.path.exists(folder):
+        folder = os.path.dirname(folder)
+    if not os.path.isdir(folder):
+        raise StageFileError(f"{output}: cannot be made, {folder} is not a folder")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise StageFileError(f"{output}: cannot be made, {folder} is not writable")
+
+
+def _check_usd_name(output: str) -> None:
+    extension = os.path.splitext(output)[1].lstrip(".")
+    if not extension or Sdf.FileFormat.FindByExtension(extension) is None:
+        raise StageFileError(
+            f"{output}: not a USD file name; valid extensions are {USD_EXTENSIONS}"
+        )
+
 
 def check_not_input(output: str, stage: Usd.Stage) -> None:
     """Refuse to write over the input stage or any file it uses."""
@@ -32,11 +64,8 @@ def atomic_layer(output: str) -> Iterator[Sdf.Layer]:
     from the extension; the folder is made if needed) and renamed over `output`; on any
     error the temporary file is removed and an existing `output` is left as it was.
     """
+    _check_usd_name(output)
     extension = os.path.splitext(output)[1]
-    if Sdf.FileFormat.FindByExtension(extension.lstrip(".")) is None:
-        raise StageFileError(
-            f"{output}: not a USD file name; valid extensions are .usd, .usda and .usdc"
-        )
     with atomic_file(output) as temporary:
         layer = Sdf.Layer.CreateAnonymous(extension)
         yield layer

@@ -1,0 +1,45 @@
+"""What a process keeps between the chunks and runs it composes: rigs and shared data.
+
+A Rig holds the crossfades it has projected, so the chunks of a run that play the same
+transitions project each once. The cache is explicit: compose_stage takes one (the
+command line's --watch passes the same one to every run, so a recompose replays known
+transitions for free), and each worker process holds one made by the pool's initializer.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from motiongraph.synthesis.playback import Rig, rig
+
+if TYPE_CHECKING:
+    from motiongraph.analysis import MotionGraphLayer
+    from motiongraph.compose.chunks import Playback
+    from motiongraph.core.stage_data import Template
+
+
+class PlaybackCache:
+    """Rigs by template content and analysis, and the shared data of the latest run."""
+
+    def __init__(self) -> None:
+        self._rigs: dict[tuple[str, str], Rig] = {}
+        self._playback: Playback | None = None
+
+    def rigs(self, templates: dict[str, tuple[Template, MotionGraphLayer, str]]) -> dict[str, Rig]:
+        """A rig per template path (template, its analysis, its content hash): the cached
+        one while template and analysis are the same, else a new one. Only these rigs stay
+        cached: a template edited away does not hold memory."""
+        keys = {path: (content, layer.data_hash) for path, (_, layer, content) in templates.items()}
+        rigs = {
+            path: self._rigs.get(keys[path]) or rig(template, layer)
+            for path, (template, layer, _) in templates.items()
+        }
+        self._rigs = {keys[path]: made for path, made in rigs.items()}
+        return rigs
+
+    def playback(self, sent: Playback) -> Playback:
+        """The run's shared data as this process first received it: every task brings a
+        copy, but the first one's rigs hold the crossfades this process has projected."""
+        if self._playback is None or self._playback.run != sent.run:
+            self._playback = sent
+        return self._playback

@@ -1,0 +1,89 @@
+"""The typed record one compose run passes from phase to phase (see phases.py)."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from motiongraph.analysis import MotionGraphLayer
+from motiongraph.compose.cache import PlaybackCache
+from motiongraph.compose.edits import Edit
+from motiongraph.compose.executor import Workers
+from motiongraph.compose.run_state import RunState
+from motiongraph.core.stage_data import StageData
+from motiongraph.scene import Instance
+from motiongraph.synthesis.synthesize import GroupPlan, Settings
+
+if TYPE_CHECKING:
+    from pxr import Usd
+
+
+@dataclass(frozen=True)
+class Request:
+    """What the caller asked for, checked before any work starts."""
+
+    file: str
+    output: str
+    frames: int | None
+    seed: int | None
+    fresh: bool
+    command: str
+
+
+@dataclass(frozen=True)
+class EarlierRun:
+    """The result now at the output, when it can be edited: its run folder and state."""
+
+    folder: str
+    state: RunState
+
+
+@dataclass(frozen=True)
+class Settled:
+    """The settings the run uses: options over the scene prim's values."""
+
+    length: int  # output frames
+    times: np.ndarray  # (length,) output time codes
+    settings: Settings
+    used: dict[str, object]  # what the output records in customLayerData
+    state: dict[str, object]  # used, and what else an earlier result must share to be edited
+
+
+@dataclass(frozen=True)
+class Placed:
+    """The scene: instances and arrows, and how the run relates to an earlier result."""
+
+    instances: list[Instance]
+    arrows: list  # the flow's arrows, DefaultForceArrow among them when one was made
+    hashes: dict[str, str]  # template path -> template_hash
+    edit: Edit | None  # None: everything is composed afresh...
+    reason: str | None  # ...for this reason
+
+
+@dataclass
+class RunContext:
+    """One compose run: the request, then what each phase settled, in order."""
+
+    request: Request
+    workers: Workers
+    cache: PlaybackCache
+    progress: Callable[[str], None]
+    stage: Usd.Stage | None = None
+    data: StageData | None = None
+    earlier: EarlierRun | None = None
+    layers: dict[str, MotionGraphLayer] = field(default_factory=dict)
+    settled: Settled | None = None
+    placed: Placed | None = None
+    plans: dict[str, list[GroupPlan]] = field(default_factory=dict)
+    seconds: dict[str, float] = field(default_factory=dict)
+    _clock: float = field(default_factory=time.perf_counter)
+
+    def lap(self, name: str) -> None:
+        """Record the seconds since the last lap as phase `name`."""
+        now = time.perf_counter()
+        self.seconds[name] = now - self._clock
+        self._clock = now

@@ -1,0 +1,217 @@
+"""compose's phases, in the order compose_stage runs them on one RunContext.
+
+read_input and load_earlier open the input and the result now at the output; analyse
+reuses stored analysis; settle works out the settings; place designs the scene and sorts
+instances against an earlier result; plan plans every instance's walks (all instances of
+a template together, since the global pass compares neighbours); write_output plays back
+and writes the chunks, then assembles the run state and the root layer; summarize says
+what was made and what an edit reused.
+"""
+
+from __future__ import annotations
+
+import os
+import secrets
+
+import numpy as np
+
+from motiongraph import __version__
+from motiongraph.compose.analyze_stage import analyze_templates
+from motiongraph.compose.chunks import ChunkJob, Playback, chunk_jobs, play_and_write
+from motiongraph.compose.context import EarlierRun, Placed, RunContext, Settled
+from motiongraph.compose.edits import find_edit, fresh_reason, template_hash
+from motiongraph.compose.run_state import STATE_NAME, Record, RunState, load_state, save_state
+from motiongraph.core.errors import ContractError
+from motiongraph.core.hashing import inputs_hash
+from motiongraph.scene import DefaultForceArrow, design_scene
+from motiongraph.synthesis.synthesize import GroupPlan, Settings, plan_template
+from motiongraph.usd.files import check_not_input
+from motiongraph.usd.read import open_stage, read_stage
+from motiongraph.usd.write import OutputFiles, earlier_run, template_prim_types, write_root
+
+
+def read_input(ctx: RunContext) -> None:
+    """Open the input (refusing an output over any file it uses) and read it."""
+    request = ctx.request
+    ctx.stage = open_stage(request.file)
+    check_not_input(request.output, ctx.stage)
+    ctx.data = read_stage(ctx.stage)
+    if not ctx.data.templates:
+        raise ContractError(f"{request.file}: has no motion templates to compose")
+
+
+def load_earlier(ctx: RunContext) -> EarlierRun | None:
+    """The result now at the output, unless fresh or it cannot be edited."""
+    folder = None if ctx.request.fresh else earlier_run(ctx.request.output)
+    state = load_state(os.path.join(folder, STATE_NAME)) if folder else None
+    if state is None or not all(os.path.isfile(os.path.join(folder, c)) for c in state.chunks):
+        return None  # no state, or its chunks are gone: nothing to edit
+    return EarlierRun(folder, state)
+
+
+def analyse(ctx: RunContext) -> None:
+    """Each template's analysis: the earlier run's or the stored one while current."""
+    known = ctx.earlier.state.analyses if ctx.earlier else None
+    ctx.layers, _ = analyze_templates(ctx.stage, ctx.data, ctx.progress, known)
+
+
+def settle(ctx: RunContext) -> Settled:
+    """The run's settings: the options, else the scene prim's, else the stage's range."""
+    data, request = ctx.data, ctx.request
+    length = (
+        request.frames or data.settings.frames or int(data.end_time_code - data.start_time_code + 1)
+    )
+    seed = data.settings.seed if request.seed is None else request.seed
+    settings = Settings(
+        data.settings.constraint_weight,
+        data.settings.transition_weight,
+        seed,
+        data.time_codes_per_second,
+    )
+    used = {
+        "seed": seed,
+        "frames": length,
+        "constraintWeight": settings.constraint_weight,
+        "transitionWeight": settings.transition_weight,
+    }
+    state = {
+        **used,
+        "version": __version__,
+        "timeCodesPerSecond": settings.fps,
+        "start": float(data.start_time_code),
+        "upAxis": data.up_axis,
+    }
+    times = data.start_time_code + np.arange(length, dtype=np.float64)
+    return Settled(length, times, settings, used, state)
+
+
+def place(ctx: RunContext) -> Placed:
+    """Every instance and arrow, and the edit of an earlier result they make (if any)."""
+    data, settled = ctx.data, ctx.settled
+    instances, arrows = design_scene(data, settled.length, data.start_time_code)
+    if not instances:
+        raise ContractError(
+            f"{ctx.request.file}: places no instances; add a MotionGraphScatter or a "
+            "MotionGraphPath"
+        )
+    state = ctx.earlier.state if ctx.earlier else None
+    reason = "--fresh" if ctx.request.fresh else fresh_reason(state, settled.state)
+    hashes = {path: template_hash(template) for path, template in data.templates.items()}
+    known = {path: (hashes[path], ctx.layers[path].data_hash) for path in data.templates}
+    edit = None if reason else find_edit(state, instances, known)
+    return Placed(instances, arrows, hashes, edit, reason)
+
+
+def plan(ctx: RunContext) -> dict[str, list[GroupPlan]]:
+    """Every instance's plans: kept from the earlier run where nothing changed, else
+    planned per template (templates are independent), in the workers if there are."""
+    placed, settled = ctx.placed, ctx.settled
+    edit = placed.edit
+    plans: dict[str, list[GroupPlan]] = {}
+    tasks = []
+    for path, template in ctx.data.templates.items():
+        members = [inst for inst in placed.instances if inst.template == path]
+        earlier = None if edit is None else [edit.earlier.get(inst.name) for inst in members]
+        if earlier and all(e is not None and not e.changed.any() for e in earlier):
+            plans.update((inst.name, e.plans) for inst, e in zip(members, earlier, strict=True))
+        elif members:
+            tasks.append((ctx.layers[path], template, members, settled.settings, earlier))
+    for (_, template, members, *_), planned in zip(tasks, _plan_tasks(ctx, tasks), strict=True):
+        plans.update((inst.name, plan) for inst, plan in zip(members, planned, strict=True))
+        if edit is not None:
+            for inst in members:
+                if inst.name in edit.earlier:
+                    edit.replayed(inst.name, plans[inst.name])
+        ctx.progress(f"{template.path}: planned {len(members)} instances x {settled.length} frames")
+    return plans
+
+
+def _plan_tasks(ctx: RunContext, tasks: list[tuple]):
+    executor = ctx.workers.executor
+    if executor is None or len(tasks) <= 1:
+        yield from (plan_template(*task) for task in tasks)
+        return
+    yield from executor.map(plan_task, tasks)
+
+
+def plan_task(task: tuple) -> list[list[GroupPlan]]:
+    """plan_template in a worker."""
+    return plan_template(*task)
+
+
+def write_output(ctx: RunContext) -> tuple[list[ChunkJob], int]:
+    """Play back and write the chunks, then the run state and the root layer; all of it
+    lands, or the previous output stays as it was. Returns the chunks and bytes written."""
+    stage, data, placed, settled = ctx.stage, ctx.data, ctx.placed, ctx.settled
+    used = sorted({inst.template for inst in placed.instances})
+    run_hash = inputs_hash([layer.realPath for layer in stage.GetUsedLayers()], settled.used)
+    shared = Playback(
+        run=secrets.token_hex(8),
+        templates={p: data.templates[p] for p in used},
+        layers={p: ctx.layers[p] for p in used},
+        rigs=ctx.cache.rigs(
+            {p: (data.templates[p], ctx.layers[p], placed.hashes[p]) for p in used}
+        ),
+        template_types=template_prim_types(stage, list(data.templates)),
+        times=settled.times,
+        up_axis=data.up_axis,
+        time_codes_per_second=data.time_codes_per_second,
+    )
+    earlier = ctx.earlier
+    total = 0
+    with OutputFiles(ctx.request.output, stage, run_hash) as files:
+        jobs = chunk_jobs(
+            files,
+            placed.instances,
+            ctx.plans,
+            placed.edit,
+            earlier.state if earlier else None,
+            earlier.folder if earlier else None,
+            settled.length,
+        )
+        for done, size in enumerate(play_and_write(jobs, shared, ctx.workers), start=1):
+            total += size
+            ctx.progress(f"writing chunks {done}/{len(jobs)} ({total / 1e6:.1f} MB)")
+        _assemble(ctx, files.run_folder, jobs, used, run_hash)
+    return jobs, total + os.path.getsize(ctx.request.output)
+
+
+def _assemble(ctx: RunContext, run_folder: str, jobs: list[ChunkJob], used, run_hash) -> None:
+    """The run's state (what a later edit starts from), then the root layer over the chunks."""
+    stage, data, placed, settled = ctx.stage, ctx.data, ctx.placed, ctx.settled
+    save_state(
+        os.path.join(run_folder, STATE_NAME),
+        RunState(
+            os.path.realpath(stage.GetRootLayer().realPath),
+            settled.state,
+            {p: placed.hashes[p] for p in used},
+            {p: ctx.layers[p] for p in used},
+            {
+                inst.name: Record.of(inst, index, ctx.plans[inst.name])
+                for index, job in enumerate(jobs)
+                for inst in job.instances
+            },
+            [os.path.basename(job.path) for job in jobs],
+        ),
+    )
+    write_root(
+        ctx.request.output,
+        stage,
+        [job.path for job in jobs],
+        data,
+        settled.times,
+        [a for a in placed.arrows if isinstance(a, DefaultForceArrow)],
+        settled.used,
+        ctx.request.command,
+        run_hash,
+    )
+
+
+def summarize(ctx: RunContext, jobs: list[ChunkJob]) -> tuple[str, dict[str, tuple[int, int]]]:
+    """What the run redid, in words, and for an edit the output frames each instance
+    replayed."""
+    edit = ctx.placed.edit
+    if edit is None:
+        return f"composed afresh ({ctx.placed.reason})", {}
+    linked = sum(job.same_as is not None for job in jobs)
+    return f"edited: {edit.describe()}; {linked} of {len(jobs)} chunks reused", edit.spans
