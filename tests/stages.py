@@ -1,4 +1,5 @@
-"""Tiny stages for tests, made in the test's temporary folder."""
+"""Helpers that build tiny stages and templates for tests (plain functions; the shared
+fixtures are in conftest.py)."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ import numpy as np
 from pxr import Gf, Sdf, Usd, UsdGeom, Vt
 
 import motiongraph.usd  # noqa: F401  (registers the schema)
+from motiongraph.core.stage_data import Template
 
 
 def wave_points(nu: int = 8, nv: int = 5, frames: int = 60, seed: int = 0) -> np.ndarray:
@@ -164,3 +166,23 @@ def played_features(out, data, instances):
         frames = [prim.GetAttribute("motionGraph:sourceFrames").Get(t)[0] for t in range(1, 161)]
         result[inst.name] = template.features[np.asarray(frames) - 1]
     return result
+
+
+def template(points, counts=None, indices=None, **settings) -> Template:
+    """A Template made directly (no stage): frames from time code 1, features zero."""
+    frames = points.shape[0]
+    values = dict(vertex_groups=0, components=0, window=1)
+    values.update(settings)
+    return Template(
+        path="/T",
+        times=np.arange(1, frames + 1, dtype=np.float64),
+        points=points.astype(np.float32),
+        features=np.zeros((frames, 3)),
+        face_vertex_counts=counts,
+        face_vertex_indices=indices,
+        local_to_world=np.eye(4),
+        motion_type="static",
+        orientation="alignToFlow",
+        max_speed=1.0,
+        **values,
+    )

@@ -3,33 +3,13 @@
 import numpy as np
 import pytest
 from scipy.sparse import csgraph
-from stages import grid_faces, wave_points
+from stages import grid_faces, template, wave_points
 
 from motiongraph.analysis import analyze
 from motiongraph.analysis.segment import make_coherent
 from motiongraph.analysis.transitions import blend_lengths, cost_matrix, find_candidates
 from motiongraph.analysis.velocity import windowed_speed_matrix
 from motiongraph.core.mesh_edges import vertex_adjacency
-from motiongraph.core.stage_data import Template
-
-
-def template(points, counts=None, indices=None, **settings) -> Template:
-    frames = points.shape[0]
-    values = dict(vertex_groups=0, components=0, window=1)
-    values.update(settings)
-    return Template(
-        path="/T",
-        times=np.arange(1, frames + 1, dtype=np.float64),
-        points=points.astype(np.float32),
-        features=np.zeros((frames, 3)),
-        face_vertex_counts=counts,
-        face_vertex_indices=indices,
-        local_to_world=np.eye(4),
-        motion_type="static",
-        orientation="alignToFlow",
-        max_speed=1.0,
-        **values,
-    )
 
 
 def two_part_sheet(frames=160):

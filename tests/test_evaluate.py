@@ -1,7 +1,8 @@
 """`motiongraph evaluate`: figures with known answers, on outputs tampered with on purpose.
 
-One small output is composed per module; each test works on its own copy of the folder
-(input, root layer and chunks) and edits the chunk layers, never the input.
+One small output is composed per session (conftest.composed_sheet); each test works on its
+own copy of the folder (input, root layer and chunks) and edits the chunk layers, never the
+input.
 """
 
 import json
@@ -10,10 +11,8 @@ import shutil
 import numpy as np
 import pytest
 from pxr import Sdf, Vt
-from stages import make_stage
 
 from motiongraph.cli import main
-from motiongraph.compose.compose_stage import compose_stage
 from motiongraph.core.errors import MotionGraphError
 from motiongraph.measure.evaluate import (
     evaluate,
@@ -29,16 +28,9 @@ FRAMES = 100  # output frames (make_stage's scene prim); the template has 60
 TEMPLATE = "/Templates/Sheet"
 
 
-@pytest.fixture(scope="module")
-def composed(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("composed")
-    compose_stage(make_stage(folder, frames=60), folder / "out.usda", seed=5)
-    return folder
-
-
 @pytest.fixture
-def out(composed, tmp_path):
-    shutil.copytree(composed, tmp_path / "copy")
+def out(composed_sheet, tmp_path):
+    shutil.copytree(composed_sheet, tmp_path / "copy")
     return tmp_path / "copy" / "out.usda"
 
 

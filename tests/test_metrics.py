@@ -1,6 +1,7 @@
 """The quality measures on small arrays with known answers."""
 
 import numpy as np
+import pytest
 
 from motiongraph.core import metrics
 
@@ -78,8 +79,7 @@ def test_pops_and_cracks_against_the_clip():
 def test_constraint_errors_of_loop_and_best():
     features = np.stack([np.linspace(0, 1, 10), np.zeros(10), np.zeros(10)], axis=1)
     constraint = np.tile([0.5, 0, 0], (20, 1))
-    assert metrics.best_error(features, constraint) < 0.06
+    # the nearest features to 0.5 are 4/9 and 5/9; a loop from 0 plays every k/9 twice
+    assert metrics.best_error(features, constraint) == pytest.approx(1 / 18)
     assert metrics.constraint_error(features, np.full(20, 0), constraint) == 0.5
-    assert metrics.loop_error(features, constraint, np.array([0])) > metrics.best_error(
-        features, constraint
-    )
+    assert metrics.loop_error(features, constraint, np.array([0])) == pytest.approx(5 / 18)

@@ -3,56 +3,21 @@ headless Chromium when one is available (or can be installed)."""
 
 import base64
 import io
-import os
 import re
-import shutil
 import subprocess
 
 import pytest
 from PIL import Image
-from stages import make_stage
 
 from motiongraph.cli import main
-from motiongraph.compose.compose_stage import compose_stage
 from motiongraph.viz.report import plot, report
-
-CHROMIUM_INSTALL_SECONDS = 300
 
 
 @pytest.fixture(scope="module")
-def made(tmp_path_factory):
+def made(composed_sheet, tmp_path_factory):
     folder = tmp_path_factory.mktemp("report")
-    compose_stage(make_stage(folder, frames=60), folder / "out.usda", seed=5)
-    summary = report(folder / "out.usda", folder / "report.html")
+    summary = report(composed_sheet / "out.usda", folder / "report.html")
     return folder / "report.html", summary
-
-
-@pytest.fixture(scope="session")
-def chromium():
-    """The path of a Chromium binary, installed with apt-get once if need be; None when
-    there is none."""
-    for name in ("/usr/bin/chromium", "chromium", "chromium-browser"):
-        found = shutil.which(name)
-        if found:
-            return found
-    if shutil.which("apt-get"):
-        try:
-            subprocess.run(
-                ["apt-get", "update"],
-                capture_output=True,
-                timeout=CHROMIUM_INSTALL_SECONDS,
-                check=False,
-            )
-            subprocess.run(
-                ["apt-get", "install", "-y", "chromium"],
-                capture_output=True,
-                timeout=CHROMIUM_INSTALL_SECONDS,
-                check=False,
-                env={**os.environ, "DEBIAN_FRONTEND": "noninteractive"},
-            )
-        except (OSError, subprocess.TimeoutExpired):
-            return None
-    return shutil.which("/usr/bin/chromium") or shutil.which("chromium")
 
 
 def image_sources(text):
@@ -81,8 +46,8 @@ def test_report_is_self_contained(made):
     assert text.count("<script") == 1
 
 
-def test_report_cli(made, tmp_path, capsys):
-    out = made[0].parent / "out.usda"
+def test_report_cli(composed_sheet, made, tmp_path, capsys):
+    out = composed_sheet / "out.usda"
     target = tmp_path / "sub" / "page.html"
     assert main(["report", str(out), "-o", str(target)]) == 0
     line = capsys.readouterr().out.strip()
@@ -91,9 +56,9 @@ def test_report_cli(made, tmp_path, capsys):
     assert [p.name for p in target.parent.iterdir()] == ["page.html"]  # no temporary left
 
 
-def test_report_errors(made, tmp_path, capsys):
+def test_report_errors(composed_sheet, made, tmp_path, capsys):
     assert main(["report", str(tmp_path / "missing.usda"), "-o", str(tmp_path / "r.html")]) == 1
-    out = made[0].parent / "out.usda"
+    out = composed_sheet / "out.usda"
     assert main(["report", str(out), "-o", str(tmp_path / "r.png")]) == 1
     assert "html" in capsys.readouterr().err
 
@@ -109,7 +74,7 @@ def test_plot_draws_lines_and_axes():
 
 def test_report_in_chromium(made, chromium, tmp_path):
     if chromium is None:
-        pytest.skip("no Chromium binary: /usr/bin/chromium is absent and apt-get install failed")
+        pytest.skip("no Chromium binary (.ci/run installs Debian's chromium)")
     file = made[0]
     result = subprocess.run(
         [

@@ -1,8 +1,7 @@
 """Synthesis: exact best walks, plans that follow constraints and differ, smooth playback."""
 
 import numpy as np
-from stages import grid_faces, wave_points
-from test_analysis import template
+from stages import grid_faces, template, wave_points
 
 from motiongraph.analysis import analyze
 from motiongraph.scene.instance import Instance
@@ -121,10 +120,17 @@ def test_plans_are_deterministic_and_independent_of_order():
     tpl, layer = sheet_layer()
     insts = instances(5, 120, np.tile([0.5, 0, 0], (120, 1)))
     settings = Settings(1.0, 0.1, 7, 24.0)
-    first = plan_template(layer, tpl, insts, settings)
-    again = plan_template(layer, tpl, insts, settings)
-    for a, b in zip(first, again, strict=True):
-        np.testing.assert_array_equal(a[0].frames, b[0].frames)
+    planned = plan_template(layer, tpl, insts, settings)
+    first = {inst.name: plans for inst, plans in zip(insts, planned, strict=True)}
+    for order in ([0, 1, 2, 3, 4], [4, 3, 2, 1, 0], [2, 0, 4, 1, 3]):
+        members = [insts[k] for k in order]
+        again = plan_template(layer, tpl, members, settings)
+        for inst, plans in zip(members, again, strict=True):
+            assert len(plans) == len(first[inst.name]) == layer.group_count
+            for a, b in zip(first[inst.name], plans, strict=True):
+                np.testing.assert_array_equal(a.frames, b.frames)
+                np.testing.assert_array_equal(a.jumps, b.jumps)
+                np.testing.assert_array_equal(a.blends, b.blends)
 
 
 def test_playback_is_continuous_and_reports_source_frames():
