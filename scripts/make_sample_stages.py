@@ -33,11 +33,10 @@ import numpy as np
 from pxr import Gf, Sdf, Usd, UsdGeom, Vt
 
 import motiongraph.usd  # noqa: F401  (registers the motionGraph schema plugin)
+from motiongraph.usd.tokens import NS, TEMPLATE_API
 
 ROOT = Path(__file__).resolve().parent.parent
 OUT = ROOT / "sample_stages"
-TEMPLATE_API = "MotionGraphTemplateAPI"
-NS = "motionGraph:"
 FEATURE_KEY_STEP = 10  # key the feature arrow every this many frames (and on the last)
 SIMULATE = "scripts/simulate_templates.py"
 

@@ -35,11 +35,17 @@ def test_layer_shows_groups_in_usdview_terms(tmp_path):
     imageable = UsdGeom.Imageable(prim)
     subsets = UsdGeom.Subset.GetGeomSubsets(imageable, familyName="motionGraph:vertexGroups")
     assert subsets and all(s.GetElementTypeAttr().Get() == "point" for s in subsets)
-    # A partition: every vertex in exactly one group.
-    indices = np.concatenate([np.asarray(s.GetIndicesAttr().Get()) for s in subsets])
+    # A partition: every vertex in exactly one group, from the clip's first time code (the
+    # points exist only at time codes, and so do the indices).
+    first = prim.GetAttribute("points").GetTimeSamples()[0]
+    indices = np.concatenate([np.asarray(s.GetIndicesAttr().Get(first)) for s in subsets])
     np.testing.assert_array_equal(np.sort(indices), np.arange(40))
     family = UsdGeom.Subset.GetFamilyType(imageable, "motionGraph:vertexGroups")
     assert family == UsdGeom.Tokens.partition
+    valid, reason = UsdGeom.Subset.ValidateFamily(
+        imageable, UsdGeom.Tokens.point, "motionGraph:vertexGroups"
+    )
+    assert valid, reason
     colors = UsdGeom.PrimvarsAPI(prim).GetPrimvar("displayColor")
     assert colors.GetInterpolation() == "vertex" and len(colors.Get()) == 40
     layer = stage.GetRootLayer()

@@ -22,7 +22,8 @@ from motiongraph.measure.evaluate import (
     read_output,
     transitions_per_minute,
 )
-from motiongraph.usd.write import SOURCE_FRAMES, instance_path
+from motiongraph.usd.tokens import SOURCE_FRAMES
+from motiongraph.usd.write import instance_path
 
 FRAMES = 100  # output frames (make_stage's scene prim); the template has 60
 TEMPLATE = "/Templates/Sheet"

@@ -94,3 +94,23 @@ def test_plugin_path_works_for_other_usd_applications(tmp_path):
     env = {"PXR_PLUGINPATH_NAME": str(motiongraph.usd.PLUGIN_DIR), "PATH": ""}
     result = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True)
     assert result.returncode == 0, result.stderr
+
+
+def test_registered_type_names_are_not_doubled():
+    """Each schema's TfType is named as its prims' type, not MotionGraphMotionGraph..."""
+    for name in [*TYPES, "MotionGraphTemplateAPI"]:
+        assert Usd.SchemaRegistry.GetTypeFromSchemaTypeName(name).typeName == name
+
+
+def test_tokens_name_the_registered_schema():
+    from motiongraph.usd import tokens
+
+    registry = Usd.SchemaRegistry()
+    assert set(tokens.SCHEMA_TYPES) == {*TYPES, "MotionGraphTemplateAPI"}
+    api = registry.FindAppliedAPIPrimDefinition(tokens.TEMPLATE_API)
+    arrow = registry.FindConcretePrimDefinition(tokens.ARROW_TYPE)
+    path = registry.FindConcretePrimDefinition(tokens.PATH_TYPE)
+    assert tokens.FEATURE in api.GetPropertyNames()
+    assert {tokens.FORCE, tokens.RADIUS} <= set(arrow.GetPropertyNames())
+    assert tokens.CURVE in path.GetPropertyNames()
+    assert all(name.startswith(tokens.NS) for name in api.GetPropertyNames())

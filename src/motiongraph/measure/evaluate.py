@@ -69,7 +69,7 @@ from motiongraph.synthesis.synthesize import (
 )
 from motiongraph.usd.output import OutputStage
 from motiongraph.usd.read import read_stage
-from motiongraph.usd.write import INSTANCES_SCOPE, ROOT_PRIM
+from motiongraph.usd.tokens import INSTANCES_SCOPE, ROOT_PRIM
 
 VARIANTS = ("method", "loop", "oneGroup")
 BASELINES = {"loop": "the loop from a random offset", "oneGroup": "the one-group motion graph"}

@@ -22,10 +22,8 @@ from pxr import Sdf, Usd, UsdGeom, Vt
 
 from motiongraph.analysis import GroupGraph, MotionGraphLayer
 from motiongraph.usd.files import atomic_layer, check_not_input, provenance, relative_path
-
-FAMILY = "motionGraph:vertexGroups"
-PREFIX = "motionGraph:analysis:"
-HASH = PREFIX + "hash"
+from motiongraph.usd.metadata import copy_stage_metadata
+from motiongraph.usd.tokens import ANALYSIS_HASH, ANALYSIS_PREFIX, VERTEX_GROUPS
 
 
 def group_colors(count: int) -> np.ndarray:
@@ -46,7 +44,7 @@ def write_analysis_layer(
     source = stage.GetRootLayer().realPath
     with atomic_layer(output) as layer:
         layer.subLayerPaths.append(relative_path(source, output))
-        _copy_stage_metadata(stage, layer)
+        copy_stage_metadata(stage, layer)
         layer.customLayerData = provenance(command, stage)
         with Sdf.ChangeBlock():
             for analysis in layers.values():
@@ -56,11 +54,11 @@ def write_analysis_layer(
 def _write_template(layer: Sdf.Layer, prim: Usd.Prim, analysis: MotionGraphLayer) -> None:
     path = Sdf.Path(analysis.template)
     spec = Sdf.CreatePrimInLayer(layer, path)
-    _attribute(spec, HASH, Sdf.ValueTypeNames.String, analysis.data_hash)
-    _attribute(spec, PREFIX + "components", Sdf.ValueTypeNames.Int, analysis.components)
+    _attribute(spec, ANALYSIS_HASH, Sdf.ValueTypeNames.String, analysis.data_hash)
+    _attribute(spec, ANALYSIS_PREFIX + "components", Sdf.ValueTypeNames.Int, analysis.components)
     _attribute(
         spec,
-        f"subsetFamily:{FAMILY}:familyType",
+        f"subsetFamily:{VERTEX_GROUPS}:familyType",
         Sdf.ValueTypeNames.Token,
         "partition",
         uniform=True,
@@ -83,40 +81,54 @@ def _write_template(layer: Sdf.Layer, prim: Usd.Prim, analysis: MotionGraphLayer
     for index, group in enumerate(analysis.groups):
         subset = Sdf.PrimSpec(spec, f"vertexGroup{index}", Sdf.SpecifierDef, "GeomSubset")
         _attribute(subset, "elementType", Sdf.ValueTypeNames.Token, "point", uniform=True)
-        _attribute(subset, "familyName", Sdf.ValueTypeNames.Token, FAMILY, uniform=True)
-        _attribute(subset, "indices", Sdf.ValueTypeNames.IntArray, _ints(group.vertices))
+        _attribute(subset, "familyName", Sdf.ValueTypeNames.Token, VERTEX_GROUPS, uniform=True)
+        # Indices as one sample at the clip's first time code, not a default: the points
+        # are time-sampled only, so at the default time the mesh has no points, and a
+        # default would make the family invalid to UsdGeomSubset's validation.
+        indices = _attribute(subset, "indices", Sdf.ValueTypeNames.IntArray, None)
+        layer.SetTimeSample(indices.path, float(analysis.times[0]), _ints(group.vertices))
         _attribute(
-            subset, PREFIX + "keptFrames", Sdf.ValueTypeNames.IntArray, _ints(times[group.kept])
+            subset,
+            ANALYSIS_PREFIX + "keptFrames",
+            Sdf.ValueTypeNames.IntArray,
+            _ints(times[group.kept]),
         )
         _attribute(
             subset,
-            PREFIX + "transitionSources",
+            ANALYSIS_PREFIX + "transitionSources",
             Sdf.ValueTypeNames.IntArray,
             _ints(times[group.sources]),
         )
         _attribute(
             subset,
-            PREFIX + "transitionTargets",
+            ANALYSIS_PREFIX + "transitionTargets",
             Sdf.ValueTypeNames.IntArray,
             _ints(times[group.targets]),
         )
         _attribute(
             subset,
-            PREFIX + "transitionCosts",
+            ANALYSIS_PREFIX + "transitionCosts",
             Sdf.ValueTypeNames.FloatArray,
             Vt.FloatArray.FromNumpy(group.costs.astype(np.float32)),
         )
-        _attribute(subset, PREFIX + "blendFrames", Sdf.ValueTypeNames.IntArray, _ints(group.blends))
-        _attribute(subset, PREFIX + "threshold", Sdf.ValueTypeNames.Float, group.threshold)
-        _attribute(subset, PREFIX + "static", Sdf.ValueTypeNames.Bool, group.static)
+        _attribute(
+            subset,
+            ANALYSIS_PREFIX + "blendFrames",
+            Sdf.ValueTypeNames.IntArray,
+            _ints(group.blends),
+        )
+        _attribute(subset, ANALYSIS_PREFIX + "threshold", Sdf.ValueTypeNames.Float, group.threshold)
+        _attribute(subset, ANALYSIS_PREFIX + "static", Sdf.ValueTypeNames.Bool, group.static)
 
 
 def read_analysis(prim: Usd.Prim, times: np.ndarray, data_hash: str) -> MotionGraphLayer | None:
     """The analysis stored on a template prim, or None when there is none or it is stale."""
-    stored = prim.GetAttribute(HASH)
+    stored = prim.GetAttribute(ANALYSIS_HASH)
     if not stored or stored.Get() != data_hash:
         return None
-    subsets = [s for s in UsdGeom.Subset.GetGeomSubsets(UsdGeom.Imageable(prim), familyName=FAMILY)]
+    subsets = [
+        s for s in UsdGeom.Subset.GetGeomSubsets(UsdGeom.Imageable(prim), familyName=VERTEX_GROUPS)
+    ]
     subsets.sort(key=lambda s: int(s.GetPrim().GetName().removeprefix("vertexGroup") or 0))
     frame_of = {int(t): f for f, t in enumerate(times)}
     groups = []
@@ -125,14 +137,17 @@ def read_analysis(prim: Usd.Prim, times: np.ndarray, data_hash: str) -> MotionGr
         p = subset.GetPrim()
 
         def get(name: str, p: Usd.Prim = p):
-            return p.GetAttribute(PREFIX + name).Get()
+            return p.GetAttribute(ANALYSIS_PREFIX + name).Get()
 
         def frames(name: str) -> np.ndarray:
             return np.array([frame_of[int(t)] for t in get(name)], dtype=np.int32)
 
         kept = np.zeros(times.size, dtype=bool)
         kept[frames("keptFrames")] = True
-        vertices = np.asarray(subset.GetIndicesAttr().Get(), dtype=np.int32)
+        # (EarliestTime: a sample, as written now, or a default, as older layers have)
+        vertices = np.asarray(
+            subset.GetIndicesAttr().Get(Usd.TimeCode.EarliestTime()), dtype=np.int32
+        )
         vertex_count += vertices.size
         groups.append(
             GroupGraph(
@@ -154,7 +169,7 @@ def read_analysis(prim: Usd.Prim, times: np.ndarray, data_hash: str) -> MotionGr
         data_hash=data_hash,
         times=times,
         labels=labels,
-        components=int(prim.GetAttribute(PREFIX + "components").Get()),
+        components=int(prim.GetAttribute(ANALYSIS_PREFIX + "components").Get()),
         groups=tuple(groups),
     )
 
@@ -162,22 +177,10 @@ def read_analysis(prim: Usd.Prim, times: np.ndarray, data_hash: str) -> MotionGr
 def _attribute(spec: Sdf.PrimSpec, name: str, type_name, value, uniform: bool = False):
     variability = Sdf.VariabilityUniform if uniform else Sdf.VariabilityVarying
     attr = Sdf.AttributeSpec(spec, name, type_name, variability)
-    attr.default = value
+    if value is not None:
+        attr.default = value
     return attr
 
 
 def _ints(values: np.ndarray) -> Vt.IntArray:
     return Vt.IntArray.FromNumpy(np.ascontiguousarray(values, dtype=np.int32))
-
-
-def _copy_stage_metadata(stage: Usd.Stage, layer: Sdf.Layer) -> None:
-    root = stage.GetRootLayer()
-    layer.timeCodesPerSecond = stage.GetTimeCodesPerSecond()
-    layer.framesPerSecond = stage.GetFramesPerSecond()
-    if root.HasStartTimeCode():
-        layer.startTimeCode = root.startTimeCode
-    if root.HasEndTimeCode():
-        layer.endTimeCode = root.endTimeCode
-    pseudo = layer.pseudoRoot
-    pseudo.SetInfo("upAxis", UsdGeom.GetStageUpAxis(stage))
-    pseudo.SetInfo("metersPerUnit", UsdGeom.GetStageMetersPerUnit(stage))

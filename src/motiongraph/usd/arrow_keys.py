@@ -18,16 +18,12 @@ from pxr import Sdf, Usd, UsdGeom
 from motiongraph.core.atomic import atomic_file
 from motiongraph.core.errors import ContractError, ParameterError, StageFileError
 from motiongraph.usd.files import relative_path
-from motiongraph.usd.read import ARROW_TYPE, LENGTH_TOLERANCE, NS, open_stage
+from motiongraph.usd.metadata import copy_stage_metadata
+from motiongraph.usd.read import LENGTH_TOLERANCE, open_stage
+from motiongraph.usd.tokens import ARROW_TYPE, FORCE, RADIUS
 
-FORCE = NS + "force"
-RADIUS = NS + "radius"
 TRANSLATE = "xformOp:translate"
 
-# Layer metadata a new edit layer does not take from the input: the rest (upAxis,
-# timeCodesPerSecond, the frame range, ...) is read from the root layer only, so composing
-# the edit layer instead of the input would lose it.
-NOT_COPIED = {"subLayers", "subLayerOffsets", "customLayerData", "documentation", "comment"}
 
 Vector = tuple[float, float, float]
 
@@ -179,8 +175,7 @@ def _new_layer_stage(input_stage: Usd.Stage, layer_file: str) -> Usd.Stage:
         )
     source = input_stage.GetRootLayer()
     layer = Sdf.Layer.New(file_format, os.path.abspath(layer_file))
-    for key in set(source.pseudoRoot.ListInfoKeys()) - NOT_COPIED:
-        layer.pseudoRoot.SetInfo(key, source.pseudoRoot.GetInfo(key))
+    copy_stage_metadata(input_stage, layer)
     layer.subLayerPaths.append(relative_path(source.realPath, layer_file))
     return Usd.Stage.Open(layer)
 

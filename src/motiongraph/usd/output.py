@@ -8,7 +8,8 @@ import numpy as np
 
 from motiongraph.core.errors import ContractError, StageFileError
 from motiongraph.usd.read import open_stage
-from motiongraph.usd.write import INSTANCES_SCOPE, ROOT_PRIM, SOURCE_FRAMES, instance_path
+from motiongraph.usd.tokens import INSTANCES_SCOPE, ROOT_PRIM, SOURCE_FRAMES
+from motiongraph.usd.write import instance_path
 
 
 class OutputStage:

@@ -25,14 +25,17 @@ from motiongraph.core.stage_data import (
     StageData,
     Template,
 )
+from motiongraph.usd.tokens import (
+    ARROW_TYPE,
+    FEATURE,
+    FORCE,
+    NS,
+    PATH_TYPE,
+    SCATTER_TYPE,
+    SCENE_TYPE,
+    TEMPLATE_API,
+)
 
-TEMPLATE_API = "MotionGraphTemplateAPI"
-ARROW_TYPE = "MotionGraphForceArrow"
-PATH_TYPE = "MotionGraphPath"
-SCATTER_TYPE = "MotionGraphScatter"
-SCENE_TYPE = "MotionGraphScene"
-
-NS = "motionGraph:"
 # A feature or force may exceed length 1 by float rounding only.
 LENGTH_TOLERANCE = 1e-5
 PER_POINT_INTERPOLATIONS = ("vertex", "varying", "faceVarying")
@@ -142,7 +145,7 @@ def read_template(prim: Usd.Prim) -> Template:
                 f"{int(counts.sum())} but faceVertexIndices has {indices.size} entries"
             )
 
-    feature_attr = prim.GetAttribute(NS + "feature")
+    feature_attr = prim.GetAttribute(FEATURE)
     _check_lengths(feature_attr, "feature")
     features = np.array([feature_attr.Get(t) for t in times], dtype=np.float64)
 
@@ -260,7 +263,7 @@ def _read_per_point(
 
 
 def _read_arrow(prim: Usd.Prim) -> ForceArrow:
-    force_attr = prim.GetAttribute(NS + "force")
+    force_attr = prim.GetAttribute(FORCE)
     _check_lengths(force_attr, "force")
     xformable = UsdGeom.Xformable(prim)
     position_times = _xform_times(prim)

@@ -18,8 +18,7 @@ from pxr import Gf, Sdf, Usd, UsdGeom
 
 from motiongraph.core.errors import ContractError, ParameterError
 from motiongraph.usd.output import OutputStage
-from motiongraph.usd.read import ARROW_TYPE, PATH_TYPE
-from motiongraph.usd.write import INSTANCES_SCOPE, ROOT_PRIM
+from motiongraph.usd.tokens import ARROW_TYPE, CURVE, FORCE, INSTANCES_SCOPE, PATH_TYPE, ROOT_PRIM
 
 FALLBACK_COLOUR = (0.5, 0.5, 0.5)  # mid grey, for a mesh without a usable displayColor
 ARROW_COLOUR = (1.0, 0.78, 0.1)
@@ -223,7 +222,7 @@ class SceneGeometry:
         cache = UsdGeom.XformCache(Usd.TimeCode(time))
         origins, forces = [], []
         for prim in self._arrows:
-            force = prim.GetAttribute("motionGraph:force").Get(time)
+            force = prim.GetAttribute(FORCE).Get(time)
             if force is None:
                 continue
             origins.append(_matrix(cache.GetLocalToWorldTransform(prim))[3, :3])
@@ -244,7 +243,7 @@ class SceneGeometry:
         return np.concatenate(segments), np.concatenate(colours).astype(np.float32)
 
     def _route(self, prim: Usd.Prim, cache: UsdGeom.XformCache) -> np.ndarray | None:
-        rel = prim.GetRelationship("motionGraph:curve")
+        rel = prim.GetRelationship(CURVE)
         targets = rel.GetForwardedTargets() if rel else []
         curve = self._stage.GetPrimAtPath(targets[0]) if targets else None
         if not curve or not curve.IsA(UsdGeom.BasisCurves):

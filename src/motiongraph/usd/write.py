@@ -68,17 +68,22 @@ from pxr import Gf, Sdf, Tf, Usd, UsdGeom, Vt
 from motiongraph.core.atomic import atomic_file
 from motiongraph.core.errors import ParameterError, StageFileError
 from motiongraph.usd.files import atomic_layer, check_not_input, provenance, relative_path
+from motiongraph.usd.metadata import copy_stage_metadata
+from motiongraph.usd.tokens import (
+    ARROW_TYPE,
+    FORCE,
+    INSTANCES_SCOPE,
+    RADIUS,
+    ROOT_PRIM,
+    SOURCE_FRAMES,
+    TEMPLATE_API,
+)
 
 if TYPE_CHECKING:  # plain data classes; only their attributes are used here
     from motiongraph.core.stage_data import ForceArrow, Keys, StageData, Template
     from motiongraph.scene.instance import Instance
     from motiongraph.synthesis.motion import Motion
 
-ROOT_PRIM = "/MotionGraph"
-INSTANCES_SCOPE = "Instances"
-TEMPLATE_API = "MotionGraphTemplateAPI"
-ARROW_TYPE = "MotionGraphForceArrow"
-SOURCE_FRAMES = "motionGraph:sourceFrames"
 DATA_FOLDER_SUFFIX = ".motiongraph"
 RUN_PREFIX = "run-"
 CHUNK_NAME = "chunk_{index:04d}.usdc"
@@ -460,12 +465,9 @@ def write_root(
         _check_chunk(chunk, rate)
     with atomic_layer(output) as layer:
         layer.subLayerPaths = [relative_path(path, output) for path in [*chunk_paths, source]]
-        layer.timeCodesPerSecond = rate
-        layer.framesPerSecond = float(stage.GetFramesPerSecond())
-        layer.startTimeCode = float(times[0])
+        copy_stage_metadata(stage, layer)
+        layer.startTimeCode = float(times[0])  # the output's range, not the input's
         layer.endTimeCode = float(times[-1])
-        layer.pseudoRoot.SetInfo("upAxis", data.up_axis)
-        layer.pseudoRoot.SetInfo("metersPerUnit", float(data.meters_per_unit))
         layer.customLayerData = provenance(
             command, stage, inputsHash=inputs_hash, **_plain_settings(settings)
         )
@@ -509,8 +511,8 @@ def _write_arrow(layer: Sdf.Layer, stage: Usd.Stage, arrow: ForceArrow) -> None:
     _keys(layer, _attribute(spec, TRANSLATE_OP, _TYPES.Double3), arrow.positions, Gf.Vec3d)
     order = _attribute(spec, "xformOpOrder", _TYPES.TokenArray, uniform=True)
     order.default = Vt.TokenArray([TRANSLATE_OP])
-    _keys(layer, _attribute(spec, "motionGraph:force", _TYPES.Vector3f), arrow.forces, Gf.Vec3f)
-    _attribute(spec, "motionGraph:radius", _TYPES.Float).default = float(arrow.radius)
+    _keys(layer, _attribute(spec, FORCE, _TYPES.Vector3f), arrow.forces, Gf.Vec3f)
+    _attribute(spec, RADIUS, _TYPES.Float).default = float(arrow.radius)
 
 
 def _keys(layer: Sdf.Layer, attr: Sdf.AttributeSpec, keys: Keys, kind: type) -> None:
