@@ -45,3 +45,25 @@ def test_the_pure_packages_load_no_pxr():
 def test_the_usd_package_does_load_pxr():
     """The check above sees pxr when it is loaded."""
     assert "pxr.Plug" in _loaded_pxr(["motiongraph.usd"])
+
+
+# Functions allowed past the limit until their owner splits them (synthesis is being
+# reworked; its first pass is split there).
+LONG_FUNCTIONS_ALLOWED = {"synthesis/synthesize.py:_plan_group"}
+MAX_FUNCTION_LINES = 80
+
+
+def test_no_function_in_src_is_over_80_lines():
+    import ast
+    from pathlib import Path
+
+    package = Path(__file__).resolve().parent.parent / "src" / "motiongraph"
+    long = []
+    for file in sorted(package.rglob("*.py")):
+        for node in ast.walk(ast.parse(file.read_text())):
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                lines = node.end_lineno - node.lineno + 1
+                name = f"{file.relative_to(package).as_posix()}:{node.name}"
+                if lines > MAX_FUNCTION_LINES and name not in LONG_FUNCTIONS_ALLOWED:
+                    long.append(f"{name} ({lines} lines)")
+    assert long == []

@@ -154,11 +154,11 @@ def read_output(output: str | os.PathLike) -> ComposeOutput:
     )
 
 
-def evaluate(output: str | os.PathLike) -> dict:
+def evaluate(output: str | os.PathLike | ComposeOutput) -> dict:
     """A JSON-ready report of the output's figures per template and overall, with the same
     figures for the loop and one-group baselines, and notes where the method is not better.
-    """
-    out = read_output(output)
+    `output` is a compose output's file, or one read_output has read already."""
+    out = output if isinstance(output, ComposeOutput) else read_output(output)
     fps = out.data.time_codes_per_second
     rng = np.random.default_rng(out.settings.seed)
     templates, everyone = [], {variant: [] for variant in VARIANTS}

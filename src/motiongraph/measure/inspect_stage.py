@@ -14,42 +14,48 @@ def inspect_stage(file: str | os.PathLike) -> dict:
     """A JSON-ready description of the stage's templates, their analysis and scene prims."""
     result = analyze_stage(file)
     data = result.data
-    fps = data.time_codes_per_second
-    templates = []
-    for path, template in data.templates.items():
-        layer = result.layers[path]
-        templates.append(
-            {
-                "path": path,
-                "vertices": template.vertex_count,
-                "frames": template.frame_count,
-                "frameRange": [float(template.times[0]), float(template.times[-1])],
-                "frameRate": fps,
-                "motionType": template.motion_type,
-                "window": template.window,
-                "components": layer.components,
-                "analysis": "stored" if path in result.reused else "computed",
-                "vertexGroups": [
-                    {
-                        "group": index,
-                        "vertices": int(group.vertices.size),
-                        "transitions": int(group.sources.size),
-                        "meanOutDegree": round(group.mean_out_degree, 3),
-                        "keptShare": round(group.kept_share, 3),
-                        "threshold": round(group.threshold, 3),
-                        "static": group.static,
-                    }
-                    for index, group in enumerate(layer.groups)
-                ],
-            }
-        )
     return {
         "file": os.fspath(file),
         "upAxis": data.up_axis,
         "metersPerUnit": data.meters_per_unit,
-        "timeCodesPerSecond": fps,
+        "timeCodesPerSecond": data.time_codes_per_second,
         "timeRange": [data.start_time_code, data.end_time_code],
-        "templates": templates,
+        "templates": [_template(result, path) for path in data.templates],
+        **_scene_prims(data),
+    }
+
+
+def _template(result, path: str) -> dict:
+    """A template and the vertex groups of its analysis."""
+    template, layer = result.data.templates[path], result.layers[path]
+    return {
+        "path": path,
+        "vertices": template.vertex_count,
+        "frames": template.frame_count,
+        "frameRange": [float(template.times[0]), float(template.times[-1])],
+        "frameRate": result.data.time_codes_per_second,
+        "motionType": template.motion_type,
+        "window": template.window,
+        "components": layer.components,
+        "analysis": "stored" if path in result.reused else "computed",
+        "vertexGroups": [
+            {
+                "group": index,
+                "vertices": int(group.vertices.size),
+                "transitions": int(group.sources.size),
+                "meanOutDegree": round(group.mean_out_degree, 3),
+                "keptShare": round(group.kept_share, 3),
+                "threshold": round(group.threshold, 3),
+                "static": group.static,
+            }
+            for index, group in enumerate(layer.groups)
+        ],
+    }
+
+
+def _scene_prims(data) -> dict:
+    """The arrows, paths and scatters, and the scene prim's settings."""
+    return {
         "arrows": [
             {
                 "path": a.path,

@@ -149,26 +149,7 @@ def write_chunk(
     """
     path = os.fspath(path)
     times = _check_times(times)
-    if up_axis not in ROTATE_OPS:
-        raise ParameterError(
-            f"The 'up_axis' parameter must be 'Y' or 'Z'. Got {up_axis!r} instead."
-        )
-    if not (np.isfinite(time_codes_per_second) and time_codes_per_second > 0):
-        raise ParameterError(
-            "The 'time_codes_per_second' parameter must be a number > 0. "
-            f"Got {time_codes_per_second!r} instead."
-        )
-    if len(instances) != len(motions):
-        raise ValueError(f"{len(instances)} instances but {len(motions)} motions; give one each")
-    root = Sdf.Path(root_prim) if Sdf.Path.IsValidPathString(root_prim) else Sdf.Path()
-    if not (root.IsAbsolutePath() and root.IsPrimPath()):
-        raise ParameterError(
-            f"The 'root_prim' parameter must be an absolute prim path. Got {root_prim!r} instead."
-        )
-    scope = root.AppendChild(INSTANCES_SCOPE)
-    names = [instance.name for instance in instances]
-    if len(set(names)) != len(names):
-        raise ValueError("instance names must be unique in a chunk")
+    scope = _check_chunk_arguments(instances, motions, up_axis, root_prim, time_codes_per_second)
     copies = copies or {}
     earlier = {source: _earlier_chunk(source) for source, _ in copies.values()}
     shared: dict = {}  # Vt arrays by key, shared by this chunk's samples of one value
@@ -199,17 +180,39 @@ def write_chunk(
                 if type_name is None:
                     type_name = "Mesh" if template.face_vertex_counts is not None else ""
                 _write_instance(
-                    layer,
-                    parent,
-                    instance,
-                    motion,
-                    template,
-                    type_name,
-                    times,
-                    up_axis,
-                    shared,
+                    layer, parent, instance, motion, template, type_name, times, up_axis, shared
                 )
     return os.path.getsize(path)
+
+
+def _check_chunk_arguments(
+    instances: Sequence[Instance],
+    motions: Sequence[Motion],
+    up_axis: str,
+    root_prim: str,
+    time_codes_per_second: float,
+) -> Sdf.Path:
+    """write_chunk's arguments checked; returns the path of the instances' scope."""
+    if up_axis not in ROTATE_OPS:
+        raise ParameterError(
+            f"The 'up_axis' parameter must be 'Y' or 'Z'. Got {up_axis!r} instead."
+        )
+    if not (np.isfinite(time_codes_per_second) and time_codes_per_second > 0):
+        raise ParameterError(
+            "The 'time_codes_per_second' parameter must be a number > 0. "
+            f"Got {time_codes_per_second!r} instead."
+        )
+    if len(instances) != len(motions):
+        raise ValueError(f"{len(instances)} instances but {len(motions)} motions; give one each")
+    root = Sdf.Path(root_prim) if Sdf.Path.IsValidPathString(root_prim) else Sdf.Path()
+    if not (root.IsAbsolutePath() and root.IsPrimPath()):
+        raise ParameterError(
+            f"The 'root_prim' parameter must be an absolute prim path. Got {root_prim!r} instead."
+        )
+    names = [instance.name for instance in instances]
+    if len(set(names)) != len(names):
+        raise ValueError("instance names must be unique in a chunk")
+    return root.AppendChild(INSTANCES_SCOPE)
 
 
 def _earlier_chunk(source: str) -> Sdf.Layer:

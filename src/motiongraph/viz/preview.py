@@ -94,22 +94,12 @@ def preview(
     clock = time.perf_counter()
     image_module = pillow_image("preview")
     file = os.fspath(file)
-    extension = os.path.splitext(file)[1].lower()
-    if extension not in FORMATS:
-        raise ParameterError(
-            f"{file}: preview writes .png (a frame or a contact sheet) or .gif (an "
-            f"animation); got {extension or 'no extension'!r}"
-        )
+    extension = _check_file(file)
     size = _check_size(size)
     geometry = SceneGeometry(output)
     times = _check_times(frames, geometry)
-    if extension == ".png" and len(times) > 1:
-        width, height = render.sheet_size(len(times), size)
-        if width * height > MAX_SHEET_PIXELS:
-            raise ParameterError(
-                f"a contact sheet of {len(times)} frames at {size[0]}x{size[1]} would be "
-                f"{width}x{height} pixels; give fewer frames (a larger STEP) or a smaller size"
-            )
+    if extension == ".png":
+        _check_sheet(len(times), size)
     rendered = _render(geometry, times, camera, size, guides, progress)
     images, cameras, counts = rendered["images"], rendered["cameras"], rendered["counts"]
     arrow_length, seconds = rendered["arrowLength"], rendered["seconds"]
@@ -117,20 +107,8 @@ def preview(
 
     start = time.perf_counter()
     if extension == ".gif":
-        kind = "animation"
-        step = float(np.median(np.diff(times))) if len(times) > 1 else 1.0
-        duration = int(round(1000.0 * step / geometry.time_codes_per_second))
-        pictures = [image_module.fromarray(image) for image in images]
-        _write(
-            file,
-            pictures[0],
-            "GIF",
-            save_all=True,
-            append_images=pictures[1:],
-            duration=max(duration, 20),
-            loop=0,
-        )
-        image_size = size
+        kind, image_size = "animation", size
+        _write_animation(file, image_module, images, times, geometry.time_codes_per_second)
     else:
         kind = "frame" if len(images) == 1 else "contactSheet"
         picture = image_module.fromarray(
@@ -159,6 +137,45 @@ def preview(
         "seconds": {**seconds, "total": total},
         "secondsPerFrame": (seconds["read"] + seconds["render"]) / len(times),
     }
+
+
+def _check_file(file: str) -> str:
+    """The image file's extension, once it is one preview writes."""
+    extension = os.path.splitext(file)[1].lower()
+    if extension not in FORMATS:
+        raise ParameterError(
+            f"{file}: preview writes .png (a frame or a contact sheet) or .gif (an "
+            f"animation); got {extension or 'no extension'!r}"
+        )
+    return extension
+
+
+def _check_sheet(count: int, size: tuple[int, int]) -> None:
+    """Refuse a contact sheet too large to hold in memory."""
+    if count < 2:
+        return
+    width, height = render.sheet_size(count, size)
+    if width * height > MAX_SHEET_PIXELS:
+        raise ParameterError(
+            f"a contact sheet of {count} frames at {size[0]}x{size[1]} would be "
+            f"{width}x{height} pixels; give fewer frames (a larger STEP) or a smaller size"
+        )
+
+
+def _write_animation(file: str, image_module, images, times: list[float], rate: float) -> None:
+    """An animated GIF of the frames, each shown for its share of the output's time."""
+    step = float(np.median(np.diff(times))) if len(times) > 1 else 1.0
+    duration = int(round(1000.0 * step / rate))
+    pictures = [image_module.fromarray(image) for image in images]
+    _write(
+        file,
+        pictures[0],
+        "GIF",
+        save_all=True,
+        append_images=pictures[1:],
+        duration=max(duration, 20),
+        loop=0,
+    )
 
 
 def render_frames(

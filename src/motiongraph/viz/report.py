@@ -22,12 +22,14 @@ import time
 
 import numpy as np
 
-from motiongraph.analysis import analyze
+from motiongraph.analysis import MotionGraphLayer, analyze, data_hash
 from motiongraph.analysis.transitions import cost_matrix
+from motiongraph.compose.run_state import STATE_NAME, load_state
 from motiongraph.core.atomic import atomic_file
 from motiongraph.core.errors import ParameterError
 from motiongraph.measure.evaluate import FIGURES, VARIANTS, evaluate, read_output, sections
 from motiongraph.usd.scene_geometry import fan_triangles
+from motiongraph.usd.write import earlier_run
 from motiongraph.viz import render
 from motiongraph.viz.pillow import pillow_image
 from motiongraph.viz.preview import render_frames
@@ -88,9 +90,34 @@ def report(output: str | os.PathLike, file: str | os.PathLike) -> dict:
     file = os.fspath(file)
     if os.path.splitext(file)[1].lower() not in (".html", ".htm"):
         raise ParameterError(f"{file}: report writes an .html file")
-    out = read_output(output)
-    up_axis = out.data.up_axis
-    page = [
+    out = read_output(output)  # read once: evaluate and every section use it
+    layers = _analyses(out)
+    sections = (  # each (html lines, images)
+        _template_sections(out, layers),
+        _instance_sections(out),
+        (["<h2>Evaluation</h2>", _evaluation(evaluate(out))], 0),
+        _preview_section(out),
+    )
+    page = _header(out)
+    for lines, _ in sections:
+        page += lines
+    page += [f"<script>{SCRIPT}</script>", "</body></html>"]
+    text = "\n".join(page) + "\n"
+    _write(file, text)
+    return {
+        "file": file,
+        "output": out.file,
+        "templates": len(out.data.templates),
+        "groups": sum(layer.group_count for layer in layers.values()),
+        "instances": min(len(out.instances), MAX_INSTANCES),
+        "images": sum(images for _, images in sections),
+        "bytes": len(text.encode()),
+        "seconds": time.perf_counter() - clock,
+    }
+
+
+def _header(out) -> list[str]:
+    return [
         "<!DOCTYPE html>",
         '<html lang="en"><head><meta charset="utf-8">',
         f"<title>motiongraph report: {_e(os.path.basename(out.file))}</title>",
@@ -100,18 +127,32 @@ def report(output: str | os.PathLike, file: str | os.PathLike) -> dict:
         f"{out.data.time_codes_per_second:g} fps, seed {out.settings.seed}; input "
         f"{_e(out.input_file)}.</p>",
     ]
-    images = groups = 0
 
-    page.append("<h2>Templates: vertex groups and transition cost matrices</h2>")
-    layers = {}
+
+def _analyses(out) -> dict[str, MotionGraphLayer]:
+    """Each template's analysis as the run stored it (its state.npz) while it is current
+    for the template, else made again."""
+    folder = earlier_run(out.file)
+    state = load_state(os.path.join(folder, STATE_NAME)) if folder else None
+    stored = state.analyses if state else {}
+    analyses = {}
     for path, template in out.data.templates.items():
-        layer = analyze(template)
-        layers[path] = layer
+        known = stored.get(path)
+        current = known is not None and known.data_hash == data_hash(template)
+        analyses[path] = known if current else analyze(template)
+    return analyses
+
+
+def _template_sections(out, layers: dict[str, MotionGraphLayer]) -> tuple[list[str], int]:
+    """Each template's vertex groups and cost matrices."""
+    page = ["<h2>Templates: vertex groups and transition cost matrices</h2>"]
+    images = 0
+    for path, template in out.data.templates.items():
+        layer = layers[path]
         count = len(layer.groups)
-        groups += count
         page.append(f"<h3>{_e(path)}: {count} vertex group{'s' if count != 1 else ''}</h3>")
         page.append(f"<p>{_legend(count)}</p>")
-        picture = _groups_image(template, layer.labels, up_axis)
+        picture = _groups_image(template, layer.labels, out.data.up_axis)
         if picture is not None:
             page.append(
                 _figure(
@@ -127,24 +168,31 @@ def report(output: str | os.PathLike, file: str | os.PathLike) -> dict:
             if graph.static:
                 page.append(f"<p>group {g}: static, no cost matrix</p>")
                 continue
-            picture, side = _matrix_image(template, graph)
-            page.append(
-                _figure(
-                    picture,
-                    f"group {g} ({graph.vertices.size} vertices): cost D between template "
-                    f"frames {template.times[0] + template.window:g}.."
-                    f"{template.times[0] + template.window + side - 1:g} (row: the frame "
-                    f"replaced, column: the frame played; darker is cheaper), "
-                    f"{graph.sources.size} kept transitions in red",
-                    css="matrix",
-                    width=200 if side < 200 else None,
-                )
-            )
+            page.append(_matrix_figure(template, g, graph))
             images += 1
+    return page, images
 
-    page.append("<h2>Instances</h2>")
-    plotted = out.instances[:MAX_INSTANCES]
-    for inst in plotted:
+
+def _matrix_figure(template, g: int, graph) -> str:
+    picture, side = _matrix_image(template, graph)
+    return _figure(
+        picture,
+        f"group {g} ({graph.vertices.size} vertices): cost D between template "
+        f"frames {template.times[0] + template.window:g}.."
+        f"{template.times[0] + template.window + side - 1:g} (row: the frame "
+        f"replaced, column: the frame played; darker is cheaper), "
+        f"{graph.sources.size} kept transitions in red",
+        css="matrix",
+        width=200 if side < 200 else None,
+    )
+
+
+def _instance_sections(out) -> tuple[list[str], int]:
+    """Source frames and constraint against played feature for the first few instances."""
+    page = ["<h2>Instances</h2>"]
+    images = 0
+    up_axis = out.data.up_axis
+    for inst in out.instances[:MAX_INSTANCES]:
         template = out.data.templates[inst.template]
         frames = _source_frames(out, inst.name)  # (L, G) time codes
         count = frames.shape[1]
@@ -176,31 +224,16 @@ def report(output: str | os.PathLike, file: str | os.PathLike) -> dict:
                 )
             )
         images += 3
+    return page, images
 
-    page.append("<h2>Evaluation</h2>")
-    page.append(_evaluation(evaluate(out.file)))
 
-    page.append("<h2>Preview</h2>")
+def _preview_section(out) -> tuple[list[str], int]:
+    page = ["<h2>Preview</h2>"]
     times = np.unique(np.linspace(out.times[0], out.times[-1], PREVIEW_FRAMES).round())
     frames, _ = render_frames(out.file, [float(t) for t in times], size=PREVIEW_SIZE)
     for t, picture in zip(times, frames, strict=True):
         page.append(_figure(picture, f"frame {t:g}"))
-        images += 1
-
-    page.append(f"<script>{SCRIPT}</script>")
-    page.append("</body></html>")
-    text = "\n".join(page) + "\n"
-    _write(file, text)
-    return {
-        "file": file,
-        "output": out.file,
-        "templates": len(out.data.templates),
-        "groups": groups,
-        "instances": len(plotted),
-        "images": images,
-        "bytes": len(text.encode()),
-        "seconds": time.perf_counter() - clock,
-    }
+    return page, len(frames)
 
 
 # ---------------------------------------------------------------------------- images
