@@ -59,6 +59,28 @@ def test_same_seed_same_values_with_one_and_two_workers(tmp_path):
     assert any(not np.array_equal(a[n], other[n]) for n in a)
 
 
+def test_a_callers_executor_gives_the_same_values(tmp_path):
+    """The executor seam: any concurrent.futures Executor plans and writes the chunks (two
+    chunks here), with the result of one process."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    stage_file = make_stage(tmp_path, frames=90)
+    stage = Usd.Stage.Open(str(stage_file))
+    ground = stage.GetPrimAtPath("/World/Ground").GetAttribute("points")
+    ground.Set(Vt.Vec3fArray([p * 2 for p in ground.Get()]))  # room for 30
+    stage.GetPrimAtPath("/World/Scatter").GetAttribute("motionGraph:counts").Set(Vt.IntArray([30]))
+    stage.Save()
+    one, pooled = tmp_path / "one.usda", tmp_path / "pooled.usda"
+    compose_stage(stage_file, one, seed=3)
+    with ThreadPoolExecutor(2) as executor:
+        result = compose_stage(stage_file, pooled, seed=3, executor=executor)
+    assert result.layers == 3  # two chunks and the root
+    a, b = points_of(one), points_of(pooled)
+    assert a.keys() == b.keys() and len(a) == 30
+    for name in a:
+        np.testing.assert_array_equal(a[name], b[name])
+
+
 def test_rerun_replaces_the_output_cleanly(tmp_path):
     stage_file = make_stage(tmp_path, frames=90)
     out = tmp_path / "crowd.usda"
