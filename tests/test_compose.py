@@ -13,9 +13,9 @@ from stages import (
     turning_stage,
 )
 
-from motiongraph import metrics
 from motiongraph.cli import main
-from motiongraph.compose_stage import compose_stage
+from motiongraph.compose.compose_stage import compose_stage
+from motiongraph.core import metrics
 from motiongraph.scene import design_scene
 from motiongraph.usd.read import read_stage
 
@@ -57,6 +57,28 @@ def test_same_seed_same_values_with_one_and_two_workers(tmp_path):
     compose_stage(stage_file, tmp_path / "other.usda", seed=4)
     other = points_of(tmp_path / "other.usda")
     assert any(not np.array_equal(a[n], other[n]) for n in a)
+
+
+def test_a_callers_executor_gives_the_same_values(tmp_path):
+    """The executor seam: any concurrent.futures Executor plans and writes the chunks (two
+    chunks here), with the result of one process."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    stage_file = make_stage(tmp_path, frames=90)
+    stage = Usd.Stage.Open(str(stage_file))
+    ground = stage.GetPrimAtPath("/World/Ground").GetAttribute("points")
+    ground.Set(Vt.Vec3fArray([p * 2 for p in ground.Get()]))  # room for 30
+    stage.GetPrimAtPath("/World/Scatter").GetAttribute("motionGraph:counts").Set(Vt.IntArray([30]))
+    stage.Save()
+    one, pooled = tmp_path / "one.usda", tmp_path / "pooled.usda"
+    compose_stage(stage_file, one, seed=3)
+    with ThreadPoolExecutor(2) as executor:
+        result = compose_stage(stage_file, pooled, seed=3, executor=executor)
+    assert result.layers == 3  # two chunks and the root
+    a, b = points_of(one), points_of(pooled)
+    assert a.keys() == b.keys() and len(a) == 30
+    for name in a:
+        np.testing.assert_array_equal(a[name], b[name])
 
 
 def test_rerun_replaces_the_output_cleanly(tmp_path):
@@ -164,11 +186,12 @@ def test_a_failed_chunk_leaves_no_worker_writing(monkeypatch):
     import time
     from concurrent.futures import ThreadPoolExecutor
 
-    from motiongraph import compose_stage as compose_module
+    from motiongraph.compose import chunks
+    from motiongraph.compose.executor import Workers
 
     running, finished, lock = [0], [], threading.Lock()
 
-    def fake_write_job(job):
+    def fake_write_job(job, shared):
         with lock:
             running[0] += 1
         try:
@@ -181,11 +204,10 @@ def test_a_failed_chunk_leaves_no_worker_writing(monkeypatch):
             with lock:
                 running[0] -= 1
 
-    monkeypatch.setattr(compose_module, "write_job", fake_write_job)
-    monkeypatch.setattr(compose_module, "_shared", None)
+    monkeypatch.setattr(chunks, "write_task", fake_write_job)
     with ThreadPoolExecutor(2) as pool:
         try:
-            list(compose_module._run([0, 1, 2, 3], "shared", pool))
+            list(chunks.play_and_write([0, 1, 2, 3], "shared", Workers(pool)))
         except RuntimeError as error:
             assert "chunk 0" in str(error)
             assert running[0] == 0  # nothing is still writing

@@ -14,11 +14,11 @@ from stages import (
     turning_stage,
 )
 
-from motiongraph import compose_stage as compose_module
-from motiongraph import metrics
 from motiongraph.cli import main
-from motiongraph.compose_stage import compose_stage
-from motiongraph.errors import StageFileError
+from motiongraph.compose import chunks
+from motiongraph.compose.compose_stage import compose_stage
+from motiongraph.core import metrics
+from motiongraph.core.errors import StageFileError
 from motiongraph.scene import design_scene
 from motiongraph.synthesis.playback import SPAN_MARGIN
 from motiongraph.usd.read import read_stage
@@ -95,7 +95,7 @@ def test_an_edited_result_meets_the_quality_bars_of_a_fresh_one(tmp_path):
     compose_stage(file, fresh)
     data = read_stage(file)
     source = data.templates["/Templates/Sheet"].points
-    from motiongraph.analysis.segment import mesh_edges
+    from motiongraph.core.mesh_edges import mesh_edges
 
     edges = mesh_edges(data.templates["/Templates/Sheet"])
     for output in (out, fresh):
@@ -222,7 +222,7 @@ def test_a_failed_edit_leaves_the_earlier_output_as_it_was(tmp_path, monkeypatch
     def broken(*args, **kwargs):
         raise StageFileError("disk full")
 
-    monkeypatch.setattr(compose_module, "write_chunk", broken)
+    monkeypatch.setattr(chunks, "write_chunk", broken)
     with pytest.raises(StageFileError):
         compose_stage(file, out)
     assert os.listdir(folder) == runs and out.read_bytes() == root

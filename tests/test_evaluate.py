@@ -1,7 +1,8 @@
 """`motiongraph evaluate`: figures with known answers, on outputs tampered with on purpose.
 
-One small output is composed per module; each test works on its own copy of the folder
-(input, root layer and chunks) and edits the chunk layers, never the input.
+One small output is composed per session (conftest.composed_sheet); each test works on its
+own copy of the folder (input, root layer and chunks) and edits the chunk layers, never the
+input.
 """
 
 import json
@@ -10,12 +11,10 @@ import shutil
 import numpy as np
 import pytest
 from pxr import Sdf, Vt
-from stages import make_stage
 
 from motiongraph.cli import main
-from motiongraph.compose_stage import compose_stage
-from motiongraph.errors import MotionGraphError
-from motiongraph.evaluate import (
+from motiongraph.core.errors import MotionGraphError
+from motiongraph.measure.evaluate import (
     evaluate,
     format_table,
     loop_frames,
@@ -23,22 +22,16 @@ from motiongraph.evaluate import (
     read_output,
     transitions_per_minute,
 )
-from motiongraph.usd.write import SOURCE_FRAMES, instance_path
+from motiongraph.usd.tokens import SOURCE_FRAMES
+from motiongraph.usd.write import instance_path
 
 FRAMES = 100  # output frames (make_stage's scene prim); the template has 60
 TEMPLATE = "/Templates/Sheet"
 
 
-@pytest.fixture(scope="module")
-def composed(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("composed")
-    compose_stage(make_stage(folder, frames=60), folder / "out.usda", seed=5)
-    return folder
-
-
 @pytest.fixture
-def out(composed, tmp_path):
-    shutil.copytree(composed, tmp_path / "copy")
+def out(composed_sheet, tmp_path):
+    shutil.copytree(composed_sheet, tmp_path / "copy")
     return tmp_path / "copy" / "out.usda"
 
 

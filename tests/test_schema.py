@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 from pxr import Usd, UsdGeom
 
-import motiongraph
+import motiongraph.usd
 
 ROOT = Path(__file__).resolve().parent.parent
 TYPES = ["MotionGraphForceArrow", "MotionGraphPath", "MotionGraphScatter", "MotionGraphScene"]
@@ -91,6 +91,26 @@ def test_plugin_path_works_for_other_usd_applications(tmp_path):
         "sys.exit(0 if Usd.SchemaRegistry().FindConcretePrimDefinition("
         "'MotionGraphScene') else 3)"
     )
-    env = {"PXR_PLUGINPATH_NAME": str(motiongraph.PLUGIN_DIR), "PATH": ""}
+    env = {"PXR_PLUGINPATH_NAME": str(motiongraph.usd.PLUGIN_DIR), "PATH": ""}
     result = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True)
     assert result.returncode == 0, result.stderr
+
+
+def test_registered_type_names_are_not_doubled():
+    """Each schema's TfType is named as its prims' type, not MotionGraphMotionGraph..."""
+    for name in [*TYPES, "MotionGraphTemplateAPI"]:
+        assert Usd.SchemaRegistry.GetTypeFromSchemaTypeName(name).typeName == name
+
+
+def test_tokens_name_the_registered_schema():
+    from motiongraph.usd import tokens
+
+    registry = Usd.SchemaRegistry()
+    assert set(tokens.SCHEMA_TYPES) == {*TYPES, "MotionGraphTemplateAPI"}
+    api = registry.FindAppliedAPIPrimDefinition(tokens.TEMPLATE_API)
+    arrow = registry.FindConcretePrimDefinition(tokens.ARROW_TYPE)
+    path = registry.FindConcretePrimDefinition(tokens.PATH_TYPE)
+    assert tokens.FEATURE in api.GetPropertyNames()
+    assert {tokens.FORCE, tokens.RADIUS} <= set(arrow.GetPropertyNames())
+    assert tokens.CURVE in path.GetPropertyNames()
+    assert all(name.startswith(tokens.NS) for name in api.GetPropertyNames())

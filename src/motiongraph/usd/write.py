@@ -65,20 +65,25 @@ from typing import TYPE_CHECKING
 import numpy as np
 from pxr import Gf, Sdf, Tf, Usd, UsdGeom, Vt
 
-from motiongraph.atomic import atomic_file
-from motiongraph.errors import ParameterError, StageFileError
+from motiongraph.core.atomic import atomic_file
+from motiongraph.core.errors import ParameterError, StageFileError
 from motiongraph.usd.files import atomic_layer, check_not_input, provenance, relative_path
+from motiongraph.usd.metadata import copy_stage_metadata
+from motiongraph.usd.tokens import (
+    ARROW_TYPE,
+    FORCE,
+    INSTANCES_SCOPE,
+    RADIUS,
+    ROOT_PRIM,
+    SOURCE_FRAMES,
+    TEMPLATE_API,
+)
 
 if TYPE_CHECKING:  # plain data classes; only their attributes are used here
+    from motiongraph.core.stage_data import ForceArrow, Keys, StageData, Template
     from motiongraph.scene.instance import Instance
-    from motiongraph.stage_data import ForceArrow, Keys, StageData, Template
     from motiongraph.synthesis.motion import Motion
 
-ROOT_PRIM = "/MotionGraph"
-INSTANCES_SCOPE = "Instances"
-TEMPLATE_API = "MotionGraphTemplateAPI"
-ARROW_TYPE = "MotionGraphForceArrow"
-SOURCE_FRAMES = "motionGraph:sourceFrames"
 DATA_FOLDER_SUFFIX = ".motiongraph"
 RUN_PREFIX = "run-"
 CHUNK_NAME = "chunk_{index:04d}.usdc"
@@ -144,26 +149,7 @@ def write_chunk(
     """
     path = os.fspath(path)
     times = _check_times(times)
-    if up_axis not in ROTATE_OPS:
-        raise ParameterError(
-            f"The 'up_axis' parameter must be 'Y' or 'Z'. Got {up_axis!r} instead."
-        )
-    if not (np.isfinite(time_codes_per_second) and time_codes_per_second > 0):
-        raise ParameterError(
-            "The 'time_codes_per_second' parameter must be a number > 0. "
-            f"Got {time_codes_per_second!r} instead."
-        )
-    if len(instances) != len(motions):
-        raise ValueError(f"{len(instances)} instances but {len(motions)} motions; give one each")
-    root = Sdf.Path(root_prim) if Sdf.Path.IsValidPathString(root_prim) else Sdf.Path()
-    if not (root.IsAbsolutePath() and root.IsPrimPath()):
-        raise ParameterError(
-            f"The 'root_prim' parameter must be an absolute prim path. Got {root_prim!r} instead."
-        )
-    scope = root.AppendChild(INSTANCES_SCOPE)
-    names = [instance.name for instance in instances]
-    if len(set(names)) != len(names):
-        raise ValueError("instance names must be unique in a chunk")
+    scope = _check_chunk_arguments(instances, motions, up_axis, root_prim, time_codes_per_second)
     copies = copies or {}
     earlier = {source: _earlier_chunk(source) for source, _ in copies.values()}
     shared: dict = {}  # Vt arrays by key, shared by this chunk's samples of one value
@@ -194,17 +180,39 @@ def write_chunk(
                 if type_name is None:
                     type_name = "Mesh" if template.face_vertex_counts is not None else ""
                 _write_instance(
-                    layer,
-                    parent,
-                    instance,
-                    motion,
-                    template,
-                    type_name,
-                    times,
-                    up_axis,
-                    shared,
+                    layer, parent, instance, motion, template, type_name, times, up_axis, shared
                 )
     return os.path.getsize(path)
+
+
+def _check_chunk_arguments(
+    instances: Sequence[Instance],
+    motions: Sequence[Motion],
+    up_axis: str,
+    root_prim: str,
+    time_codes_per_second: float,
+) -> Sdf.Path:
+    """write_chunk's arguments checked; returns the path of the instances' scope."""
+    if up_axis not in ROTATE_OPS:
+        raise ParameterError(
+            f"The 'up_axis' parameter must be 'Y' or 'Z'. Got {up_axis!r} instead."
+        )
+    if not (np.isfinite(time_codes_per_second) and time_codes_per_second > 0):
+        raise ParameterError(
+            "The 'time_codes_per_second' parameter must be a number > 0. "
+            f"Got {time_codes_per_second!r} instead."
+        )
+    if len(instances) != len(motions):
+        raise ValueError(f"{len(instances)} instances but {len(motions)} motions; give one each")
+    root = Sdf.Path(root_prim) if Sdf.Path.IsValidPathString(root_prim) else Sdf.Path()
+    if not (root.IsAbsolutePath() and root.IsPrimPath()):
+        raise ParameterError(
+            f"The 'root_prim' parameter must be an absolute prim path. Got {root_prim!r} instead."
+        )
+    names = [instance.name for instance in instances]
+    if len(set(names)) != len(names):
+        raise ValueError("instance names must be unique in a chunk")
+    return root.AppendChild(INSTANCES_SCOPE)
 
 
 def _earlier_chunk(source: str) -> Sdf.Layer:
@@ -460,12 +468,9 @@ def write_root(
         _check_chunk(chunk, rate)
     with atomic_layer(output) as layer:
         layer.subLayerPaths = [relative_path(path, output) for path in [*chunk_paths, source]]
-        layer.timeCodesPerSecond = rate
-        layer.framesPerSecond = float(stage.GetFramesPerSecond())
-        layer.startTimeCode = float(times[0])
+        copy_stage_metadata(stage, layer)
+        layer.startTimeCode = float(times[0])  # the output's range, not the input's
         layer.endTimeCode = float(times[-1])
-        layer.pseudoRoot.SetInfo("upAxis", data.up_axis)
-        layer.pseudoRoot.SetInfo("metersPerUnit", float(data.meters_per_unit))
         layer.customLayerData = provenance(
             command, stage, inputsHash=inputs_hash, **_plain_settings(settings)
         )
@@ -509,8 +514,8 @@ def _write_arrow(layer: Sdf.Layer, stage: Usd.Stage, arrow: ForceArrow) -> None:
     _keys(layer, _attribute(spec, TRANSLATE_OP, _TYPES.Double3), arrow.positions, Gf.Vec3d)
     order = _attribute(spec, "xformOpOrder", _TYPES.TokenArray, uniform=True)
     order.default = Vt.TokenArray([TRANSLATE_OP])
-    _keys(layer, _attribute(spec, "motionGraph:force", _TYPES.Vector3f), arrow.forces, Gf.Vec3f)
-    _attribute(spec, "motionGraph:radius", _TYPES.Float).default = float(arrow.radius)
+    _keys(layer, _attribute(spec, FORCE, _TYPES.Vector3f), arrow.forces, Gf.Vec3f)
+    _attribute(spec, RADIUS, _TYPES.Float).default = float(arrow.radius)
 
 
 def _keys(layer: Sdf.Layer, attr: Sdf.AttributeSpec, keys: Keys, kind: type) -> None:

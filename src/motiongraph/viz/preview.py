@@ -1,7 +1,7 @@
 """Library call behind `motiongraph preview`: a quick look at an output of compose.
 
 It renders the instances of chosen output frames with the software renderer of
-motiongraph.render (flat Lambert shading of each mesh's displayColor under a fixed key
+motiongraph.viz.render (flat Lambert shading of each mesh's displayColor under a fixed key
 light, z-buffered), draws the force arrows and path routes on top as guide lines, and writes
 
 - FILE.png with one frame: that frame;
@@ -24,10 +24,11 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from motiongraph import render
-from motiongraph.atomic import atomic_file
-from motiongraph.errors import MotionGraphError, ParameterError
+from motiongraph.core.atomic import atomic_file
+from motiongraph.core.errors import ParameterError
 from motiongraph.usd.scene_geometry import SceneGeometry
+from motiongraph.viz import render
+from motiongraph.viz.pillow import pillow_image
 
 FORMATS = {".png": "PNG", ".gif": "GIF"}
 DEFAULT_SIZE = (960, 540)
@@ -91,24 +92,14 @@ def preview(
     world point lands in the image.
     """
     clock = time.perf_counter()
-    image_module = _pillow()
+    image_module = pillow_image("preview")
     file = os.fspath(file)
-    extension = os.path.splitext(file)[1].lower()
-    if extension not in FORMATS:
-        raise ParameterError(
-            f"{file}: preview writes .png (a frame or a contact sheet) or .gif (an "
-            f"animation); got {extension or 'no extension'!r}"
-        )
+    extension = _check_file(file)
     size = _check_size(size)
     geometry = SceneGeometry(output)
     times = _check_times(frames, geometry)
-    if extension == ".png" and len(times) > 1:
-        width, height = render.sheet_size(len(times), size)
-        if width * height > MAX_SHEET_PIXELS:
-            raise ParameterError(
-                f"a contact sheet of {len(times)} frames at {size[0]}x{size[1]} would be "
-                f"{width}x{height} pixels; give fewer frames (a larger STEP) or a smaller size"
-            )
+    if extension == ".png":
+        _check_sheet(len(times), size)
     rendered = _render(geometry, times, camera, size, guides, progress)
     images, cameras, counts = rendered["images"], rendered["cameras"], rendered["counts"]
     arrow_length, seconds = rendered["arrowLength"], rendered["seconds"]
@@ -116,20 +107,8 @@ def preview(
 
     start = time.perf_counter()
     if extension == ".gif":
-        kind = "animation"
-        step = float(np.median(np.diff(times))) if len(times) > 1 else 1.0
-        duration = int(round(1000.0 * step / geometry.time_codes_per_second))
-        pictures = [image_module.fromarray(image) for image in images]
-        _write(
-            file,
-            pictures[0],
-            "GIF",
-            save_all=True,
-            append_images=pictures[1:],
-            duration=max(duration, 20),
-            loop=0,
-        )
-        image_size = size
+        kind, image_size = "animation", size
+        _write_animation(file, image_module, images, times, geometry.time_codes_per_second)
     else:
         kind = "frame" if len(images) == 1 else "contactSheet"
         picture = image_module.fromarray(
@@ -158,6 +137,45 @@ def preview(
         "seconds": {**seconds, "total": total},
         "secondsPerFrame": (seconds["read"] + seconds["render"]) / len(times),
     }
+
+
+def _check_file(file: str) -> str:
+    """The image file's extension, once it is one preview writes."""
+    extension = os.path.splitext(file)[1].lower()
+    if extension not in FORMATS:
+        raise ParameterError(
+            f"{file}: preview writes .png (a frame or a contact sheet) or .gif (an "
+            f"animation); got {extension or 'no extension'!r}"
+        )
+    return extension
+
+
+def _check_sheet(count: int, size: tuple[int, int]) -> None:
+    """Refuse a contact sheet too large to hold in memory."""
+    if count < 2:
+        return
+    width, height = render.sheet_size(count, size)
+    if width * height > MAX_SHEET_PIXELS:
+        raise ParameterError(
+            f"a contact sheet of {count} frames at {size[0]}x{size[1]} would be "
+            f"{width}x{height} pixels; give fewer frames (a larger STEP) or a smaller size"
+        )
+
+
+def _write_animation(file: str, image_module, images, times: list[float], rate: float) -> None:
+    """An animated GIF of the frames, each shown for its share of the output's time."""
+    step = float(np.median(np.diff(times))) if len(times) > 1 else 1.0
+    duration = int(round(1000.0 * step / rate))
+    pictures = [image_module.fromarray(image) for image in images]
+    _write(
+        file,
+        pictures[0],
+        "GIF",
+        save_all=True,
+        append_images=pictures[1:],
+        duration=max(duration, 20),
+        loop=0,
+    )
 
 
 def render_frames(
@@ -236,16 +254,6 @@ def _render(
         "seconds": seconds,
         "elapsed": time.perf_counter() - clock,
     }
-
-
-def _pillow():
-    try:
-        from PIL import Image
-    except ImportError:
-        raise MotionGraphError(
-            "preview needs Pillow to write images: pip install 'motiongraph[viz]'"
-        ) from None
-    return Image
 
 
 def _check_size(size: Sequence[int]) -> tuple[int, int]:

@@ -52,13 +52,13 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from motiongraph import metrics
 from motiongraph.analysis import analyze
-from motiongraph.analysis.segment import mesh_edges
-from motiongraph.compose_stage import inputs_hash
-from motiongraph.errors import ContractError
+from motiongraph.core import metrics
+from motiongraph.core.errors import ContractError
+from motiongraph.core.hashing import inputs_hash
+from motiongraph.core.mesh_edges import mesh_edges
+from motiongraph.core.stage_data import StageData, Template
 from motiongraph.scene import Instance, design_scene
-from motiongraph.stage_data import StageData, Template
 from motiongraph.synthesis.playback import play, rig
 from motiongraph.synthesis.synthesize import (
     NEIGHBOURS,
@@ -69,7 +69,7 @@ from motiongraph.synthesis.synthesize import (
 )
 from motiongraph.usd.output import OutputStage
 from motiongraph.usd.read import read_stage
-from motiongraph.usd.write import INSTANCES_SCOPE, ROOT_PRIM
+from motiongraph.usd.tokens import INSTANCES_SCOPE, ROOT_PRIM
 
 VARIANTS = ("method", "loop", "oneGroup")
 BASELINES = {"loop": "the loop from a random offset", "oneGroup": "the one-group motion graph"}
@@ -154,11 +154,11 @@ def read_output(output: str | os.PathLike) -> ComposeOutput:
     )
 
 
-def evaluate(output: str | os.PathLike) -> dict:
+def evaluate(output: str | os.PathLike | ComposeOutput) -> dict:
     """A JSON-ready report of the output's figures per template and overall, with the same
     figures for the loop and one-group baselines, and notes where the method is not better.
-    """
-    out = read_output(output)
+    `output` is a compose output's file, or one read_output has read already."""
+    out = output if isinstance(output, ComposeOutput) else read_output(output)
     fps = out.data.time_codes_per_second
     rng = np.random.default_rng(out.settings.seed)
     templates, everyone = [], {variant: [] for variant in VARIANTS}

@@ -1,0 +1,97 @@
+"""Library call behind `motiongraph compose`: input stage -> layered output stage.
+
+compose_stage checks its options and the output path, then runs the phases of phases.py
+on one RunContext: read the input and the earlier result, analyse (reusing stored
+analysis), settle the settings, place the scene, plan every instance's walks, play back
+and write the chunks (through the executor seam of executor.py), assemble the run state
+and the root layer, and summarize.
+
+An edit: when OUT holds an earlier result of the same stage, its run folder's RunState
+says what each instance was; edits.find_edit sorts the new instances into kept, edited and
+new; only the edited frames and the new instances are planned and played, and a chunk
+whose instances are all kept is linked from the earlier run, not written.
+"""
+
+from __future__ import annotations
+
+import numbers
+import os
+from collections.abc import Callable
+from concurrent.futures import Executor
+from dataclasses import dataclass, field
+
+from motiongraph.compose import phases
+from motiongraph.compose.cache import PlaybackCache
+from motiongraph.compose.context import Request, RunContext
+from motiongraph.compose.executor import workers as start_workers
+from motiongraph.core.errors import ParameterError
+from motiongraph.usd.files import check_output_path
+
+
+@dataclass
+class ComposeResult:
+    instances: int
+    frames: int
+    layers: int
+    bytes_written: int
+    seconds: dict[str, float] = field(default_factory=dict)
+    redone: str = ""  # what was composed afresh, or what an edit reused and redid
+    replayed: dict[str, tuple[int, int]] = field(default_factory=dict)  # edited: frames
+
+
+def compose_stage(
+    file: str | os.PathLike,
+    output: str | os.PathLike,
+    frames: int | None = None,
+    seed: int | None = None,
+    workers: int = 1,
+    fresh: bool = False,
+    command: str = "",
+    progress: Callable[[str], None] = lambda message: None,
+    executor: Executor | None = None,
+    cache: PlaybackCache | None = None,
+) -> ComposeResult:
+    """Compose the output stage of `file` into `output` (a .usda root over .usdc chunks).
+
+    When `output` holds an earlier result of the same stage, only what changed since is
+    re-synthesized and rewritten (see edits.py); fresh=True composes everything anew.
+    Templates are planned and chunks written in `workers` spawned processes, or through
+    `executor` when given (any concurrent.futures.Executor; the caller owns it); the result
+    is the same. `cache` keeps rigs and their crossfades between runs in this process."""
+    request = _request(file, output, frames, seed, workers, fresh, command)
+    with start_workers(workers, executor) as pool:
+        ctx = RunContext(request, pool, cache or PlaybackCache(), progress)
+        return _compose(ctx)
+
+
+def _request(file, output, frames, seed, workers, fresh, command) -> Request:
+    """The request, once every option and the output path are valid (before any work)."""
+    for name, value, minimum in (("frames", frames, 1), ("workers", workers, 1)):
+        if value is not None and (not isinstance(value, int) or value < minimum):
+            raise ParameterError(
+                f"The '{name}' parameter must be an int >= {minimum}. Got {value!r} instead."
+            )
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, numbers.Integral)):
+        raise ParameterError(f"The 'seed' parameter must be an int. Got {seed!r} instead.")
+    file, output = os.fspath(file), os.fspath(output)
+    check_output_path(output, file)
+    return Request(file, output, frames, seed, fresh, command)
+
+
+def _compose(ctx: RunContext) -> ComposeResult:
+    phases.read_input(ctx)
+    ctx.earlier = phases.load_earlier(ctx)
+    phases.analyse(ctx)
+    ctx.lap("analyze")
+    ctx.settled = phases.settle(ctx)
+    ctx.placed = phases.place(ctx)
+    ctx.lap("scene")
+    ctx.plans = phases.plan(ctx)
+    ctx.lap("synthesize")
+    jobs, total = phases.write_output(ctx)
+    ctx.lap("write")
+    redone, spans = phases.summarize(ctx, jobs)
+    instances = len(ctx.placed.instances)
+    return ComposeResult(
+        instances, ctx.settled.length, len(jobs) + 1, total, ctx.seconds, redone, spans
+    )

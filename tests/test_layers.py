@@ -1,0 +1,69 @@
+"""The layering: the pure packages load without pxr (import-linter checks the imports
+statically in CI; this checks what a real import loads)."""
+
+import subprocess
+import sys
+
+PURE = [
+    "motiongraph",
+    "motiongraph.core.atomic",
+    "motiongraph.core.errors",
+    "motiongraph.core.hashing",
+    "motiongraph.core.kernels",
+    "motiongraph.core.mesh_edges",
+    "motiongraph.core.metrics",
+    "motiongraph.core.stage_data",
+    "motiongraph.analysis",
+    "motiongraph.analysis.graph",
+    "motiongraph.analysis.segment",
+    "motiongraph.analysis.transitions",
+    "motiongraph.analysis.velocity",
+    "motiongraph.scene",
+    "motiongraph.synthesis.motion",
+    "motiongraph.synthesis.playback",
+    "motiongraph.synthesis.search",
+    "motiongraph.synthesis.synthesize",
+]
+
+
+def _loaded_pxr(modules: list[str]) -> list[str]:
+    code = (
+        "import importlib, sys\n"
+        f"for name in {modules!r}:\n"
+        "    importlib.import_module(name)\n"
+        "print(' '.join(sorted(m for m in sys.modules if m == 'pxr' or m.startswith('pxr.'))))"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    return result.stdout.split()
+
+
+def test_the_pure_packages_load_no_pxr():
+    assert _loaded_pxr(PURE) == []
+
+
+def test_the_usd_package_does_load_pxr():
+    """The check above sees pxr when it is loaded."""
+    assert "pxr.Plug" in _loaded_pxr(["motiongraph.usd"])
+
+
+# Functions allowed past the limit until their owner splits them (synthesis is being
+# reworked; its first pass is split there).
+LONG_FUNCTIONS_ALLOWED = {"synthesis/synthesize.py:_plan_group"}
+MAX_FUNCTION_LINES = 80
+
+
+def test_no_function_in_src_is_over_80_lines():
+    import ast
+    from pathlib import Path
+
+    package = Path(__file__).resolve().parent.parent / "src" / "motiongraph"
+    long = []
+    for file in sorted(package.rglob("*.py")):
+        for node in ast.walk(ast.parse(file.read_text())):
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                lines = node.end_lineno - node.lineno + 1
+                name = f"{file.relative_to(package).as_posix()}:{node.name}"
+                if lines > MAX_FUNCTION_LINES and name not in LONG_FUNCTIONS_ALLOWED:
+                    long.append(f"{name} ({lines} lines)")
+    assert long == []
