@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from motiongraph.kernels import walk_values
+from motiongraph.core.kernels import walk_values
 
 BLOCKED = 1e7  # the cost of a frame a walk may not play (finite, so differences stay exact)
 TRACE_REACH = 32  # output frames the trace checks for playing on at once
