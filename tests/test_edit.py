@@ -20,7 +20,7 @@ from motiongraph.compose.compose_stage import compose_stage
 from motiongraph.core import metrics
 from motiongraph.core.errors import StageFileError
 from motiongraph.scene import design_scene
-from motiongraph.synthesis.playback import SPAN_MARGIN
+from motiongraph.synthesis.params import PlaybackParams
 from motiongraph.usd.read import read_stage
 
 
@@ -180,7 +180,7 @@ def test_a_longer_output_keeps_the_frames_it_had(tmp_path):
     after = points_of(out, 130)
     assert "0 kept, 4 re-synthesized" in result.redone
     # Replayed: from the one-second margin before frame 100, less the pop guard's reach.
-    assert all(lo >= 100 - 24 - SPAN_MARGIN for lo, _ in result.replayed.values())
+    assert all(lo >= 100 - 24 - PlaybackParams().span_margin for lo, _ in result.replayed.values())
     for name, points in before.items():
         lo = result.replayed[name][0]
         assert np.array_equal(after[name][:lo], points[:lo]), name

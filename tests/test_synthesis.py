@@ -1,6 +1,7 @@
 """Synthesis: exact best walks, plans that follow constraints and differ, smooth playback."""
 
 import numpy as np
+import pytest
 from stages import grid_faces, template, wave_points
 
 from motiongraph.analysis import analyze
@@ -167,7 +168,10 @@ def test_timelines_crossfade_from_a_jump_on():
 
 def test_edge_projection_brings_every_edge_into_its_clip_range():
     from motiongraph.core.mesh_edges import mesh_edges
-    from motiongraph.synthesis.playback import PROJECTION_TOLERANCE, edge_colours, project_edges
+    from motiongraph.synthesis.params import PlaybackParams
+    from motiongraph.synthesis.playback import edge_colours, project_edges
+
+    tolerance = PlaybackParams().projection_tolerance
 
     tpl, layer = sheet_layer()
     shared = rig(tpl, layer)
@@ -187,8 +191,8 @@ def test_edge_projection_brings_every_edge_into_its_clip_range():
     out = project_edges(mixed, shared)
     length = np.linalg.norm(out[:, edges[:, 1]] - out[:, edges[:, 0]], axis=2)
     low, high = shared.shortest, shared.longest
-    assert np.all(length >= low * (1 - 2 * PROJECTION_TOLERANCE))
-    assert np.all(length <= high * (1 + 2 * PROJECTION_TOLERANCE))
+    assert np.all(length >= low * (1 - 2 * tolerance))
+    assert np.all(length <= high * (1 + 2 * tolerance))
     pinned = shared.movable == 0
     np.testing.assert_array_equal(out[:, pinned], mixed[:, pinned])
     before = np.linalg.norm(mixed[:, edges[:, 1]] - mixed[:, edges[:, 0]], axis=2)
@@ -217,18 +221,17 @@ def test_crossfades_prepared_in_one_batch_play_the_same_points():
     assert batched.crossfades.keys() == one_by_one.crossfades.keys()
 
 
-def test_a_span_plays_what_the_whole_output_plays(monkeypatch):
+def test_a_span_plays_what_the_whole_output_plays():
     """An edit replays only spans of an instance; with the pop guard working hard (a lower
     limit than the default), every span still equals the whole playback there."""
-    from motiongraph.synthesis import playback
+    from motiongraph.synthesis.params import PlaybackParams
 
-    monkeypatch.setattr(playback, "POP_GUARD", 1.2)
     tpl, layer = sheet_layer()
     length = 300
     target = _features(160)[(np.abs(np.arange(length) * 3 % 240 - 120) + 20).astype(int)]
     insts = instances(2, length, target)
     plans = plan_template(layer, tpl, insts, Settings(1.0, 0.05, 1, 24.0))
-    shared = rig(tpl, layer)
+    shared = rig(tpl, layer, PlaybackParams(pop_guard=1.2))
     for inst, plan in zip(insts, plans, strict=True):
         whole = play(inst.name, tpl, layer, plan, shared).points
         for lo in range(0, length - 10, 11):
@@ -325,3 +328,27 @@ def test_an_output_shorter_than_the_smoothing_reach_plays_its_blends():
     assert motion.points.shape == (length, tpl.vertex_count, 3)
     assert np.isfinite(motion.points).all()
     assert not np.array_equal(motion.points[6], tpl.points[41])  # blended, not cut
+
+
+def test_method_parameters_are_checked_and_used():
+    from motiongraph.synthesis.params import PlaybackParams, SynthesisParams
+
+    with pytest.raises(ValueError, match="'repeat_penalty' parameter must be >= 0. Got -1"):
+        SynthesisParams(repeat_penalty=-1)
+    with pytest.raises(TypeError, match="'pop_passes' parameter must be an int >= 0"):
+        PlaybackParams(pop_passes=2.5)
+    tpl, layer = sheet_layer()
+    length = 200
+    target = _features(160)[np.r_[np.arange(120, 20, -1), np.arange(20, 120)]]
+    insts = instances(3, length, target)
+    fps = 24.0
+
+    def shortest_run(play_seconds: float) -> int:
+        params = SynthesisParams(play_seconds=play_seconds)
+        plans = plan_template(layer, tpl, insts, Settings(1.0, 0.0, 0, fps, params))
+        gaps = [np.diff(p[0].jumps) for p in plans if p[0].jumps.size > 1]
+        return min(int(g.min()) for g in gaps) if gaps else length
+
+    # A walk plays on at least play_seconds after each jump (a quarter of the clip at most).
+    assert shortest_run(2.0) >= min(round(2.0 * fps), 160 // 4)
+    assert shortest_run(0.25) < min(round(2.0 * fps), 160 // 4)

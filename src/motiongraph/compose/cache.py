@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+from motiongraph.synthesis.params import PlaybackParams
 from motiongraph.synthesis.playback import Rig, rig
 
 if TYPE_CHECKING:
@@ -19,9 +20,11 @@ if TYPE_CHECKING:
 
 
 class PlaybackCache:
-    """Rigs by template content and analysis, and the shared data of the latest run."""
+    """Rigs by template content and analysis (made with these playback parameters), and
+    the shared data of the latest run."""
 
-    def __init__(self) -> None:
+    def __init__(self, params: PlaybackParams | None = None) -> None:
+        self.params = params or PlaybackParams()
         self._rigs: dict[tuple[str, str], Rig] = {}
         self._playback: Playback | None = None
 
@@ -31,7 +34,7 @@ class PlaybackCache:
         cached: a template edited away does not hold memory."""
         keys = {path: (content, layer.data_hash) for path, (_, layer, content) in templates.items()}
         rigs = {
-            path: self._rigs.get(keys[path]) or rig(template, layer)
+            path: self._rigs.get(keys[path]) or rig(template, layer, self.params)
             for path, (template, layer, _) in templates.items()
         }
         self._rigs = {keys[path]: made for path, made in rigs.items()}

@@ -27,7 +27,7 @@ import numpy as np
 from motiongraph.compose.run_state import Record, RunState
 from motiongraph.core.stage_data import Template
 from motiongraph.scene.instance import Instance
-from motiongraph.synthesis.playback import SPAN_MARGIN, timelines
+from motiongraph.synthesis.playback import timelines
 from motiongraph.synthesis.synthesize import UNSOLVED, Earlier, GroupPlan
 
 # Settings whose change touches every instance (frames, a length, is an edit of its own).
@@ -61,10 +61,10 @@ class Edit:
         """Instances whose constraint or transform changed at some frames."""
         return [name for name, e in self.earlier.items() if e.changed.any()]
 
-    def replayed(self, name: str, plans: list[GroupPlan]) -> None:
+    def replayed(self, name: str, plans: list[GroupPlan], margin: int) -> None:
         """Record the output frames an edited instance must play again: where its new
-        plans' timelines differ, and the pop guard's reach around them (the guard smooths
-        across those frames, so they are played and written whole)."""
+        plans' timelines differ, and playback's `margin` around them (its pop guard and
+        smoothing reach across those frames, so they are played and written whole)."""
         earlier = self.earlier[name].plans
         differs = np.zeros(plans[0].frames.size, dtype=bool)
         for old, new in zip(earlier, plans, strict=True):
@@ -72,7 +72,7 @@ class Edit:
                 differs |= a != b
         if differs.any():
             frames = np.flatnonzero(differs)
-            lo, hi = int(frames[0]) - SPAN_MARGIN, int(frames[-1]) + 1 + SPAN_MARGIN
+            lo, hi = int(frames[0]) - margin, int(frames[-1]) + 1 + margin
             self.spans[name] = (max(0, lo), min(differs.size, hi))
 
     def describe(self) -> str:

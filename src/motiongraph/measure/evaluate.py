@@ -60,18 +60,18 @@ from motiongraph.core.mesh_edges import mesh_edges
 from motiongraph.core.stage_data import StageData, Template
 from motiongraph.scene import Instance, design_scene
 from motiongraph.synthesis.playback import play, rig
-from motiongraph.synthesis.synthesize import (
-    NEIGHBOURS,
-    OVERLAP_SECONDS,
-    REPEAT_SECONDS,
-    Settings,
-    plan_template,
-)
+from motiongraph.synthesis.synthesize import Settings, plan_template
 from motiongraph.usd.output import OutputStage
 from motiongraph.usd.read import read_stage
 from motiongraph.usd.tokens import INSTANCES_SCOPE, ROOT_PRIM
 
 VARIANTS = ("method", "loop", "oneGroup")
+# What the figures count, fixed whatever parameters the method runs with: a replayed
+# stretch this long, or a neighbour's frames played this long, is visible; the nearest
+# NEIGHBOURS duplicates are the ones a viewer compares.
+REPEAT_SECONDS = 2.0
+OVERLAP_SECONDS = 0.5
+NEIGHBOURS = 4
 BASELINES = {"loop": "the loop from a random offset", "oneGroup": "the one-group motion graph"}
 # key, label in the table, which way is better (None: neither), format
 FIGURES = (

@@ -24,25 +24,10 @@ from motiongraph.core.mesh_edges import mesh_edges, vertex_adjacency
 from motiongraph.core.metrics import largest_acceleration, lengths
 from motiongraph.core.stage_data import Template
 from motiongraph.synthesis.motion import Motion
+from motiongraph.synthesis.params import PlaybackParams
 from motiongraph.synthesis.synthesize import GroupPlan
 
-BORDER_RINGS = 3  # rings of mesh neighbours over which adjacent groups mix
-PROJECTION_PASSES = 200  # at most; a frame takes 8 on average (400 flags)
-POP_GUARD = 1.4  # smooth where a vertex accelerates past 1.4x the clip's largest
-POP_PASSES = 4
-CORRECTION_PASSES = 5  # temporal smoothing of edge projection's corrections...
-CORRECTION_ROUNDS = 4  # ...in this many rounds
-GUARD_ROUNDS = 2  # rounds of edge projection and pop smoothing after the first smoothing
-# Frames played beyond each end of a span (see play): each pass of the pop guard, and of
-# the smoothing of projection's corrections, reads two frames either side of those it
-# changes, so past this margin a span plays what the whole output plays.
-# (Which frames are projected depends on the mixed ones 2 x CORRECTION_PASSES away.)
-SPAN_MARGIN = (
-    2 * POP_PASSES * (GUARD_ROUNDS + 1) + 2 * CORRECTION_PASSES * (CORRECTION_ROUNDS + 1) + 2
-)
 KERNEL = np.array([1, 4, 6, 4, 1], dtype=np.float32) / 16
-PROJECTION_SLACK = 0.03  # projection keeps edges within 3% of their range in the clip
-PROJECTION_TOLERANCE = 0.005  # an edge this close to its range counts as inside it
 
 
 @dataclass(frozen=True)
@@ -57,6 +42,7 @@ class Rig:
     largest_acceleration: float  # the clip's largest per-vertex acceleration
     colours: tuple[np.ndarray, ...]  # the edges in classes that share no vertex
     share: np.ndarray  # (E,) the part of an edge's correction each movable end takes
+    params: PlaybackParams
     # Projected crossfade poses of a one-group template, by (from, toward, weight): every
     # duplicate that takes the same transition shares them.
     crossfades: dict = field(default_factory=dict, compare=False)
@@ -75,7 +61,8 @@ class Rig:
         )
 
 
-def rig(template: Template, layer: MotionGraphLayer) -> Rig:
+def rig(template: Template, layer: MotionGraphLayer, params: PlaybackParams | None = None) -> Rig:
+    params = params or PlaybackParams()
     edges = mesh_edges(template)
     points = template.points
     a, b = edges[:, 0], edges[:, 1]
@@ -83,14 +70,15 @@ def rig(template: Template, layer: MotionGraphLayer) -> Rig:
     movable = (np.ptp(points, axis=0).max(axis=1) > 0).astype(np.float32)
     movers = movable[a] + movable[b]
     return Rig(
-        weights=group_weights(template, layer),
+        weights=group_weights(template, layer, params.border_rings),
         edges=edges,
-        shortest=(clip.min(axis=0) if a.size else np.zeros(0)) * (1 - PROJECTION_SLACK),
-        longest=(clip.max(axis=0) if a.size else np.zeros(0)) * (1 + PROJECTION_SLACK),
+        shortest=(clip.min(axis=0) if a.size else np.zeros(0)) * (1 - params.projection_slack),
+        longest=(clip.max(axis=0) if a.size else np.zeros(0)) * (1 + params.projection_slack),
         movable=movable,
         largest_acceleration=largest_acceleration(points),
         colours=edge_colours(edges, template.vertex_count),
         share=np.where(movers > 0, 1.0 / np.maximum(movers, 1), 0.0).astype(np.float32),
+        params=params,
     )
 
 
@@ -109,7 +97,7 @@ def edge_colours(edges: np.ndarray, vertices: int) -> tuple[np.ndarray, ...]:
     return tuple(np.flatnonzero(colour == c) for c in range(int(colour.max(initial=-1)) + 1))
 
 
-def group_weights(template: Template, layer: MotionGraphLayer) -> np.ndarray:
+def group_weights(template: Template, layer: MotionGraphLayer, rings: int) -> np.ndarray:
     """(V, G) how much each group's pose moves each vertex; rows sum to 1."""
     labels = layer.labels
     weights = np.zeros((labels.size, layer.group_count))
@@ -123,7 +111,7 @@ def group_weights(template: Template, layer: MotionGraphLayer) -> np.ndarray:
         template.points[0],
     )
     step = sparse.identity(labels.size) + adjacency
-    for _ in range(BORDER_RINGS):
+    for _ in range(rings):
         weights = step @ weights
         weights /= weights.sum(axis=1, keepdims=True)
     return weights
@@ -159,7 +147,8 @@ def play(
     lo, hi = span or (0, total)
     if not 0 <= lo < hi <= total:
         raise ValueError(f"span {span} is not inside the {total} output frames")
-    start, stop = max(0, lo - SPAN_MARGIN), min(total, hi + SPAN_MARGIN)
+    margin = rig.params.span_margin
+    start, stop = max(0, lo - margin), min(total, hi + margin)
     lines = [tuple(line[start:stop] for line in timelines(plan)) for plan in plans]
     motion = _play(name, template, layer, [p.frames[start:stop] for p in plans], lines, rig)
     if (start, stop) == (lo, hi):
@@ -176,7 +165,7 @@ def play(
 
 def _play(name, template, layer, walks, lines, rig: Rig) -> Motion:
     """play over the frames of the walks (G of (L,)) and their timelines."""
-    weights = rig.weights
+    weights, params = rig.weights, rig.params
     length = walks[0].size
     element_vertex = {
         "vertex": None,
@@ -217,10 +206,12 @@ def _play(name, template, layer, walks, lines, rig: Rig) -> Motion:
         # frame where the mixed poses fold differently: smoothed over time, they do not pop
         # but leave edges a little out of range, so they are made again from there (each
         # round's corrections smaller).
-        reach = 4 * CORRECTION_PASSES + 1  # (a filter: convolve's "same" outgrows short outputs)
+        reach = (
+            4 * params.correction_passes + 1
+        )  # (a filter: convolve's "same" outgrows short outputs)
         mixed = ndimage.maximum_filter1d(mixed.astype(np.uint8), reach, mode="constant") > 0
-        for _ in range(CORRECTION_ROUNDS):
-            points[:] = before + smooth_in_time(points - before, CORRECTION_PASSES)
+        for _ in range(params.correction_rounds):
+            points[:] = before + smooth_in_time(points - before, params.correction_passes)
             before[mixed] = points[mixed]
             points[mixed] = project_edges(points[mixed], rig)
     if mixed.any():
@@ -230,18 +221,18 @@ def _play(name, template, layer, walks, lines, rig: Rig) -> Motion:
         # Three frames in a row that play on from one source frame move as the clip does:
         # a pop can only be next to a mixed frame.
         near = np.flatnonzero(np.convolve(mixed, np.ones(3), mode="same") > 0)
-        smoothed = smooth_pops(points, rig.largest_acceleration, near)
-        for done in range(GUARD_ROUNDS + 1):
+        smoothed = smooth_pops(points, rig, near)
+        for done in range(params.guard_rounds + 1):
             if smoothed.size == 0 or rig.edges.size == 0:
                 break
             points[smoothed] = project_edges(points[smoothed], rig)
-            if done == GUARD_ROUNDS:
+            if done == params.guard_rounds:
                 break
             # Projection moved only those frames: only accelerations next to them changed.
             # (Over the whole array, not a slice of it, whose ends would be clamped: a
             # span plays what the whole output plays.)
             moved = np.unique(smoothed[:, None] + np.arange(-1, 2))
-            smoothed = smooth_pops(points, rig.largest_acceleration, moved)
+            smoothed = smooth_pops(points, rig, moved)
     # Per axis: numpy reduces the middle axis of (L, V, 3) several times slower.
     extents = np.stack(
         [
@@ -316,7 +307,7 @@ def _project_crossfades(points, frames, lines, rig: Rig) -> None:
 
 def project_edges(points: np.ndarray, rig: Rig) -> np.ndarray:
     """Move vertices so that every edge's length lies within its range in the source clip
-    (PROJECTION_SLACK inside the crack limit): passes over each frame until it no longer
+    (projection_slack inside the crack limit): passes over each frame until it no longer
     breaks it, each correcting one colour class of edges after another, each edge both its
     ends (pinned vertices stay). points: (K, V, 3); returns a corrected copy."""
     out = np.array(points, dtype=np.float32, order="C")  # (a copy: points stay apart)
@@ -329,8 +320,8 @@ def project_edges(points: np.ndarray, rig: Rig) -> np.ndarray:
         longest,
         share,
         rig.movable,
-        PROJECTION_PASSES,
-        PROJECTION_TOLERANCE,
+        rig.params.projection_passes,
+        rig.params.projection_tolerance,
     )
     return out
 
@@ -343,17 +334,17 @@ def smooth_in_time(values: np.ndarray, passes: int) -> np.ndarray:
     return values
 
 
-def smooth_pops(points: np.ndarray, largest: float, frames: np.ndarray | None = None):
-    """Where a vertex still accelerates harder than POP_GUARD x the clip's largest (a blend
+def smooth_pops(points: np.ndarray, rig: Rig, frames: np.ndarray | None = None):
+    """Where a vertex still accelerates harder than pop_guard x the clip's largest (a blend
     between timelines that move apart fast), smooth its path over the frames around, in
     place: a local binomial filter, a few passes at most. frames: the only output frames
     that may pop (default: all). Returns the frames it changed."""
-    limit = POP_GUARD * largest
+    limit = rig.params.pop_guard * rig.largest_acceleration
     length = len(points)
     centres = np.arange(1, length - 1) if frames is None else frames
     centres = centres[(centres > 0) & (centres < length - 1)]
     changed = []
-    for _ in range(POP_PASSES):
+    for _ in range(rig.params.pop_passes):
         if centres.size == 0:
             break
         step = points[centres + 1] - 2 * points[centres] + points[centres - 1]

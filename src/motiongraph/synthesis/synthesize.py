@@ -7,7 +7,7 @@ For every group of a template, all its instances are solved together:
    E = C_T + alpha C_C + beta N_T (transition cost, constraint cost, transitions), with its
    own small random spread of transition costs so that duplicates choose differently,
    over a receding horizon that also charges for replaying what it already played; after
-   each transition a walk plays on for at least PLAY_SECONDS (natural motion, not constant
+   each transition a walk plays on for at least play_seconds (natural motion, not constant
    blending);
 2. a global pass, by repeated subsequence replacement: the windows of the output where an
    instance plays what a neighbour plays (within a couple of frames, for half a second or
@@ -31,7 +31,7 @@ depend on order or on the number of workers.
 from __future__ import annotations
 
 import hashlib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -42,27 +42,11 @@ from motiongraph.core.mesh_edges import mesh_edges
 from motiongraph.core.metrics import NEAR_FRAMES, lengths, long_runs, repeated_mask
 from motiongraph.core.stage_data import Template
 from motiongraph.scene.instance import Instance
+from motiongraph.synthesis.params import SynthesisParams
 from motiongraph.synthesis.search import BLOCKED, Edges, best_walks, make_edges
 
-START_TOLERANCE = 0.2  # start frames within this feature distance of the best are drawn from
-BLEND_COST = 0.02  # per frame crossfaded: a blend softens the source's detail
-COST_SPREAD = 0.3  # log-normal spread of each instance's transition costs
-NEIGHBOURS = 4  # nearest duplicates of the same template compared in the global pass
-NEIGHBOUR_PENALTY = 0.6  # per output frame and neighbour playing the same frame
-REPEAT_PENALTY = 0.2  # per output frame replaying, within NEAR_FRAMES, a frame played before
-LEAD_REPEAT = 0.0  # the share of it that the first of several groups pays
-REPEAT_BREAKING = 3.0  # how much dearer a repeat is in the pass that breaks up long ones
-REPEAT_SECONDS = 2.0  # "far away": a repeat of a stretch at least this long is visible
-HORIZON_SECONDS = 6.0  # the first pass solves this far ahead, and keeps half of it
-PLAY_SECONDS = 1.5  # a walk plays on this long after each transition: at most 40 a minute
-WINDOW_SECONDS = 4.0  # the length of a replaced subsequence
-OVERLAP_SECONDS = 0.5  # playing a neighbour's frames this long is visible
-COUPLING_WEIGHT = 0.1  # per output frame, per squared edge length of border mismatch
 UNSOLVED = -1_000_000  # the frame of a walk not solved yet: no frame is near it
 MEMORY_ELEMENTS = 3_000_000  # instances solved per batch: about this many cost entries
-MARGIN_SECONDS = 1.0  # an edit re-solves this far beyond each end of a changed stretch...
-WIDENING = 4  # ...and WIDENING times as far, up to WIDENINGS times, where that is too short
-WIDENINGS = 1
 
 
 @dataclass(frozen=True)
@@ -71,6 +55,7 @@ class Settings:
     transition_weight: float  # beta
     seed: int
     fps: float
+    params: SynthesisParams = field(default_factory=SynthesisParams)  # the method's
 
 
 @dataclass(frozen=True)
@@ -122,8 +107,8 @@ def plan_template(
         [np.ones(length, bool) if e is None else np.asarray(e.changed, bool) for e in earlier]
     )
     active = _dilate(changed, _margin(settings))  # widened in place where needed
-    neighbours = _neighbours(instances)
-    borders = border_costs(template, layer)
+    neighbours = _neighbours(instances, settings.params.neighbours)
+    borders = border_costs(template, layer, settings.params.coupling_weight)
     walks: list[np.ndarray] = []
     per_group = []
     for g, group in enumerate(layer.groups):
@@ -146,7 +131,8 @@ def plan_template(
             active,
             # The first of several groups may replay: the later ones, which pay for replaying
             # only where it does, keep the instance as a whole from repeating.
-            REPEAT_PENALTY * (LEAD_REPEAT if g == 0 and layer.group_count > 1 else 1.0),
+            settings.params.repeat_penalty
+            * (settings.params.lead_repeat if g == 0 and layer.group_count > 1 else 1.0),
         )
         walks.append(np.stack([plan.frames for plan in plans]))
         per_group.append(plans)
@@ -154,16 +140,16 @@ def plan_template(
 
 
 def border_costs(
-    template: Template, layer: MotionGraphLayer
+    template: Template, layer: MotionGraphLayer, weight: float
 ) -> dict[tuple[int, int], tuple[np.ndarray, int]]:
     """For each pair of groups g > h that touch: the (F, F) cost, per output frame, of g
-    playing frame f while h plays f' (COUPLING_WEIGHT x their border's mismatch in squared
-    edge lengths), and the number of border vertices."""
+    playing frame f while h plays f' (weight x their border's mismatch in squared edge
+    lengths), and the number of border vertices."""
     if layer.group_count < 2 or template.face_vertex_counts is None:
         return {}
     edges = mesh_edges(template)
     return {
-        pair: (COUPLING_WEIGHT * mismatch, size)
+        pair: (weight * mismatch, size)
         for pair, (mismatch, size) in border_mismatch(template.points, layer.labels, edges).items()
     }
 
@@ -224,11 +210,12 @@ def _plan_group(
 ) -> list[GroupPlan]:
     count, length = costs.constraint.shape[:2]
     frames = costs.features.shape[0]
+    params = settings.params
     # Transition costs relative to the group's threshold, whatever the template's own scale
     # of frame-to-frame change: at most 1 (+ beta) for a jump between like poses. A jump the
     # analysis accepted for a long, smooth blend shows as that blend: it costs per frame.
     relative = np.minimum(group.costs / max(group.threshold, 1e-9), 1.0)
-    relative += BLEND_COST * group.blends
+    relative += params.blend_cost * group.blends
     edges = make_edges(
         group.kept,
         group.sources,
@@ -237,7 +224,9 @@ def _plan_group(
         group.blends,
         _min_hold(settings, group.kept.size),
     )
-    spread = np.stack([np.exp(COST_SPREAD * r.standard_normal(edges.sources.size)) for r in rngs])
+    spread = np.stack(
+        [np.exp(params.cost_spread * r.standard_normal(edges.sources.size)) for r in rngs]
+    )
     jump_costs = edges.costs[None] * spread + settings.transition_weight
     first = feature_distance(costs.constraint[:, :1], costs.features)[:, 0]  # (N, F)
     first[:, ~edges.playable] = np.inf
@@ -245,7 +234,7 @@ def _plan_group(
     open_starts = np.full((count, frames), BLOCKED)  # every frame a walk may start on
     coupled = costs.coupled
     for n, rng in enumerate(rngs):
-        allowed = np.flatnonzero(first[n] <= first[n].min() + START_TOLERANCE)
+        allowed = np.flatnonzero(first[n] <= first[n].min() + params.start_tolerance)
         open_starts[n, allowed] = 0.0
         # The first group draws its start; later ones start where their border agrees.
         starts[n, allowed if coupled else rng.choice(allowed)] = 0.0
@@ -271,7 +260,7 @@ def _plan_group(
     best = costs.best_distance() if edited.any() else np.zeros((count, length))
     judged = changed & (walks >= 0)  # frames past an earlier end have nothing to compare
     retry, margin = edited.copy(), _margin(settings)
-    for widened in range(WIDENINGS + 1):
+    for widened in range(params.widenings + 1):
         for lo, hi, members in _stretches(free, retry):
             for part in _colour_classes(neighbours, members):
                 _replace(walks, jumps, part, lo, hi, problem)
@@ -279,19 +268,20 @@ def _plan_group(
             _mean(costs.distance_played(walks), judged)
             > _mean(best + 0.5 * (before - best), judged) + 1e-6
         )
-        if widened == WIDENINGS or not retry.any():
+        if widened == params.widenings or not retry.any():
             break
-        margin *= WIDENING
+        margin *= params.widening
         active[retry] = _dilate(changed[retry], margin)
         free[retry] = _free(active[retry], edges.blend)
 
-    window = max(int(WINDOW_SECONDS * settings.fps), 2 * edges.hold + 1)
+    window = max(int(params.window_seconds * settings.fps), 2 * edges.hold + 1)
     # The global pass: re-solve the windows where an instance plays what a neighbour plays
-    # for more than OVERLAP_SECONDS, or replays a REPEAT_SECONDS stretch. (The first pass
+    # for more than overlap_seconds, or replays a repeat_seconds stretch. (The first pass
     # already avoids what neighbours solved before play, so one pass is enough: a second
     # moved no figure past its bar and cost as much again.) Only free frames count and
     # change.
-    overlap, stretch = int(OVERLAP_SECONDS * settings.fps), int(REPEAT_SECONDS * settings.fps)
+    overlap = int(params.overlap_seconds * settings.fps)
+    stretch = int(params.repeat_seconds * settings.fps)
     conflicts = _replayed(walks, costs.lead, stretch, problem.repeat)
     if neighbours.shape[1]:
         same = np.abs(walks[:, None, :] - walks[neighbours]) <= NEAR_FRAMES  # (N, K, L)
@@ -306,7 +296,7 @@ def _plan_group(
     repeats = _replayed(walks, costs.lead, stretch, problem.repeat) & free
     for lo, hi, members in _stretches(repeats, repeats.any(axis=1)):
         for part in _colour_classes(neighbours, members):
-            _replace(walks, jumps, part, lo, hi, problem, REPEAT_BREAKING, far=0)
+            _replace(walks, jumps, part, lo, hi, problem, params.repeat_breaking, far=0)
     blend_of = {
         (int(a), int(b)): int(c)
         for a, b, c in zip(edges.sources, edges.targets, edges.blends, strict=True)
@@ -343,11 +333,11 @@ class _Problem:
 def _min_hold(settings: Settings, frames: int) -> int:
     """Output frames a walk plays on after each transition, at the least (at most a quarter
     of a short clip, whose graph would otherwise have too few ways on)."""
-    return max(1, min(int(round(PLAY_SECONDS * settings.fps)), frames // 4))
+    return max(1, min(int(round(settings.params.play_seconds * settings.fps)), frames // 4))
 
 
 def _margin(settings: Settings) -> int:
-    return max(1, int(round(MARGIN_SECONDS * settings.fps)))
+    return max(1, int(round(settings.params.margin_seconds * settings.fps)))
 
 
 def _free(active: np.ndarray, hold: int) -> np.ndarray:
@@ -417,7 +407,7 @@ def _replace(
     """Re-solve output frames [lo, hi) of these instances with the rest of their walks
     pinned (and, inside the window, the frames that are not free), against what their
     neighbours and their own walks play elsewhere (replaying a frame played more than `far`
-    frames outside the window costs repeat_weight; by default far is REPEAT_SECONDS). A
+    frames outside the window costs repeat_weight; by default far is repeat_seconds). A
     window at the start of the output may also move the walk's first frame, within
     open_starts.
 
@@ -442,8 +432,9 @@ def _replace(
         if chunk.size == 0:
             continue
         costs = problem.costs(chunk, a, b)
-        costs += _neighbour_penalty(walks, chunk, problem.neighbours, a, b, frames)
-        reach = int(REPEAT_SECONDS * problem.settings.fps) if far is None else far
+        costs += _neighbour_penalty(walks, chunk, problem, a, b, frames)
+        reach = int(problem.settings.params.repeat_seconds * problem.settings.fps)
+        reach = reach if far is None else far
         lead = problem.costs.lead[:, chunk]
         weight = repeat_weight * problem.repeat
         costs += weight * _plays_outside(walks[chunk], lead, a, b, frames, reach)
@@ -471,13 +462,13 @@ def _replace(
 
 def _first_pass(walks, jumps, members, problem: _Problem, starts: np.ndarray) -> None:
     """Walks for these unsolved instances, by a search over a receding horizon: each
-    HORIZON_SECONDS window is solved from where the walk so far ends (its last hold
+    horizon_seconds window is solved from where the walk so far ends (its last hold
     pinned), against everything the walk already played (replaying a frame costs
-    REPEAT_PENALTY, so no stretch is played twice where a fresh one serves), and its first
+    repeat_penalty, so no stretch is played twice where a fresh one serves), and its first
     half is kept. Looking a whole window ahead lets a walk set out for frames it needs."""
     edges, fps = problem.edges, problem.settings.fps
     length = walks.shape[1]
-    window = max(int(HORIZON_SECONDS * fps), 2 * edges.hold + 2)
+    window = max(int(problem.settings.params.horizon_seconds * fps), 2 * edges.hold + 2)
     step = window // 2
     stuck = []  # walks a window could not continue (its holds would run past the end)
     for a in range(0, length, step):
@@ -507,7 +498,7 @@ def _horizon(walks, jumps, members, problem: _Problem, starts, a: int, b: int, k
         if chunk.size == 0:
             continue
         costs = problem.costs(chunk, lo, b)
-        costs += _neighbour_penalty(walks, chunk, problem.neighbours, lo, b, frames)
+        costs += _neighbour_penalty(walks, chunk, problem, lo, b, frames)
         if a == 0:
             first = starts[chunk]
         else:
@@ -553,8 +544,9 @@ def feature_distance(constraint: np.ndarray, features: np.ndarray) -> np.ndarray
     return np.sqrt(np.maximum(squared, 0.0))
 
 
-def _neighbour_penalty(walks, chunk, neighbours, a, b, frames) -> np.ndarray:
-    """NEIGHBOUR_PENALTY per neighbour playing within NEAR_FRAMES of frame f at time u."""
+def _neighbour_penalty(walks, chunk, problem: _Problem, a, b, frames) -> np.ndarray:
+    """neighbour_penalty per neighbour playing within NEAR_FRAMES of frame f at time u."""
+    neighbours, cost = problem.neighbours, problem.settings.params.neighbour_penalty
     penalty = np.zeros((chunk.size, b - a, frames), dtype=np.float32)
     rows, times = np.indices((chunk.size, b - a))
     for k in range(neighbours.shape[1]):
@@ -563,7 +555,7 @@ def _neighbour_penalty(walks, chunk, neighbours, a, b, frames) -> np.ndarray:
             near = played + offset
             inside = (near >= 0) & (near < frames)
             # ...so no index repeats within one neighbour and offset, and += is exact.
-            penalty[rows[inside], times[inside], near[inside]] += NEIGHBOUR_PENALTY
+            penalty[rows[inside], times[inside], near[inside]] += cost
     return penalty
 
 
@@ -614,12 +606,12 @@ def _plays_outside(
     return sums[:, :, hi] - sums[:, :, lo]
 
 
-def _neighbours(instances: list[Instance]) -> np.ndarray:
+def _neighbours(instances: list[Instance], count: int) -> np.ndarray:
     """(N, K) indices of each instance's nearest duplicates."""
     positions = np.stack([inst.translations[0] for inst in instances])
     if len(instances) < 2:
         return np.zeros((len(instances), 0), dtype=np.int64)
-    k = min(NEIGHBOURS + 1, len(instances))
+    k = min(count + 1, len(instances))
     _, nearest = cKDTree(positions).query(positions, k=k)
     return np.asarray(nearest).reshape(len(instances), k)[:, 1:]
 

@@ -1,0 +1,81 @@
+"""The method's parameters for planning walks and playing them, with the defaults every
+figure in the README was measured with. Like scikit-learn's estimators' parameters, they
+are plain values checked where work starts; a caller who wants other ones passes its own
+(`Settings(..., params=SynthesisParams(repeat_penalty=0.1))`, `rig(..., PlaybackParams(...))`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class SynthesisParams:
+    """How walks are planned (synthesis/synthesize.py)."""
+
+    start_tolerance: float = 0.2  # start frames within this feature distance of the best
+    blend_cost: float = 0.02  # per frame crossfaded: a blend softens the source's detail
+    cost_spread: float = 0.3  # log-normal spread of each instance's transition costs
+    neighbours: int = 4  # nearest duplicates of the same template compared
+    neighbour_penalty: float = 0.6  # per output frame and neighbour playing the same frame
+    repeat_penalty: float = 0.2  # per output frame replaying a frame played before
+    lead_repeat: float = 0.0  # the share of repeat_penalty the first of several groups pays
+    repeat_breaking: float = 3.0  # how much dearer a repeat is in the pass that breaks them up
+    repeat_seconds: float = 2.0  # a replayed stretch this long is visible
+    horizon_seconds: float = 6.0  # the first pass solves this far ahead, and keeps half
+    play_seconds: float = 1.5  # a walk plays on this long after each transition
+    window_seconds: float = 4.0  # the length of a replaced subsequence
+    overlap_seconds: float = 0.5  # playing a neighbour's frames this long is visible
+    coupling_weight: float = 0.1  # per output frame, per squared edge length of border mismatch
+    margin_seconds: float = 1.0  # an edit re-solves this far beyond each end of a change...
+    widening: int = 4  # ...and this many times as far where that is too short...
+    widenings: int = 1  # ...up to this many times
+
+    def __post_init__(self) -> None:
+        check_non_negative(self)
+
+
+@dataclass(frozen=True)
+class PlaybackParams:
+    """How plans become points (synthesis/playback.py)."""
+
+    border_rings: int = 3  # rings of mesh neighbours over which adjacent groups mix
+    projection_passes: int = 200  # edge projection passes per frame, at most
+    projection_slack: float = 0.03  # edges kept within 3% of their range in the clip
+    projection_tolerance: float = 0.005  # an edge this close to its range counts as inside
+    pop_guard: float = 1.4  # smooth where a vertex accelerates past 1.4x the clip's largest
+    pop_passes: int = 4
+    correction_passes: int = 5  # temporal smoothing of edge projection's corrections...
+    correction_rounds: int = 4  # ...in this many rounds
+    guard_rounds: int = 2  # rounds of projection and pop smoothing after the first smoothing
+
+    def __post_init__(self) -> None:
+        check_non_negative(self)
+
+    @property
+    def span_margin(self) -> int:
+        """Frames played beyond each end of a span: each pass of the pop guard, and of the
+        smoothing of projection's corrections, reads two frames either side of those it
+        changes (and which frames are projected depends on the mixed ones
+        2 x correction_passes away), so past this margin a span plays what the whole
+        output plays."""
+        return (
+            2 * self.pop_passes * (self.guard_rounds + 1)
+            + 2 * self.correction_passes * (self.correction_rounds + 1)
+            + 2
+        )
+
+
+def check_non_negative(params) -> None:
+    """Every parameter is a number >= 0 (ints where the default is one)."""
+    for field in dataclasses.fields(params):
+        value = getattr(params, field.name)
+        kind = type(field.default)
+        if isinstance(value, bool) or not isinstance(value, (int, float) if kind is float else int):
+            raise TypeError(
+                f"The {field.name!r} parameter must be {'a number' if kind is float else 'an int'}"
+                f" >= 0. Got {value!r} instead."
+            )
+        if not value >= 0:
+            raise ValueError(f"The {field.name!r} parameter must be >= 0. Got {value!r} instead.")
