@@ -170,13 +170,30 @@ def test_point_clouds_without_faces_are_analysed():
 
 
 def test_reaching_candidates_jump_from_every_frame_into_every_stretch_of_the_clip():
-    from motiongraph.analysis.transitions import REACH_SPAN, reaching_candidates
+    from motiongraph.analysis import AnalysisParams
+    from motiongraph.analysis.transitions import reaching_candidates
+
+    span = AnalysisParams().reach_span
 
     t = np.arange(120)[:, None]
     points = np.stack([np.sin(t / 7.0), np.cos(t / 11.0), 0 * t], axis=2) * np.ones((1, 4, 1))
     found = reaching_candidates(points, window=1, min_jump=6)
     assert (np.abs(found.targets - found.sources - 1) >= 6).all()
-    stretches = -(-(120 - 2) // REACH_SPAN)
+    stretches = -(-(120 - 2) // span)
     for source in (10, 60, 110):
         mine = found.targets[found.sources == source]
-        assert np.unique((mine - 1) // REACH_SPAN).size >= stretches - 1  # (one is too near)
+        assert np.unique((mine - 1) // span).size >= stretches - 1  # (one is too near)
+
+
+def test_analysis_parameters_are_checked_used_and_keyed():
+    from motiongraph.analysis import AnalysisParams, data_hash
+
+    with pytest.raises(ValueError, match="'min_kept_share' parameter must be >= 0"):
+        AnalysisParams(min_kept_share=-0.1)
+    points, (counts, indices), _ = two_part_sheet()
+    sheet = template(points, counts, indices)
+    assert analyze(sheet).group_count == 2
+    alone = analyze(sheet, params=AnalysisParams(max_groups=1))
+    assert alone.group_count == 1  # no k in [2, 1] to choose from
+    assert alone.data_hash != analyze(sheet).data_hash  # a cached layer is not reused
+    assert data_hash(sheet, AnalysisParams()) == data_hash(sheet)

@@ -8,10 +8,9 @@ import time
 import numpy as np
 
 from motiongraph.analysis.graph import GroupGraph, MotionGraphLayer, build_graph, static_graph
+from motiongraph.analysis.params import AnalysisParams
 from motiongraph.analysis.segment import segment_vertices
 from motiongraph.analysis.transitions import (
-    MAX_HALF_REACH,
-    REACH_BUDGET,
     blend_lengths,
     cost_matrix,
     find_candidates,
@@ -23,12 +22,17 @@ from motiongraph.core.stage_data import Template
 
 # Bump when a change to the analysis makes earlier cached results wrong.
 ANALYSIS_VERSION = 9
-CANDIDATES_PER_FRAME = 4  # the cheapest candidates examined, per frame of the clip
-TRANSITIONS_PER_FRAME = 3  # at most this many leave any one frame: the cheapest
 PROBE_VERTICES = 1500  # vertices on which blends and strain are judged
 ANALYSIS_SEED = 0  # analysis is a property of the template, not of a scene's seed
 
-__all__ = ["ANALYSIS_VERSION", "GroupGraph", "MotionGraphLayer", "analyze", "data_hash"]
+__all__ = [
+    "ANALYSIS_VERSION",
+    "AnalysisParams",
+    "GroupGraph",
+    "MotionGraphLayer",
+    "analyze",
+    "data_hash",
+]
 
 
 def min_jump(window: int) -> int:
@@ -36,10 +40,12 @@ def min_jump(window: int) -> int:
     return max(2 * window + 1, 6)
 
 
-def data_hash(template: Template) -> str:
+def data_hash(template: Template, params: AnalysisParams | None = None) -> str:
     """A hash of everything the analysis of this template depends on."""
     digest = hashlib.sha256()
     digest.update(f"v{ANALYSIS_VERSION}:{template.window}:{template.vertex_groups}:".encode())
+    if params is not None and params != AnalysisParams():  # (the defaults' hash as it was)
+        digest.update(repr(params).encode())
     digest.update(f"{template.components}:".encode())
     for array in (
         template.times,
@@ -54,9 +60,14 @@ def data_hash(template: Template) -> str:
     return digest.hexdigest()
 
 
-def analyze(template: Template, timings: dict[str, float] | None = None) -> MotionGraphLayer:
+def analyze(
+    template: Template,
+    timings: dict[str, float] | None = None,
+    params: AnalysisParams | None = None,
+) -> MotionGraphLayer:
     """The template's motion graph layer: vertex groups by ICA + k-means, then one pruned
     motion graph per group. `timings`, if given, receives seconds per phase."""
+    params = params or AnalysisParams()
     clock = time.perf_counter()
     points = template.points
     frames, vertex_count = points.shape[:2]
@@ -70,6 +81,7 @@ def analyze(template: Template, timings: dict[str, float] | None = None) -> Moti
         vertex_groups=template.vertex_groups,
         components=template.components,
         seed=ANALYSIS_SEED,
+        params=params,
     )
     # Groups play asynchronously even where they share a border (a flag's bands): playback
     # mixes the poses around it and keeps every edge in range, smoothly over time.
@@ -83,28 +95,37 @@ def analyze(template: Template, timings: dict[str, float] | None = None) -> Moti
             groups.append(static_graph(vertices, frames))
             continue
         jump = min_jump(template.window)
-        costs = cost_matrix(group_points, template.window)  # one for both kinds of jump
+        weights = (params.position_weight, params.velocity_weight)
+        costs = cost_matrix(group_points, template.window, weights)  # for both kinds of jump
         candidates = find_candidates(group_points, template.window, jump, costs)
-        candidates = candidates.cheapest(CANDIDATES_PER_FRAME * frames, TRANSITIONS_PER_FRAME)
+        candidates = candidates.cheapest(
+            params.candidates_per_frame * frames, params.transitions_per_frame
+        )
         # Blends are hardest where the motion is largest: on a big group, judge them on its
         # most moving vertices, which keeps the cost independent of the mesh size.
         probe = group_points[:, _most_moving(group_points, PROBE_VERTICES)]
-        blends, _ = blend_lengths(probe, candidates.sources, candidates.targets)
+        blends, _ = blend_lengths(
+            probe,
+            candidates.sources,
+            candidates.targets,
+            params.max_half_blend,
+            params.acceleration_budget,
+        )
         # (Edges a crossfade stretches are pulled back by playback's edge projection, and
         # what a too-short crossfade leaves of a pop is smoothed by its pop guard.)
-        reach = reaching_candidates(group_points, template.window, jump, costs)
+        reach = reaching_candidates(group_points, template.window, jump, costs, params.reach_span)
         reach_blends, smooth = blend_lengths(
-            probe, reach.sources, reach.targets, MAX_HALF_REACH, REACH_BUDGET
+            probe, reach.sources, reach.targets, params.max_half_reach, params.reach_budget
         )
         extra = (reach.subset(np.flatnonzero(smooth)), reach_blends[smooth])
-        graph = build_graph(vertices, frames, candidates, blends, extra)
+        graph = build_graph(vertices, frames, candidates, blends, extra, params)
         groups.append(graph)
     if timings is not None:
         timings["segment"] = segmented - clock
         timings["graphs"] = time.perf_counter() - segmented
     return MotionGraphLayer(
         template=template.path,
-        data_hash=data_hash(template),
+        data_hash=data_hash(template, params),
         times=template.times,
         labels=labels.astype(np.int32),
         components=segmentation.components,

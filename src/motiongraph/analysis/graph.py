@@ -9,10 +9,8 @@ import numpy as np
 from scipy import sparse
 from scipy.sparse import csgraph
 
+from motiongraph.analysis.params import AnalysisParams
 from motiongraph.analysis.transitions import Candidates
-
-RELATIVE_THRESHOLD = 30.0  # accept jumps up to 30x the cost of skipping one frame...
-MIN_KEPT_SHARE = 0.5  # ...or more, until the pruned graph keeps half of the clip
 
 
 @dataclass(frozen=True)
@@ -93,6 +91,7 @@ def build_graph(
     candidates: Candidates,
     blends: np.ndarray,
     extra: tuple[Candidates, np.ndarray] | None = None,
+    params: AnalysisParams | None = None,
 ) -> GroupGraph:
     """Accept the cheapest candidates up to the threshold, more if the graph would keep too
     little of the clip, and the `extra` ones whatever they cost (jumps whose blends were
@@ -100,6 +99,7 @@ def build_graph(
 
     blends: per candidate, its blend length (and per extra candidate).
     """
+    params = params or AnalysisParams()
     if extra is not None and extra[0].costs.size == 0:
         extra = None
     order = np.argsort(candidates.costs, kind="stable")
@@ -110,8 +110,9 @@ def build_graph(
         candidates.natural_cost,
     )
     blends = blends[order]
-    cheap = int(np.count_nonzero(candidates.costs <= RELATIVE_THRESHOLD * candidates.natural_cost))
-    count = _smallest_count(frames, candidates, cheap, extra and extra[0])
+    limit = params.relative_threshold * candidates.natural_cost
+    cheap = int(np.count_nonzero(candidates.costs <= limit))
+    count = _smallest_count(frames, candidates, cheap, extra and extra[0], params.min_kept_share)
     sources, targets = candidates.sources[:count], candidates.targets[:count]
     costs, blends = candidates.costs[:count], blends[:count]
     if extra is not None:
@@ -122,7 +123,7 @@ def build_graph(
     sources, targets = sources[inside], targets[inside]
     costs, blends = costs[inside], blends[inside]
     natural = candidates.natural_cost
-    threshold = RELATIVE_THRESHOLD
+    threshold = params.relative_threshold
     if count > cheap and natural > 0:  # raised to keep enough of the clip
         threshold = float(candidates.costs[:count].max() / natural)
     return GroupGraph(
@@ -137,10 +138,10 @@ def build_graph(
 
 
 def _smallest_count(
-    frames: int, candidates: Candidates, cheap: int, extra: Candidates | None
+    frames: int, candidates: Candidates, cheap: int, extra: Candidates | None, least: float
 ) -> int:
     """The fewest cheapest candidates (at least `cheap`) whose graph, with the extra ones,
-    keeps MIN_KEPT_SHARE.
+    keeps `least` of the clip.
 
     Coverage only grows as edges are added, so a binary search finds it."""
 
@@ -151,14 +152,14 @@ def _smallest_count(
         return float(kept.mean())
 
     total = candidates.costs.size
-    if share(cheap) >= MIN_KEPT_SHARE or cheap >= total:
+    if share(cheap) >= least or cheap >= total:
         return cheap
-    if share(total) < MIN_KEPT_SHARE:
+    if share(total) < least:
         return total
     lo, hi = cheap, total  # share(lo) too small, share(hi) enough
     while hi - lo > 1:
         mid = (lo + hi) // 2
-        if share(mid) >= MIN_KEPT_SHARE:
+        if share(mid) >= least:
             hi = mid
         else:
             lo = mid

@@ -11,17 +11,12 @@ from scipy import linalg, sparse
 from scipy.sparse import csgraph
 from scipy.spatial import cKDTree
 
+from motiongraph.analysis.params import AnalysisParams
 from motiongraph.analysis.transitions import squared_distances
 
 # Automatic choices (the paper leaves them open):
-EXPLAINED_VARIANCE = 0.9  # components: fewest that explain this share of V^'s variance
-MAX_COMPONENTS = 10
 RANK_TOLERANCE = 1e-8  # principal variances below this share of the largest are noise
-MAX_GROUPS = 3  # groups: the k in [2, MAX_GROUPS] with the best silhouette of A's rows
-MIN_SILHOUETTE = 0.25  # below this no split is convincing, and the template is one group
 SILHOUETTE_SAMPLE = 2000
-MIN_GROUP_SHARE = 0.05  # smaller groups merge into a neighbour: too small to move alone
-SMOOTHING_PASSES = 4
 
 
 @dataclass(frozen=True)
@@ -38,6 +33,7 @@ def segment_vertices(
     vertex_groups: int = 0,
     components: int = 0,
     seed: int = 0,
+    params: AnalysisParams | None = None,
 ) -> Segmentation:
     """Split the vertices into groups that move independently.
 
@@ -45,6 +41,7 @@ def segment_vertices(
     rest_points: (V, 3) positions, to join small separate pieces to the nearest group.
     vertex_groups, components: 0 chooses automatically.
     """
+    params = params or AnalysisParams()
     vertices, samples = speed_matrix.shape
     # ICA sees time as samples and vertices as mixed signals: V^.T = S A.T. Whitening by
     # our own SVD (sklearn's divides by zero on low-rank clips, such as a pinned sheet).
@@ -54,8 +51,8 @@ def segment_vertices(
     rank = int(np.count_nonzero(variance > variance[0] * RANK_TOLERANCE)) if sigma.size else 0
     if components == 0:
         explained = np.cumsum(variance) / max(variance.sum(), 1e-300)
-        components = max(2, int(np.searchsorted(explained, EXPLAINED_VARIANCE)) + 1)
-        components = min(components, MAX_COMPONENTS)
+        components = max(2, int(np.searchsorted(explained, params.explained_variance)) + 1)
+        components = min(components, params.max_components)
     # More components than the motion has independent patterns cannot be separated.
     components = min(components, rank)
     if components < 1:
@@ -69,7 +66,7 @@ def segment_vertices(
         mixing = (vt[:components].T * (sigma[:components] / np.sqrt(samples))) @ linalg.pinv(
             unmixing
         )
-        return _group(mixing, adjacency, rest_points, components, vertex_groups, seed)
+        return _group(mixing, adjacency, rest_points, components, vertex_groups, seed, params)
 
 
 def _sklearn():
@@ -98,6 +95,7 @@ def _group(
     components: int,
     vertex_groups: int,
     seed: int,
+    params: AnalysisParams,
 ) -> Segmentation:
     vertices = mixing.shape[0]
     # Cluster by which independent motions drive a vertex, not by how strongly: a blade's
@@ -106,20 +104,22 @@ def _group(
     mixing = mixing / np.where(norms > 0, norms, 1.0)
     silhouettes: dict[int, float] = {}
     if vertex_groups == 0:
-        vertex_groups, silhouettes = _choose_groups(mixing, seed)
+        vertex_groups, silhouettes = _choose_groups(mixing, seed, params)
     vertex_groups = min(vertex_groups, vertices)
     if vertex_groups > 1:
         kmeans = _sklearn().cluster.KMeans(vertex_groups, n_init=4, random_state=seed)
         labels = kmeans.fit_predict(mixing)
     else:
         labels = np.zeros(vertices, dtype=np.int64)
-    labels = make_coherent(labels, adjacency, rest_points)
+    labels = make_coherent(labels, adjacency, rest_points, params)
     return Segmentation(labels.astype(np.int32), components, silhouettes)
 
 
-def _choose_groups(mixing: np.ndarray, seed: int) -> tuple[int, dict[int, float]]:
+def _choose_groups(
+    mixing: np.ndarray, seed: int, params: AnalysisParams
+) -> tuple[int, dict[int, float]]:
     vertices = mixing.shape[0]
-    largest = min(MAX_GROUPS, int(1 / MIN_GROUP_SHARE), vertices - 1)
+    largest = min(params.max_groups, int(1 / max(params.min_group_share, 1e-9)), vertices - 1)
     scores: dict[int, float] = {}
     for k in range(2, largest + 1):
         labels = _sklearn().cluster.KMeans(k, n_init=4, random_state=seed).fit_predict(mixing)
@@ -136,25 +136,29 @@ def _choose_groups(mixing: np.ndarray, seed: int) -> tuple[int, dict[int, float]
     if not scores:
         return 1, scores
     best = max(scores, key=scores.get)
-    return (best if scores[best] >= MIN_SILHOUETTE else 1), scores
+    return (best if scores[best] >= params.min_silhouette else 1), scores
 
 
 def make_coherent(
-    labels: np.ndarray, adjacency: sparse.csr_matrix, rest_points: np.ndarray
+    labels: np.ndarray,
+    adjacency: sparse.csr_matrix,
+    rest_points: np.ndarray,
+    params: AnalysisParams | None = None,
 ) -> np.ndarray:
     """Majority-smooth labels over mesh neighbours, then grow each group's largest part over
     every island too small to move alone and over the group's other parts, so that a group
     is one part of the object. A small group on a separate piece of the mesh joins the
     group nearest to it."""
+    params = params or AnalysisParams()
     labels = np.asarray(labels, dtype=np.int64)
     vertices = labels.size
     adjacency = adjacency.tocsr()
-    for _ in range(SMOOTHING_PASSES):
+    for _ in range(params.smoothing_passes):
         smoothed = _majority(adjacency @ _one_hot(labels) + _one_hot(labels))
         if np.array_equal(smoothed, labels):
             break
         labels = smoothed
-    minimum = max(4, int(np.ceil(MIN_GROUP_SHARE * vertices)))
+    minimum = max(params.min_group_vertices, int(np.ceil(params.min_group_share * vertices)))
     rows, cols = adjacency.nonzero()
     for _ in range(vertices):  # each pass moves an island's border; bounded by its size
         same = labels[rows] == labels[cols]

@@ -18,16 +18,11 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
+from motiongraph.analysis.params import AnalysisParams
 from motiongraph.core.kernels import largest_mismatches
 
-POSITION_WEIGHT = 1.0  # alpha
-VELOCITY_WEIGHT = 1.0  # beta
 MINIMUM_FOOTPRINT = (1, 3)  # local minima along each row: every source frame's best targets
-MAX_HALF_BLEND = 8  # a blend spans at most 2 * 8 + 1 frames...
-MAX_HALF_REACH = 16  # ...or 2 * 16 + 1 for a jump into another part of the clip
-REACH_BUDGET = 0.75  # what a long blend between unlike poses may add: projection adds more
-REACH_SPAN = 24  # from every frame, a jump into each stretch of this many frames is tried
-ACCELERATION_BUDGET = 1.25  # a blend may add 1.25x the group's largest acceleration (a pop: 1.5x)
+DEFAULTS = AnalysisParams()
 
 
 @dataclass(frozen=True)
@@ -69,8 +64,13 @@ def _diagonal_window(matrix: np.ndarray, lo: int, hi: int, start: int, stop: int
     return out
 
 
-def cost_matrix(points: np.ndarray, window: int) -> tuple[np.ndarray, float]:
-    """The windowed cost D over frames [n, F - n - 1], divided by the natural costs.
+def cost_matrix(
+    points: np.ndarray,
+    window: int,
+    weights: tuple[float, float] = (DEFAULTS.position_weight, DEFAULTS.velocity_weight),
+) -> tuple[np.ndarray, float]:
+    """The windowed cost D over frames [n, F - n - 1], divided by the natural costs, with
+    weights (alpha, beta) on its position and velocity terms.
 
     points: (F, Vg, 3) the group's positions. Returns (D, natural cost) where D[a, b] is the
     cost between frames a + n and b + n.
@@ -82,7 +82,7 @@ def cost_matrix(points: np.ndarray, window: int) -> tuple[np.ndarray, float]:
         squared_distances(np.diff(flat, axis=0)), -window, window - 1, window, frames - window
     )
     terms = []
-    for matrix, weight in ((position, POSITION_WEIGHT), (velocity, VELOCITY_WEIGHT)):
+    for matrix, weight in zip((position, velocity), weights, strict=True):
         natural = float(np.median(np.diagonal(matrix, 1)))
         terms.append(weight * matrix / natural if natural > 0 else np.zeros_like(matrix))
     cost = terms[0] + terms[1]
@@ -106,26 +106,30 @@ def find_candidates(
 
 
 def reaching_candidates(
-    points: np.ndarray, window: int, min_jump: int, costs: tuple | None = None
+    points: np.ndarray,
+    window: int,
+    min_jump: int,
+    costs: tuple | None = None,
+    span: int = DEFAULTS.reach_span,
 ) -> Candidates:
-    """From every frame, the cheapest jump into each REACH_SPAN-frame stretch of the clip.
+    """From every frame, the cheapest jump into each `span`-frame stretch of the clip.
 
     The local minima of D join frames of like pose, and in a clip driven by a changing
     force those are frames of like force: a walk on them alone cannot get from a calm
     stretch to a gusty one in time. These reach every part of the clip; the ones a blend of
-    up to 2 * MAX_HALF_REACH + 1 frames keeps smooth are worth having."""
+    up to 2 * max_half_reach + 1 frames keeps smooth are worth having."""
     cost, natural_cost = costs or cost_matrix(points, window)
     size = cost.shape[0]
     offsets = np.arange(size)
     reachable = np.abs(offsets[None] - offsets[:, None]) >= min_jump
-    bins = -(-size // REACH_SPAN)
-    padded = np.full((size, bins * REACH_SPAN), np.inf)
+    bins = -(-size // span)
+    padded = np.full((size, bins * span), np.inf)
     padded[:, :size] = np.where(reachable, cost, np.inf)
-    padded = padded.reshape(size, bins, REACH_SPAN)
+    padded = padded.reshape(size, bins, span)
     best = padded.argmin(axis=2)  # (size, bins)
     found = np.isfinite(np.take_along_axis(padded, best[..., None], axis=2)[..., 0])
     a, b = np.nonzero(found)
-    return _candidates(cost, natural_cost, a, b * REACH_SPAN + best[a, b], window, points.shape[0])
+    return _candidates(cost, natural_cost, a, b * span + best[a, b], window, points.shape[0])
 
 
 def _candidates(cost, natural_cost, a, b, window: int, frames: int) -> Candidates:
@@ -148,8 +152,8 @@ def blend_lengths(
     points: np.ndarray,
     sources: np.ndarray,
     targets: np.ndarray,
-    longest: int = MAX_HALF_BLEND,
-    budget: float = ACCELERATION_BUDGET,
+    longest: int = DEFAULTS.max_half_blend,
+    budget: float = DEFAULTS.acceleration_budget,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Frames of crossfade (odd, centred on the jump) for each transition, and whether it
     keeps under the budget.
@@ -158,7 +162,7 @@ def blend_lengths(
     with a smoothstep weight over 2h + 2 steps. The acceleration it adds is about
     6 |d| / L^2 + 3 |d'| / L, where d is the mismatch between the timelines before and after
     the jump (the pre- and post-playing costs) and L = 2h + 2. h is the shortest half-width
-    that keeps this under ACCELERATION_BUDGET times the group's largest source acceleration,
+    that keeps this under `budget` times the group's largest source acceleration,
     so a close match blends briefly and a looser one over more frames. Where no h up to
     `longest` (or the room the clip's ends leave) keeps under it, the blend is the longest
     there is room for, and playback's pop guard smooths what is left.

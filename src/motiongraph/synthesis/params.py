@@ -6,8 +6,9 @@ are plain values checked where work starts; a caller who wants other ones passes
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
+
+from motiongraph.core.params import check_non_negative
 
 
 @dataclass(frozen=True)
@@ -65,17 +66,3 @@ class PlaybackParams:
             + 2 * self.correction_passes * (self.correction_rounds + 1)
             + 2
         )
-
-
-def check_non_negative(params) -> None:
-    """Every parameter is a number >= 0 (ints where the default is one)."""
-    for field in dataclasses.fields(params):
-        value = getattr(params, field.name)
-        kind = type(field.default)
-        if isinstance(value, bool) or not isinstance(value, (int, float) if kind is float else int):
-            raise TypeError(
-                f"The {field.name!r} parameter must be {'a number' if kind is float else 'an int'}"
-                f" >= 0. Got {value!r} instead."
-            )
-        if not value >= 0:
-            raise ValueError(f"The {field.name!r} parameter must be >= 0. Got {value!r} instead.")
