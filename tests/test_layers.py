@@ -47,9 +47,6 @@ def test_the_usd_package_does_load_pxr():
     assert "pxr.Plug" in _loaded_pxr(["motiongraph.usd"])
 
 
-# Functions allowed past the limit until their owner splits them (synthesis is being
-# reworked; its first pass is split there).
-LONG_FUNCTIONS_ALLOWED = {"synthesis/synthesize.py:_plan_group"}
 MAX_FUNCTION_LINES = 80
 
 
@@ -64,6 +61,6 @@ def test_no_function_in_src_is_over_80_lines():
             if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
                 lines = node.end_lineno - node.lineno + 1
                 name = f"{file.relative_to(package).as_posix()}:{node.name}"
-                if lines > MAX_FUNCTION_LINES and name not in LONG_FUNCTIONS_ALLOWED:
+                if lines > MAX_FUNCTION_LINES:
                     long.append(f"{name} ({lines} lines)")
     assert long == []

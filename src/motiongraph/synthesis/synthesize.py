@@ -208,36 +208,16 @@ def _plan_group(
     active: np.ndarray,
     repeat: float,
 ) -> list[GroupPlan]:
+    """One group's plans for every instance: a first pass for the new walks, re-solving
+    the edited ones, the global pass against neighbours and replays, and a last pass that
+    breaks up what replays remain."""
     count, length = costs.constraint.shape[:2]
-    frames = costs.features.shape[0]
-    params = settings.params
-    # Transition costs relative to the group's threshold, whatever the template's own scale
-    # of frame-to-frame change: at most 1 (+ beta) for a jump between like poses. A jump the
-    # analysis accepted for a long, smooth blend shows as that blend: it costs per frame.
-    relative = np.minimum(group.costs / max(group.threshold, 1e-9), 1.0)
-    relative += params.blend_cost * group.blends
-    edges = make_edges(
-        group.kept,
-        group.sources,
-        group.targets,
-        relative,
-        group.blends,
-        _min_hold(settings, group.kept.size),
-    )
+    edges = _edges(group, settings)
     spread = np.stack(
-        [np.exp(params.cost_spread * r.standard_normal(edges.sources.size)) for r in rngs]
+        [np.exp(settings.params.cost_spread * r.standard_normal(edges.sources.size)) for r in rngs]
     )
     jump_costs = edges.costs[None] * spread + settings.transition_weight
-    first = feature_distance(costs.constraint[:, :1], costs.features)[:, 0]  # (N, F)
-    first[:, ~edges.playable] = np.inf
-    starts = np.full((count, frames), BLOCKED)
-    open_starts = np.full((count, frames), BLOCKED)  # every frame a walk may start on
-    coupled = costs.coupled
-    for n, rng in enumerate(rngs):
-        allowed = np.flatnonzero(first[n] <= first[n].min() + params.start_tolerance)
-        open_starts[n, allowed] = 0.0
-        # The first group draws its start; later ones start where their border agrees.
-        starts[n, allowed if coupled else rng.choice(allowed)] = 0.0
+    starts, open_starts = _starts(costs, edges, rngs, settings.params.start_tolerance)
     unsolved = np.array([plan is None for plan in earlier])
     edited = ~unsolved & changed.any(axis=1)
     free = _free(active & (unsolved | edited)[:, None], edges.blend)
@@ -252,19 +232,61 @@ def _plan_group(
     # neighbours solved before it play (an unsolved walk is far from every frame).
     for members in _colour_classes(neighbours, np.flatnonzero(unsolved)):
         _first_pass(walks, jumps, members, problem, starts)
-    # An edited walk is re-solved over each stretch of its free frames, first of all. Where
-    # it cannot close half the gap from its earlier walk to the best frames for its changed
-    # constraint (its graph needs a longer run-up to get there), the margin is widened.
-    # (A later group follows its border with the earlier ones more than the constraint.)
+    _resolve_edits(walks, jumps, problem, edited, changed, active)
+    _global_pass(walks, jumps, problem)
+    return _plans(walks, jumps, edges, earlier, free)
+
+
+def _edges(group: GroupGraph, settings: Settings) -> Edges:
+    """The group's graph as the search walks it. Transition costs are relative to the
+    group's threshold, whatever the template's own scale of frame-to-frame change: at most
+    1 (+ beta) for a jump between like poses. A jump the analysis accepted for a long,
+    smooth blend shows as that blend: it costs per frame."""
+    relative = np.minimum(group.costs / max(group.threshold, 1e-9), 1.0)
+    relative += settings.params.blend_cost * group.blends
+    return make_edges(
+        group.kept,
+        group.sources,
+        group.targets,
+        relative,
+        group.blends,
+        _min_hold(settings, group.kept.size),
+    )
+
+
+def _starts(costs: FrameCosts, edges: Edges, rngs, tolerance: float):
+    """(N, F) start costs of each walk, and (N, F) every frame it may start on: the frames
+    within `tolerance` of the best feature at the first output frame. The first group
+    draws its start among them; later ones start where their border agrees."""
+    count, frames = costs.constraint.shape[0], costs.features.shape[0]
+    first = feature_distance(costs.constraint[:, :1], costs.features)[:, 0]  # (N, F)
+    first[:, ~edges.playable] = np.inf
+    starts = np.full((count, frames), BLOCKED)
+    open_starts = np.full((count, frames), BLOCKED)
+    coupled = costs.coupled
+    for n, rng in enumerate(rngs):
+        allowed = np.flatnonzero(first[n] <= first[n].min() + tolerance)
+        open_starts[n, allowed] = 0.0
+        starts[n, allowed if coupled else rng.choice(allowed)] = 0.0
+    return starts, open_starts
+
+
+def _resolve_edits(walks, jumps, problem: _Problem, edited, changed, active) -> None:
+    """Re-solve each edited walk over each stretch of its free frames. Where it cannot
+    close half the gap from its earlier walk to the best frames for its changed constraint
+    (its graph needs a longer run-up to get there), the margin is widened. (A later group
+    follows its border with the earlier ones more than the constraint.)"""
+    costs, free, neighbours = problem.costs, problem.free, problem.neighbours
+    params = problem.settings.params
     before = costs.distance_played(walks)
-    best = costs.best_distance() if edited.any() else np.zeros((count, length))
+    best = costs.best_distance() if edited.any() else np.zeros(walks.shape)
     judged = changed & (walks >= 0)  # frames past an earlier end have nothing to compare
-    retry, margin = edited.copy(), _margin(settings)
+    retry, margin = edited.copy(), _margin(problem.settings)
     for widened in range(params.widenings + 1):
         for lo, hi, members in _stretches(free, retry):
             for part in _colour_classes(neighbours, members):
                 _replace(walks, jumps, part, lo, hi, problem)
-        retry &= (not coupled) & (
+        retry &= (not costs.coupled) & (
             _mean(costs.distance_played(walks), judged)
             > _mean(best + 0.5 * (before - best), judged) + 1e-6
         )
@@ -272,17 +294,22 @@ def _plan_group(
             break
         margin *= params.widening
         active[retry] = _dilate(changed[retry], margin)
-        free[retry] = _free(active[retry], edges.blend)
+        free[retry] = _free(active[retry], problem.edges.blend)
 
-    window = max(int(params.window_seconds * settings.fps), 2 * edges.hold + 1)
-    # The global pass: re-solve the windows where an instance plays what a neighbour plays
-    # for more than overlap_seconds, or replays a repeat_seconds stretch. (The first pass
-    # already avoids what neighbours solved before play, so one pass is enough: a second
-    # moved no figure past its bar and cost as much again.) Only free frames count and
-    # change.
+
+def _global_pass(walks, jumps, problem: _Problem) -> None:
+    """Re-solve the windows where an instance plays what a neighbour plays for more than
+    overlap_seconds, or replays a repeat_seconds stretch. (The first pass already avoids
+    what neighbours solved before play, so one pass is enough: a second moved no figure
+    past its bar and cost as much again.) Only free frames count and change. Then re-solve
+    each replay left on its own (its first playing stays outside the window, where playing
+    it again costs), with repeats dearer."""
+    settings, free, neighbours = problem.settings, problem.free, problem.neighbours
+    params, lead = settings.params, problem.costs.lead
+    window = max(int(params.window_seconds * settings.fps), 2 * problem.edges.hold + 1)
     overlap = int(params.overlap_seconds * settings.fps)
     stretch = int(params.repeat_seconds * settings.fps)
-    conflicts = _replayed(walks, costs.lead, stretch, problem.repeat)
+    conflicts = _replayed(walks, lead, stretch, problem.repeat)
     if neighbours.shape[1]:
         same = np.abs(walks[:, None, :] - walks[neighbours]) <= NEAR_FRAMES  # (N, K, L)
         conflicts |= long_runs(same, overlap).any(axis=1)
@@ -291,19 +318,21 @@ def _plan_group(
         moving = np.flatnonzero(conflicts[:, clo:chi].any(axis=1))
         for members in _colour_classes(neighbours, moving):
             _replace(walks, jumps, members, lo, hi, problem)
-    # The last pass re-solves each replay on its own (its first playing stays outside the
-    # window, where playing it again costs), with repeats dearer.
-    repeats = _replayed(walks, costs.lead, stretch, problem.repeat) & free
+    repeats = _replayed(walks, lead, stretch, problem.repeat) & free
     for lo, hi, members in _stretches(repeats, repeats.any(axis=1)):
         for part in _colour_classes(neighbours, members):
             _replace(walks, jumps, part, lo, hi, problem, params.repeat_breaking, far=0)
+
+
+def _plans(walks, jumps, edges: Edges, earlier, free) -> list[GroupPlan]:
+    """The walks as plans (an earlier plan none of whose frames was free, as it was)."""
     blend_of = {
         (int(a), int(b)): int(c)
         for a, b, c in zip(edges.sources, edges.targets, edges.blends, strict=True)
     }
     return [
         plan
-        if plan is not None and not free[n].any()  # kept as it was
+        if plan is not None and not free[n].any()
         else GroupPlan(
             walks[n],
             jumps[n],
