@@ -32,6 +32,9 @@ def test_layer_shows_groups_in_usdview_terms(tmp_path):
     analyze_stage(make_stage(tmp_path, frames=90), out)
     stage = Usd.Stage.Open(str(out))
     prim = stage.GetPrimAtPath("/Templates/Sheet")
+    display = prim.GetVariantSets().GetVariantSet("motionGraphDisplay")
+    assert display.GetVariantSelection() == "none"  # the debug display is opted into
+    display.SetVariantSelection("groups")
     imageable = UsdGeom.Imageable(prim)
     subsets = UsdGeom.Subset.GetGeomSubsets(imageable, familyName="motionGraph:vertexGroups")
     assert subsets and all(s.GetElementTypeAttr().Get() == "point" for s in subsets)

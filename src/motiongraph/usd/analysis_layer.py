@@ -1,21 +1,28 @@
 """The analysis layer: each template's vertex groups and motion graphs, as USD.
 
 The layer is an overlay on the input stage: it sublayers the input by relative path and
-adds, over each template prim,
+adds, over each template prim, a variant set motionGraphDisplay whose variant `groups` holds
 
 - a GeomSubset per vertex group (elementType point, family motionGraph:vertexGroups, a
   partition), carrying that group's motion graph as motionGraph:analysis:* attributes;
 - primvars:displayColor per vertex, one colour per group, so usdview shows the groups;
-- motionGraph:analysis:hash, the hash of the template data the analysis was made from.
+- motionGraph:analysis:hash, the hash of the template data the analysis was made from;
 
-Frames are written as the template's time codes. Opening the layer shows the input with its
-groups coloured; reading it back gives the same MotionGraphLayer as the analysis made.
+and whose variant `none`, the one selected, holds nothing. So composing this layer instead
+of the input gives instances that look as the input's do (they reference the templates:
+the debug colours and subsets would otherwise come along), and a TD who wants to see the
+groups selects `groups`. The analysis is read under `groups` whatever is selected.
+
+Frames are written as the template's time codes. Reading the layer back gives the same
+MotionGraphLayer as the analysis made.
 """
 
 from __future__ import annotations
 
 import colorsys
+import contextlib
 import os
+from collections.abc import Iterator
 
 import numpy as np
 from pxr import Sdf, Usd, UsdGeom, Vt
@@ -26,6 +33,8 @@ from motiongraph.usd.files import atomic_layer, check_not_input, provenance, rel
 FAMILY = "motionGraph:vertexGroups"
 PREFIX = "motionGraph:analysis:"
 HASH = PREFIX + "hash"
+DISPLAY = "motionGraphDisplay"  # the variant set that holds the analysis
+SHOWN, HIDDEN = "groups", "none"  # its variants; HIDDEN is selected
 
 
 def group_colors(count: int) -> np.ndarray:
@@ -54,8 +63,7 @@ def write_analysis_layer(
 
 
 def _write_template(layer: Sdf.Layer, prim: Usd.Prim, analysis: MotionGraphLayer) -> None:
-    path = Sdf.Path(analysis.template)
-    spec = Sdf.CreatePrimInLayer(layer, path)
+    spec = _display_variant(Sdf.CreatePrimInLayer(layer, Sdf.Path(analysis.template)))
     _attribute(spec, HASH, Sdf.ValueTypeNames.String, analysis.data_hash)
     _attribute(spec, PREFIX + "components", Sdf.ValueTypeNames.Int, analysis.components)
     _attribute(
@@ -111,8 +119,49 @@ def _write_template(layer: Sdf.Layer, prim: Usd.Prim, analysis: MotionGraphLayer
         _attribute(subset, PREFIX + "static", Sdf.ValueTypeNames.Bool, group.static)
 
 
+def _display_variant(spec: Sdf.PrimSpec) -> Sdf.PrimSpec:
+    """The prim spec of the `groups` variant of a new motionGraphDisplay variant set on
+    spec, with `none` (empty) selected."""
+    variants = Sdf.VariantSetSpec(spec, DISPLAY)
+    spec.variantSetNameList.Prepend(DISPLAY)
+    Sdf.VariantSpec(variants, HIDDEN)
+    shown = Sdf.VariantSpec(variants, SHOWN)
+    spec.variantSelections[DISPLAY] = HIDDEN
+    return shown.primSpec
+
+
 def read_analysis(prim: Usd.Prim, times: np.ndarray, data_hash: str) -> MotionGraphLayer | None:
     """The analysis stored on a template prim, or None when there is none or it is stale."""
+    with _shown(prim) as prim:
+        return _read_analysis(prim, times, data_hash)
+
+
+@contextlib.contextmanager
+def _shown(prim: Usd.Prim) -> Iterator[Usd.Prim]:
+    """The prim with its motionGraphDisplay variant `groups` selected while the block runs
+    (in the stage's session layer, cleared afterwards). A layer of an earlier version,
+    without the variant set, holds the analysis on the prim itself."""
+    variants = prim.GetVariantSets()
+    if not variants.HasVariantSet(DISPLAY):
+        yield prim
+        return
+    if variants.GetVariantSet(DISPLAY).GetVariantSelection() == SHOWN:
+        yield prim
+        return
+    stage, path = prim.GetStage(), prim.GetPath()
+    session = stage.GetSessionLayer()
+    with Usd.EditContext(stage, session):
+        variants.GetVariantSet(DISPLAY).SetVariantSelection(SHOWN)
+    try:
+        yield stage.GetPrimAtPath(path)
+    finally:
+        with Usd.EditContext(stage, session):
+            selection = stage.GetPrimAtPath(path).GetVariantSets().GetVariantSet(DISPLAY)
+            selection.ClearVariantSelection()
+        session.RemoveInertSceneDescription()
+
+
+def _read_analysis(prim: Usd.Prim, times: np.ndarray, data_hash: str) -> MotionGraphLayer | None:
     stored = prim.GetAttribute(HASH)
     if not stored or stored.Get() != data_hash:
         return None

@@ -1,0 +1,65 @@
+"""Issue 15: outputs that drop into shots, and no silent surprises."""
+
+from __future__ import annotations
+
+import numpy as np
+from pxr import Usd, UsdGeom
+from stages import instance_prims, make_stage
+
+from motiongraph.analyze_stage import analyze_stage
+from motiongraph.compose_stage import compose_stage
+
+BLUE = (0.1, 0.2, 0.9)
+
+
+def _colours(file) -> dict[str, np.ndarray]:
+    stage = Usd.Stage.Open(str(file))
+    return {
+        p.GetName(): np.asarray(
+            UsdGeom.PrimvarsAPI(p).GetPrimvar("displayColor").ComputeFlattened()
+        )
+        for p in instance_prims(stage)
+    }
+
+
+def test_instances_from_the_analysis_layer_look_as_from_the_stage(tmp_path):
+    stage_file = make_stage(tmp_path, frames=60)
+    stage = Usd.Stage.Open(str(stage_file))
+    UsdGeom.Gprim(stage.GetPrimAtPath("/Templates/Sheet")).CreateDisplayColorAttr([BLUE])
+    stage.Save()
+    analysis = tmp_path / "analysis.usdc"
+    analyze_stage(stage_file, analysis)
+    compose_stage(stage_file, tmp_path / "from_stage.usda", frames=24)
+    compose_stage(analysis, tmp_path / "from_analysis.usda", frames=24)
+
+    from_stage, from_analysis = (
+        _colours(tmp_path / "from_stage.usda"),
+        _colours(tmp_path / "from_analysis.usda"),
+    )
+    assert sorted(from_stage) == sorted(from_analysis) and len(from_stage) == 4
+    for name, colours in from_analysis.items():
+        np.testing.assert_allclose(colours, [BLUE], rtol=1e-6)
+        np.testing.assert_array_equal(colours, from_stage[name])
+    composed = Usd.Stage.Open(str(tmp_path / "from_analysis.usda"))
+    for prim in instance_prims(composed):
+        assert not [c for c in prim.GetChildren() if c.IsA(UsdGeom.Subset)], prim.GetPath()
+        assert not prim.HasAttribute("motionGraph:analysis:hash")
+
+
+def test_the_group_display_is_opt_in_and_the_analysis_reads_under_either(tmp_path):
+    stage_file = make_stage(tmp_path, frames=60)
+    analysis = tmp_path / "analysis.usda"
+    made = analyze_stage(stage_file, analysis)
+    stage = Usd.Stage.Open(str(analysis))
+    prim = stage.GetPrimAtPath("/Templates/Sheet")
+    assert not UsdGeom.PrimvarsAPI(prim).GetPrimvar("displayColor").HasValue()
+    display = prim.GetVariantSets().GetVariantSet("motionGraphDisplay")
+    assert display.GetVariantNames() == ["groups", "none"]
+    display.SetVariantSelection("groups")
+    assert len(UsdGeom.PrimvarsAPI(prim).GetPrimvar("displayColor").Get()) == 40
+    stage.GetRootLayer().Save()
+    again = analyze_stage(analysis)  # selected "groups" by the TD: still reused
+    assert again.reused == {"/Templates/Sheet"}
+    np.testing.assert_array_equal(
+        again.layers["/Templates/Sheet"].labels, made.layers["/Templates/Sheet"].labels
+    )
