@@ -86,7 +86,8 @@ def test_set_a_key_at_a_new_time_keeps_the_earlier_keys(scene):
     assert run("set", WIND, "--time", "75", "--position", "0", "5", "0") == 0
     assert list(keys(layer, WIND, "motionGraph:force")) == [1, 25, 50]
     assert keys(layer, WIND, "motionGraph:force")[1] == pytest.approx((0.1, 0, 0))
-    assert keys(layer, WIND, "xformOp:translate") == {75: (0, 5, 0)}
+    # The constant translate is kept as a key at the stage's start (time 1).
+    assert keys(layer, WIND, "xformOp:translate") == {1: (0, 0, 0), 75: (0, 5, 0)}
 
 
 def test_set_without_time_makes_a_constant_and_radius_is_never_keyed(scene, capsys):
@@ -127,7 +128,7 @@ def test_remove_time_erases_exactly_that_key(scene, capsys):
         f"wrote {layer}: {WIND} key at time 50 removed from force and position"
     )
     assert keys(layer, WIND, "motionGraph:force") == {1: (0.5, 0, 0)}
-    assert keys(layer, WIND, "xformOp:translate") == {25: (3, 0, 0)}
+    assert keys(layer, WIND, "xformOp:translate") == {1: (0, 0, 0), 25: (3, 0, 0)}
     # The only key left: erasing it leaves its value, rather than the input's keys.
     assert run("remove", WIND, "--time", "1") == 0
     assert keys(layer, WIND, "motionGraph:force") == {}

@@ -7,6 +7,7 @@ from pxr import Usd, UsdGeom
 from stages import instance_prims, make_stage
 
 from motiongraph.analyze_stage import analyze_stage
+from motiongraph.cli import main
 from motiongraph.compose_stage import compose_stage
 
 BLUE = (0.1, 0.2, 0.9)
@@ -63,3 +64,26 @@ def test_the_group_display_is_opt_in_and_the_analysis_reads_under_either(tmp_pat
     np.testing.assert_array_equal(
         again.layers["/Templates/Sheet"].labels, made.layers["/Templates/Sheet"].labels
     )
+
+
+def test_the_first_key_keeps_an_arrows_constant_at_the_stages_start(tmp_path, capsys):
+    stage_file = make_stage(tmp_path, frames=60)
+    edit = tmp_path / "edit.usda"
+    base = [str(stage_file), "/World/Gust", "-o", str(edit)]
+    assert main(["arrow", "add", *base, "--force", "0", "0", "0.8"]) == 0
+    capsys.readouterr()
+    assert main(["arrow", "set", *base, "--time", "60", "--force", "0", "0", "0.2"]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert len(lines) == 1
+    assert "constant force (0, 0, 0.8) is kept as a key at time 1, the stage's start" in lines[0]
+    edited = Usd.Stage.Open(str(edit))
+    force = edited.GetPrimAtPath("/World/Gust").GetAttribute("motionGraph:force")
+    assert force.GetTimeSamples() == [1.0, 60.0]
+    np.testing.assert_allclose(force.Get(1), (0, 0, 0.8), atol=1e-6)
+    np.testing.assert_allclose(force.Get(60), (0, 0, 0.2), atol=1e-6)
+    # A second key finds keys already: nothing more to keep, nothing said.
+    assert main(["arrow", "set", *base, "--time", "80", "--force", "0", "0", "0.4"]) == 0
+    assert "kept" not in capsys.readouterr().out
+    edited = Usd.Stage.Open(str(edit))
+    force = edited.GetPrimAtPath("/World/Gust").GetAttribute("motionGraph:force")
+    assert force.GetTimeSamples() == [1.0, 60.0, 80.0]

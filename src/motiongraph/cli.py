@@ -322,8 +322,9 @@ def arrow_add_command(stage: str, prim_path: str, layer: str, in_place: bool, **
 
 @_arrow_command(
     "set",
-    "Key --position and --force at time code T, keeping their other keys. Without it, "
-    "they become constant values (replacing any keys).",
+    "Key --position and --force at time code T, keeping their other keys (a constant value "
+    "is kept as a key at the stage's start). Without it, they become constant values "
+    "(replacing any keys).",
     values=True,
 )
 def arrow_set_command(stage: str, prim_path: str, layer: str, in_place: bool, **values) -> None:

@@ -90,7 +90,12 @@ def set_arrow(
         notes = []
         for name, attr, value in edits:
             if time is not None:
-                _set_key(attr, value, time)
+                kept = _set_key(attr, value, time)
+                if kept is not None:
+                    notes.append(
+                        f"its constant {name} {_vector(kept)} is kept as a key at time "
+                        f"{stage.GetStartTimeCode():g}, the stage's start"
+                    )
                 continue
             replaced = _set_constant(attr, value)
             if replaced:
@@ -244,9 +249,18 @@ def _code(time: float | None) -> Usd.TimeCode:
     return Usd.TimeCode.Default() if time is None else Usd.TimeCode(time)
 
 
-def _set_key(attr: Usd.Attribute, value, time: float) -> None:
+def _set_key(attr: Usd.Attribute, value, time: float) -> Vector | None:
+    """Key value at time. The first key of an attribute with an authored constant would
+    hide that constant at every time (USD takes keys over a default), so the constant is
+    keyed first at the stage's start time code; it is returned when so."""
+    start = attr.GetStage().GetStartTimeCode()
+    constant = None
+    if not attr.GetNumTimeSamples() and attr.HasAuthoredValue() and time != start:
+        constant = tuple(float(v) for v in attr.Get())
+        attr.Set(attr.Get(), Usd.TimeCode(start))
     _own_keys(attr)
     attr.Set(value, _code(time))
+    return constant
 
 
 def _set_constant(attr: Usd.Attribute, value) -> int:
