@@ -9,6 +9,7 @@ from stages import instance_prims, make_stage
 from motiongraph.analyze_stage import analyze_stage
 from motiongraph.cli import main
 from motiongraph.compose_stage import compose_stage
+from motiongraph.edits import Edit
 
 BLUE = (0.1, 0.2, 0.9)
 
@@ -87,3 +88,18 @@ def test_the_first_key_keeps_an_arrows_constant_at_the_stages_start(tmp_path, ca
     edited = Usd.Stage.Open(str(edit))
     force = edited.GetPrimAtPath("/World/Gust").GetAttribute("motionGraph:force")
     assert force.GetTimeSamples() == [1.0, 60.0, 80.0]
+
+
+def test_the_edit_summary_speaks_in_time_codes():
+    edit = Edit(spans={"Sheet_0000": (333, 357), "Sheet_0001": (340, 480)})
+    assert "re-synthesized (time codes 334-480)" in edit.describe(1.0)
+    assert "(time codes 1334-1480)" in edit.describe(1001.0)
+
+
+def test_compose_and_evaluate_say_the_output_time_codes(tmp_path, capsys):
+    stage_file = make_stage(tmp_path, frames=60)
+    out = tmp_path / "crowd.usda"
+    assert main(["compose", str(stage_file), "-o", str(out), "--frames", "24", "-q"]) == 0
+    assert "4 instances x 24 frames (time codes 1-24)" in capsys.readouterr().out
+    assert main(["evaluate", str(out)]) == 0
+    assert "x 24 frames (time codes 1-24) at 24 fps" in capsys.readouterr().out

@@ -158,7 +158,8 @@ def compose_command(
 def _compose_summary(output: str, result) -> str:
     phases = ", ".join(f"{name} {value:.2f} s" for name, value in result.seconds.items())
     return (
-        f"wrote {output}: {result.instances} instances x {result.frames} frames in "
+        f"wrote {output}: {result.instances} instances x {result.frames} frames (time codes "
+        f"{result.start:g}-{result.start + result.frames - 1:g}) in "
         f"{result.layers} layers, {result.bytes_written / 1e6:.1f} MB ({phases}); "
         f"{result.redone}"
     )

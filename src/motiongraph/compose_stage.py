@@ -56,6 +56,7 @@ class ComposeResult:
     seconds: dict[str, float] = field(default_factory=dict)
     redone: str = ""  # what was composed afresh, or what an edit reused and redid
     replayed: dict[str, tuple[int, int]] = field(default_factory=dict)  # edited: frames
+    start: float = 0.0  # the time code of the first output frame
 
 
 @dataclass(frozen=True)
@@ -233,9 +234,11 @@ def _compose(file, output, frames, seed, pool, fresh, command, progress) -> Comp
         redone = f"composed afresh ({reason})"
     else:
         linked = sum(job.same_as is not None for job in jobs)
-        redone = f"edited: {edit.describe()}; {linked} of {len(jobs)} chunks reused"
+        redone = f"edited: {edit.describe(times[0])}; {linked} of {len(jobs)} chunks reused"
     spans = {} if edit is None else edit.spans
-    return ComposeResult(len(instances), length, len(jobs) + 1, total, seconds, redone, spans)
+    return ComposeResult(
+        len(instances), length, len(jobs) + 1, total, seconds, redone, spans, float(times[0])
+    )
 
 
 def _jobs(files, instances, plans, edit, state, earlier_folder, length) -> list[ChunkJob]:

@@ -75,12 +75,14 @@ class Edit:
             lo, hi = int(frames[0]) - SPAN_MARGIN, int(frames[-1]) + 1 + SPAN_MARGIN
             self.spans[name] = (max(0, lo), min(differs.size, hi))
 
-    def describe(self) -> str:
+    def describe(self, start: float = 0.0) -> str:
+        """One line of what the edit kept and redid; frames said as time codes, the
+        output's first frame being `start` (spans are 0-based output frames)."""
         parts = [f"{len(self.kept)} kept", f"{len(self.edited)} re-synthesized"]
         if self.spans:
             lo = min(lo for lo, _ in self.spans.values())
             hi = max(hi for _, hi in self.spans.values())
-            parts[-1] += f" (output frames {lo}-{hi - 1})"
+            parts[-1] += f" (time codes {start + lo:g}-{start + hi - 1:g})"
         parts.append(f"{len(self.new)} new")
         if self.removed:
             parts.append(f"{len(self.removed)} removed")

@@ -203,6 +203,7 @@ def evaluate(output: str | os.PathLike) -> dict:
         "input": out.input_file,
         "inputChanged": out.input_changed,
         "frames": out.frames,
+        "timeRange": [float(out.times[0]), float(out.times[-1])],
         "timeCodesPerSecond": fps,
         "seed": out.settings.seed,
         "constraintWeight": out.settings.constraint_weight,
@@ -421,7 +422,8 @@ def format_table(report: dict) -> str:
     """The report as text: a table per template and overall, then the notes."""
     lines = [
         f"{report['file']}: {report['overall']['instances']} instances x {report['frames']} "
-        f"frames at {report['timeCodesPerSecond']:g} fps, seed {report['seed']} "
+        f"frames (time codes {report['timeRange'][0]:g}-{report['timeRange'][1]:g}) at "
+        f"{report['timeCodesPerSecond']:g} fps, seed {report['seed']} "
         f"(input {report['input']})"
     ]
     width = max(len(title) for _, title, *_ in FIGURES)
