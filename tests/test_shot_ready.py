@@ -2,16 +2,28 @@
 
 from __future__ import annotations
 
-import numpy as np
-from pxr import Usd, UsdGeom
-from stages import instance_prims, make_stage
+import dataclasses
+import json
 
+import numpy as np
+import pytest
+from pxr import Usd, UsdGeom
+from stages import define_template, instance_prims, make_stage
+
+from motiongraph.analysis import analyze
+from motiongraph.analysis.honoured import unhonoured
 from motiongraph.analyze_stage import analyze_stage
 from motiongraph.cli import main
 from motiongraph.compose_stage import compose_stage
 from motiongraph.edits import Edit
+from motiongraph.usd.read import read_template
 
 BLUE = (0.1, 0.2, 0.9)
+
+
+def _template(**kwargs):
+    stage = Usd.Stage.CreateInMemory()  # held while the prim is read
+    return read_template(define_template(stage, frames=60, **kwargs).GetPrim())
 
 
 def _colours(file) -> dict[str, np.ndarray]:
@@ -103,3 +115,56 @@ def test_compose_and_evaluate_say_the_output_time_codes(tmp_path, capsys):
     assert "4 instances x 24 frames (time codes 1-24)" in capsys.readouterr().out
     assert main(["evaluate", str(out)]) == 0
     assert "x 24 frames (time codes 1-24) at 24 fps" in capsys.readouterr().out
+
+
+def _small_template_stage(tmp_path, vertex_groups: int, components: int = 0):
+    """make_stage with a 12-vertex sheet asking for these settings."""
+    file = make_stage(tmp_path, nu=4, nv=3, frames=60)
+    stage = Usd.Stage.Open(str(file))
+    prim = stage.GetPrimAtPath("/Templates/Sheet")
+    prim.GetAttribute("motionGraph:vertexGroups").Set(vertex_groups)
+    prim.GetAttribute("motionGraph:components").Set(components)
+    stage.Save()
+    return file
+
+
+@pytest.mark.parametrize("asked", [4, 50])
+def test_vertex_groups_not_honoured_say_what_was_used_and_inspect_shows_both(
+    tmp_path, capsys, asked
+):
+    file = _small_template_stage(tmp_path, asked)
+    assert main(["inspect", str(file), "--json"]) == 0
+    captured = capsys.readouterr()
+    (template,) = json.loads(captured.out)["templates"]
+    used = len(template["vertexGroups"])
+    assert template["vertexGroupsAsked"] == asked and used < asked
+    assert template["componentsAsked"] == 0 and template["components"] > 0
+    (line,) = captured.err.strip().splitlines()
+    assert line.startswith(
+        f"motiongraph: warning: /Templates/Sheet.motionGraph:vertexGroups = {asked} asked, "
+        f"{used} used: "
+    )
+    assert "connected part of at least 4 vertices" in line
+    assert ("at most 12 groups" in line) == (asked > 12)
+    assert main(["inspect", str(file)]) == 0
+    groups = f"{used} vertex group{'s' if used != 1 else ''}"
+    assert f"{groups} ({asked} asked)" in capsys.readouterr().out
+
+
+def test_honoured_settings_and_automatic_ones_say_nothing(tmp_path, capsys):
+    assert main(["inspect", str(make_stage(tmp_path, frames=60))]) == 0
+    captured = capsys.readouterr()
+    assert captured.err == ""
+    assert "ICA components (automatic)" in captured.out
+
+
+def test_components_not_honoured_name_the_rank():
+    template = _template()
+    layer = analyze(template)
+    asked = dataclasses.replace(template, components=layer.components + 4)
+    (line,) = unhonoured(asked, layer)
+    assert line.startswith(
+        f"/Templates/Sheet.motionGraph:components = {layer.components + 4} asked, "
+        f"{layer.components} used: "
+    )
+    assert unhonoured(dataclasses.replace(template, components=layer.components), layer) == []

@@ -5,12 +5,14 @@ from __future__ import annotations
 
 import os
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from motiongraph.analysis import MotionGraphLayer, analyze, data_hash
-from motiongraph.errors import ContractError
+from motiongraph.analysis.honoured import unhonoured
+from motiongraph.errors import ContractError, MotionGraphWarning
 from motiongraph.stage_data import StageData
 from motiongraph.usd.analysis_layer import read_analysis, write_analysis_layer
 from motiongraph.usd.read import open_stage, read_stage
@@ -67,13 +69,15 @@ def analyze_templates(
             layers[path] = stored
             reused.add(path)
             progress(f"{path}: analysis is current, reused")
-            continue
-        began = time.perf_counter()
-        layers[path] = analyze(template)
-        progress(
-            f"{path}: {template.vertex_count} vertices x {template.frame_count} frames -> "
-            f"{_groups(layers[path].group_count)} in {time.perf_counter() - began:.2f} s"
-        )
+        else:
+            began = time.perf_counter()
+            layers[path] = analyze(template)
+            progress(
+                f"{path}: {template.vertex_count} vertices x {template.frame_count} frames -> "
+                f"{_groups(layers[path].group_count)} in {time.perf_counter() - began:.2f} s"
+            )
+        for line in unhonoured(template, layers[path]):
+            warnings.warn(line, MotionGraphWarning, stacklevel=2)
     return layers, frozenset(reused)
 
 

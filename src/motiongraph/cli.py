@@ -6,11 +6,12 @@ import json
 import re
 import shlex
 import sys
+import warnings
 
 import click
 
 from motiongraph import PLUGIN_DIR, __version__
-from motiongraph.errors import MotionGraphError
+from motiongraph.errors import MotionGraphError, MotionGraphWarning
 
 COUNTED = re.compile(r"^(?P<label>.*?)\(?(?P<done>\d+)/(?P<total>\d+)\)?(?P<rest>.*)$")
 
@@ -361,7 +362,23 @@ def _command_line() -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run the command line; return the exit status instead of raising."""
+    """Run the command line; return the exit status instead of raising. motiongraph's own
+    warnings print as one line each on stderr; others as Python shows them."""
+    with warnings.catch_warnings():
+        shown = warnings.showwarning
+
+        def show(message, category, *args, **kwargs) -> None:
+            if issubclass(category, MotionGraphWarning):
+                click.echo(f"motiongraph: warning: {message}", err=True)
+            else:
+                shown(message, category, *args, **kwargs)
+
+        warnings.simplefilter("always", MotionGraphWarning)  # every run of --watch says it
+        warnings.showwarning = show
+        return _main(argv)
+
+
+def _main(argv: list[str] | None) -> int:
     try:
         cli.main(args=argv, prog_name="motiongraph", standalone_mode=False)
     except MotionGraphError as error:

@@ -23,3 +23,8 @@ class ParameterError(MotionGraphError):
 
 class AnalysisError(MotionGraphError):
     """A template whose motion cannot be made into a motion graph."""
+
+
+class MotionGraphWarning(UserWarning):
+    """Something done other than what was asked, said in one line: what was used instead
+    and why. The command line prints each as `motiongraph: warning: ...` on stderr."""

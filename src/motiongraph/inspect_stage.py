@@ -28,6 +28,9 @@ def inspect_stage(file: str | os.PathLike) -> dict:
                 "motionType": template.motion_type,
                 "window": template.window,
                 "components": layer.components,
+                # What the template asked for (0: chosen automatically) beside what was used.
+                "componentsAsked": template.components,
+                "vertexGroupsAsked": template.vertex_groups,
                 "analysis": "stored" if path in result.reused else "computed",
                 "vertexGroups": [
                     {
@@ -119,8 +122,9 @@ def format_text(report: dict) -> str:
         lines.append(
             f"template {t['path']} ({t['motionType']}): {t['vertices']} vertices, "
             f"{t['frames']} frames ({t['frameRange'][0]:g}..{t['frameRange'][1]:g}) at "
-            f"{t['frameRate']:g} fps, window {t['window']}, {t['components']} ICA components, "
-            f"{len(t['vertexGroups'])} vertex group{'' if len(t['vertexGroups']) == 1 else 's'} "
+            f"{t['frameRate']:g} fps, window {t['window']}, {t['components']} ICA components"
+            f"{_asked(t['componentsAsked'])}, {len(t['vertexGroups'])} vertex group"
+            f"{'' if len(t['vertexGroups']) == 1 else 's'}{_asked(t['vertexGroupsAsked'])} "
             f"(analysis {t['analysis']})"
         )
         lines.append("  group  vertices  transitions  out-degree  kept   threshold")
@@ -155,6 +159,10 @@ def format_text(report: dict) -> str:
         f"{scene['transitionWeight']:g}, seed {scene['seed']}"
     )
     return "\n".join(lines)
+
+
+def _asked(value: int) -> str:
+    return f" ({value} asked)" if value else " (automatic)"
 
 
 def _keys_text(keys: dict) -> str:

@@ -21,6 +21,7 @@ MAX_GROUPS = 3  # groups: the k in [2, MAX_GROUPS] with the best silhouette of A
 MIN_SILHOUETTE = 0.25  # below this no split is convincing, and the template is one group
 SILHOUETTE_SAMPLE = 2000
 MIN_GROUP_SHARE = 0.05  # smaller groups merge into a neighbour: too small to move alone
+MIN_GROUP_VERTICES = 4  # ...and so do groups of fewer vertices than this
 SMOOTHING_PASSES = 4
 
 
@@ -153,7 +154,7 @@ def make_coherent(
         if np.array_equal(smoothed, labels):
             break
         labels = smoothed
-    minimum = max(4, int(np.ceil(MIN_GROUP_SHARE * vertices)))
+    minimum = max(MIN_GROUP_VERTICES, int(np.ceil(MIN_GROUP_SHARE * vertices)))
     rows, cols = adjacency.nonzero()
     for _ in range(vertices):  # each pass moves an island's border; bounded by its size
         same = labels[rows] == labels[cols]
