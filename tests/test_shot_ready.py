@@ -168,3 +168,20 @@ def test_components_not_honoured_name_the_rank():
         f"{layer.components} used: "
     )
     assert unhonoured(dataclasses.replace(template, components=layer.components), layer) == []
+
+
+def test_a_dynamic_template_in_a_scatter_is_an_error_naming_it(tmp_path, capsys):
+    file = make_stage(tmp_path, frames=60)
+    stage = Usd.Stage.Open(str(file))
+    stage.GetPrimAtPath("/Templates/Sheet").GetAttribute("motionGraph:motionType").Set("dynamic")
+    stage.Save()
+    before = file.read_bytes()
+    assert main(["compose", str(file), "-o", str(tmp_path / "out.usda"), "-q"]) == 1
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert line == (
+        "motiongraph: error: /World/Scatter.motionGraph:templates: targets /Templates/Sheet, "
+        "whose motionType is 'dynamic'; a scatter places static templates, which answer force "
+        "arrows, and a dynamic one travels a MotionGraphPath: set its motionType to 'static' or "
+        "give it a path"
+    )
+    assert file.read_bytes() == before and not (tmp_path / "out.usda").exists()

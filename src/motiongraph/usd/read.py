@@ -333,6 +333,15 @@ def _read_scatter(prim: Usd.Prim, templates: dict[str, Template]) -> Scatter:
         triangles.append(_world_triangles(UsdGeom.Mesh(region)))
     targets = _targets(prim, "templates")
     placed = tuple(_template_target(prim, "templates", t, templates).path for t in targets)
+    for path in placed:
+        # A scattered instance stands still and answers the force arrows; a dynamic template's
+        # features are headings, which only a route gives (the contract's motionType).
+        if templates[path].motion_type == "dynamic":
+            raise ContractError(
+                f"{where}.{NS}templates: targets {path}, whose motionType is 'dynamic'; a "
+                "scatter places static templates, which answer force arrows, and a dynamic one "
+                "travels a MotionGraphPath: set its motionType to 'static' or give it a path"
+            )
 
     counts_attr = prim.GetAttribute(NS + "counts")
     counts = tuple(int(c) for c in (counts_attr.Get() or []))
