@@ -16,6 +16,8 @@ from motiongraph.analyze_stage import analyze_stage
 from motiongraph.cli import main
 from motiongraph.compose_stage import compose_stage
 from motiongraph.edits import Edit
+from motiongraph.evaluate import FIGURES
+from motiongraph.evaluate import _notes as evaluate_notes
 from motiongraph.usd.read import read_template
 
 BLUE = (0.1, 0.2, 0.9)
@@ -185,3 +187,33 @@ def test_a_dynamic_template_in_a_scatter_is_an_error_naming_it(tmp_path, capsys)
         "give it a path"
     )
     assert file.read_bytes() == before and not (tmp_path / "out.usda").exists()
+
+
+def _figures(**changed) -> dict:
+    figures = {key: 0.5 for key, *_ in FIGURES}
+    figures.update(changed)
+    return figures
+
+
+@pytest.mark.parametrize("groups", [1, 2])
+def test_one_group_templates_are_not_compared_with_themselves(groups):
+    method, one_group = _figures(pops=0.02), _figures(pops=0.01)
+    entry = {"method": method, "loop": _figures(pops=0.9), "oneGroup": one_group}
+    report = {
+        "inputChanged": False,
+        "input": "scene.usda",
+        "templates": [{"path": "/Templates/Sheet", "vertexGroups": groups, **entry}],
+        "overall": dict(entry),
+    }
+    notes = evaluate_notes(report)
+    compared = [n for n in notes if "not better than the one-group motion graph" in n]
+    if groups == 1:
+        assert compared == []
+        assert [n for n in notes if "one-group" in n] == [
+            "/Templates/Sheet plays one vertex group, so the one-group motion graph is the "
+            "method itself",
+            "every template plays one vertex group, so the one-group motion graph is the "
+            "method itself",
+        ]
+    else:  # a real comparison: it is named
+        assert compared and compared[0].startswith("/Templates/Sheet pop frames 2.00%")

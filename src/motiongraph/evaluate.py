@@ -364,8 +364,8 @@ def _shown(value: float, form: str) -> float:
 
 def _notes(report: dict) -> list[str]:
     """One line per template (or overall) and figure on which the method does not beat a
-    baseline. When the method plays one vertex group and the one-group baseline gives the
-    same figures, one line says so instead."""
+    baseline. Where the method plays one vertex group the one-group baseline is the method
+    itself (an edited output may differ from it a little), so one line says so instead."""
     notes = []
     if report["inputChanged"]:
         notes.append(
@@ -377,12 +377,12 @@ def _notes(report: dict) -> list[str]:
     entries.append(("overall", report["overall"], 1 if groups == {1} else None))
     for name, entry, groups in entries:
         for baseline, label in BASELINES.items():
-            same = all(entry["method"][key] == entry[baseline][key] for key, *_ in FIGURES)
-            if baseline == "oneGroup" and same and groups == 1:
+            if baseline == "oneGroup" and groups == 1:
+                same = all(entry["method"][key] == entry[baseline][key] for key, *_ in FIGURES)
                 who = "every template plays" if name == "overall" else f"{name} plays"
                 notes.append(
                     f"{who} one vertex group, so the one-group motion graph is the method "
-                    "itself (same figures)"
+                    "itself" + (" (same figures)" if same else "")
                 )
                 continue
             for key, title, better, form in FIGURES:
