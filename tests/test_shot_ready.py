@@ -217,3 +217,10 @@ def test_one_group_templates_are_not_compared_with_themselves(groups):
         ]
     else:  # a real comparison: it is named
         assert compared and compared[0].startswith("/Templates/Sheet pop frames 2.00%")
+
+
+def test_compose_help_says_where_frames_and_seed_default_from(capsys):
+    assert main(["compose", "--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert "Default: the MotionGraphScene prim's motionGraph:frames" in text
+    assert "Default: the MotionGraphScene prim's motionGraph:seed" in text

@@ -92,8 +92,18 @@ def inspect_command(stage: str, as_json: bool) -> None:
 @cli.command("compose")
 @click.argument("stage", type=click.Path(dir_okay=False))
 @_written("output", "The root layer to write (.usda); chunk layers go in OUTPUT.motiongraph/.")
-@click.option("--frames", type=click.IntRange(min=1), help="Output length in frames.")
-@click.option("--seed", type=int, help="Synthesis seed (overrides the scene prim's).")
+@click.option(
+    "--frames",
+    type=click.IntRange(min=1),
+    help="Output length in frames. Default: the MotionGraphScene prim's motionGraph:frames "
+    "(when 0 or there is no scene prim, the stage's endTimeCode - startTimeCode + 1).",
+)
+@click.option(
+    "--seed",
+    type=int,
+    help="Synthesis seed. Default: the MotionGraphScene prim's motionGraph:seed (0 without "
+    "a scene prim).",
+)
 @click.option(
     "--workers",
     type=click.IntRange(min=1),
