@@ -7,7 +7,7 @@ import json
 
 import numpy as np
 import pytest
-from pxr import Usd, UsdGeom
+from pxr import Sdf, Usd, UsdGeom
 from stages import define_template, instance_prims, make_stage
 
 from motiongraph.analysis import analyze
@@ -16,8 +16,9 @@ from motiongraph.analyze_stage import analyze_stage
 from motiongraph.cli import main
 from motiongraph.compose_stage import compose_stage
 from motiongraph.edits import Edit
-from motiongraph.evaluate import FIGURES
+from motiongraph.evaluate import FIGURES, evaluate
 from motiongraph.evaluate import _notes as evaluate_notes
+from motiongraph.preview import preview
 from motiongraph.usd.read import read_template
 
 BLUE = (0.1, 0.2, 0.9)
@@ -224,3 +225,78 @@ def test_compose_help_says_where_frames_and_seed_default_from(capsys):
     text = " ".join(capsys.readouterr().out.split())
     assert "Default: the MotionGraphScene prim's motionGraph:frames" in text
     assert "Default: the MotionGraphScene prim's motionGraph:seed" in text
+
+
+# ---------------------------------------------------------------------------- shots
+
+
+@pytest.fixture(scope="module")
+def crowd(tmp_path_factory):
+    """make_stage composed to 24 frames: (its folder, the output's root layer)."""
+    folder = tmp_path_factory.mktemp("crowd")
+    compose_stage(make_stage(folder, frames=60), folder / "crowd.usda", frames=24)
+    return folder, folder / "crowd.usda"
+
+
+def test_a_shot_references_the_output_with_no_prim_path(crowd):
+    folder, out = crowd
+    assert Sdf.Layer.FindOrOpen(str(out)).defaultPrim == "MotionGraph"
+    shot_file = folder / "shot_reference.usda"
+    shot = Usd.Stage.CreateNew(str(shot_file))
+    shot.DefinePrim("/Shot/BG", "Xform").GetReferences().AddReference("./crowd.usda")
+    shot.Save()
+    shot = Usd.Stage.Open(str(shot_file))
+    assert shot.GetCompositionErrors() == []
+    output = Usd.Stage.Open(str(out))
+    made = {p.GetName(): p for p in instance_prims(output)}
+    placed = {p.GetName(): p for p in shot.GetPrimAtPath("/Shot/BG/Instances").GetChildren()}
+    assert sorted(placed) == sorted(made) and len(made) == 4
+    for name, prim in placed.items():
+        mesh, original = UsdGeom.Mesh(prim), UsdGeom.Mesh(made[name])
+        assert UsdGeom.Imageable(prim).ComputeVisibility(1) == UsdGeom.Tokens.inherited
+        for attr in ("faceVertexCounts", "faceVertexIndices"):
+            assert list(prim.GetAttribute(attr).Get()) == list(made[name].GetAttribute(attr).Get())
+        for t in (1, 12, 24):
+            np.testing.assert_array_equal(
+                np.asarray(mesh.GetPointsAttr().Get(t)), np.asarray(original.GetPointsAttr().Get(t))
+            )
+            assert mesh.ComputeLocalToWorldTransform(t) == original.ComputeLocalToWorldTransform(t)
+
+
+def _shot_over(folder, out, name="shot.usda"):
+    """A shot layer that sublayers the output and adds a camera looking at the field."""
+    layer = Sdf.Layer.CreateNew(str(folder / name))
+    layer.subLayerPaths.append("./" + out.name)
+    layer.Save()
+    stage = Usd.Stage.Open(layer)
+    camera = UsdGeom.Camera.Define(stage, "/Shot/Cam")
+    UsdGeom.XformCommonAPI(camera).SetTranslate((0, 6, 30))
+    camera.CreateFocalLengthAttr(35)
+    layer.Save()
+    return folder / name
+
+
+def test_preview_and_evaluate_take_a_shot_layer_over_the_output(crowd, capsys):
+    folder, out = crowd
+    shot = _shot_over(folder, out)
+    image = folder / "shot.png"
+    assert (
+        main(["preview", str(shot), "-o", str(image), "--camera", "/Shot/Cam", "--frame", "12"])
+        == 0
+    )
+    assert "4 instances" in capsys.readouterr().out and image.stat().st_size > 0
+    result = preview(shot, folder / "shot_sheet.png", [1, 24], camera="/Shot/Cam")
+    assert result["cameraPrim"] == "/Shot/Cam" and result["instances"] == 4
+    assert main(["evaluate", str(shot), "--json"]) == 0
+    through_shot = json.loads(capsys.readouterr().out)
+    direct = evaluate(out)
+    assert through_shot["frames"] == 24 and through_shot["timeRange"] == [1.0, 24.0]
+    assert through_shot["overall"] == direct["overall"]
+    assert through_shot["templates"] == direct["templates"]
+
+
+def test_a_layer_that_holds_no_output_is_still_refused(tmp_path, capsys):
+    stage_file = make_stage(tmp_path, frames=60)
+    assert main(["evaluate", str(stage_file)]) == 1
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert "must be an output of `motiongraph compose`, or a layer that sublayers one" in line

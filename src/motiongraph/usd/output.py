@@ -1,4 +1,9 @@
-"""Reading an output of `motiongraph compose` back: its record and its instances' samples."""
+"""Reading an output of `motiongraph compose` back: its record and its instances' samples.
+
+The file read may be the output's root layer or any layer whose layer stack holds it (a shot
+layer that sublayers the output and adds a camera or lights): the record is that of the
+strongest layer in the stack that has one.
+"""
 
 from __future__ import annotations
 
@@ -17,7 +22,8 @@ class OutputStage:
     def __init__(self, file: str | os.PathLike, recorded_keys: tuple[str, ...]) -> None:
         self.file = os.fspath(file)
         self._stage = open_stage(self.file)
-        root = self._stage.GetRootLayer()
+        root = output_layer(self._stage, recorded_keys)
+        self.root_layer = root  # the compose output's own root layer
         self.recorded = dict(root.customLayerData or {})
         missing = [key for key in recorded_keys if f"motiongraph:{key}" not in self.recorded]
         scope = self._stage.GetPrimAtPath(f"{ROOT_PRIM}/{INSTANCES_SCOPE}")
@@ -25,14 +31,19 @@ class OutputStage:
             what = (
                 f"no {ROOT_PRIM}/{INSTANCES_SCOPE}"
                 if not scope
-                else f"no motiongraph:{missing[0]} in its customLayerData"
+                else f"no motiongraph:{missing[0]} in the customLayerData of any layer of "
+                "its layer stack"
                 if missing
                 else "no subLayers"
             )
             raise StageFileError(
-                f"{self.file}: has {what}; it must be an output of `motiongraph compose`"
+                f"{self.file}: has {what}; it must be an output of `motiongraph compose`, or "
+                "a layer that sublayers one"
             )
         self.input_file = root.ComputeAbsolutePath(root.subLayerPaths[-1])
+        # The output's frame range (a shot layer over it may author its own, or none).
+        self.start = float(root.startTimeCode)
+        self.end = float(root.endTimeCode)
         self.instance_names = frozenset(prim.GetName() for prim in scope.GetChildren())
         inputs = open_stage(self.input_file)  # held while its layers are read
         self.input_files = [layer.realPath for layer in inputs.GetUsedLayers()]
@@ -56,3 +67,13 @@ class OutputStage:
             np.stack([np.asarray(points.Get(t), dtype=np.float32) for t in times]),
             np.stack([np.asarray(source.Get(t), dtype=np.int64) for t in times]),
         )
+
+
+def output_layer(stage, recorded_keys: tuple[str, ...]):
+    """The strongest layer of the stage's layer stack (its root layer, then its sublayers)
+    whose customLayerData records every key; the root layer when none does."""
+    for layer in stage.GetLayerStack(includeSessionLayers=False):
+        data = layer.customLayerData or {}
+        if all(f"motiongraph:{key}" in data for key in recorded_keys):
+            return layer
+    return stage.GetRootLayer()

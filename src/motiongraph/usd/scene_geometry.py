@@ -95,8 +95,7 @@ class SceneGeometry:
         self._stage = reader.stage
         stage = self._stage
         self.up_axis = str(UsdGeom.GetStageUpAxis(stage))
-        self.start = float(stage.GetStartTimeCode())
-        self.end = float(stage.GetEndTimeCode())
+        self.start, self.end = reader.start, reader.end
         self.time_codes_per_second = float(stage.GetTimeCodesPerSecond())
         self._scope = stage.GetPrimAtPath(f"{ROOT_PRIM}/{INSTANCES_SCOPE}")
         self._meshes = [

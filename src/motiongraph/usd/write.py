@@ -34,7 +34,9 @@ sublayers compose into one prim. An instance prim
   and interpolation) and motionGraph:sourceFrames (custom int[]) at every output time code.
 
 The root layer carries IN's upAxis, metersPerUnit, timeCodesPerSecond and framesPerSecond,
-the output's startTimeCode and endTimeCode, customLayerData recording how it was made, an
+the output's startTimeCode and endTimeCode, defaultPrim = "MotionGraph" (so a shot can
+reference the output with no prim path; the instances' references to their templates resolve
+inside the referenced layer stack), customLayerData recording how it was made, an
 `over` with `visibility = "invisible"` for every template and force arrow of IN, and a
 `def MotionGraphForceArrow` (also invisible) for every default arrow motiongraph made, at the
 arrow's own path (scene.flow.DEFAULT_ARROW_PATH), where the user can see and edit it.
@@ -460,6 +462,8 @@ def write_root(
         _check_chunk(chunk, rate)
     with atomic_layer(output) as layer:
         layer.subLayerPaths = [relative_path(path, output) for path in [*chunk_paths, source]]
+        # The instances' root: a shot references the output with no prim path.
+        layer.defaultPrim = Sdf.Path(ROOT_PRIM).name
         layer.timeCodesPerSecond = rate
         layer.framesPerSecond = float(stage.GetFramesPerSecond())
         layer.startTimeCode = float(times[0])
