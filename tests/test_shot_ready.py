@@ -300,3 +300,48 @@ def test_a_layer_that_holds_no_output_is_still_refused(tmp_path, capsys):
     assert main(["evaluate", str(stage_file)]) == 1
     (line,) = capsys.readouterr().err.strip().splitlines()
     assert "must be an output of `motiongraph compose`, or a layer that sublayers one" in line
+
+
+# ---------------------------------------------------------------------------- files
+
+
+def _victim(folder, name="victim.usda"):
+    layer = Sdf.Layer.CreateNew(str(folder / name))
+    Sdf.CreatePrimInLayer(layer, "/Precious").specifier = Sdf.SpecifierDef
+    layer.Save()
+    return folder / name
+
+
+def test_compose_refuses_to_replace_a_layer_it_did_not_write(tmp_path, capsys):
+    stage_file = make_stage(tmp_path, frames=60)
+    victim = _victim(tmp_path)
+    before, mtime = victim.read_bytes(), victim.stat().st_mtime_ns
+    args = ["compose", str(stage_file), "-o", str(victim), "--frames", "24", "-q"]
+    assert main(args) == 1
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert line == (
+        f"motiongraph: error: {victim}: exists and is not an output of `motiongraph compose` "
+        "(has no motiongraph:inputsHash in its customLayerData); choose another path, or pass "
+        "--overwrite to replace it"
+    )
+    assert victim.read_bytes() == before and victim.stat().st_mtime_ns == mtime
+    assert not (tmp_path / "victim.usda.motiongraph").exists()
+    assert main(["analyze", str(stage_file), "-o", str(victim), "-q"]) == 1
+    assert "not an output of `motiongraph analyze`" in capsys.readouterr().err
+    assert victim.read_bytes() == before
+
+    assert main([*args, "--overwrite"]) == 0
+    replaced = Sdf.Layer.OpenAsAnonymous(str(victim))
+    assert "motiongraph:inputsHash" in replaced.customLayerData
+    assert not replaced.GetPrimAtPath("/Precious")
+    assert main(args) == 0  # now it is compose's own output: no --overwrite needed
+
+
+def test_a_file_that_is_not_usd_is_not_replaced_either(tmp_path, capsys):
+    stage_file = make_stage(tmp_path, frames=60)
+    notes = tmp_path / "notes.usda"
+    notes.write_text("shot notes, not a layer\n")
+    assert main(["analyze", str(stage_file), "-o", str(notes), "-q"]) == 1
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert "exists and is not an output of `motiongraph analyze` (cannot be read as USD)" in line
+    assert notes.read_text() == "shot notes, not a layer\n"

@@ -15,6 +15,7 @@ from motiongraph.analysis.honoured import unhonoured
 from motiongraph.errors import ContractError, MotionGraphWarning
 from motiongraph.stage_data import StageData
 from motiongraph.usd.analysis_layer import read_analysis, write_analysis_layer
+from motiongraph.usd.files import check_replaceable
 from motiongraph.usd.read import open_stage, read_stage
 
 if TYPE_CHECKING:
@@ -34,9 +35,13 @@ def analyze_stage(
     output: str | os.PathLike | None = None,
     command: str = "",
     progress: Callable[[str], None] = lambda message: None,
+    overwrite: bool = False,
 ) -> StageAnalysis:
-    """Analyse every template of the stage; write the analysis layer to `output` if given."""
+    """Analyse every template of the stage; write the analysis layer to `output` if given
+    (an existing file there that motiongraph did not write only with overwrite=True)."""
     start = time.perf_counter()
+    if output is not None:
+        check_replaceable(os.fspath(output), "analyze", ("version",), overwrite)
     stage = open_stage(file)
     data = read_stage(stage)
     if not data.templates:

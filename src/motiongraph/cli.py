@@ -43,6 +43,11 @@ def _progress(quiet: bool):
 
 
 QUIET = click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
+OVERWRITE = click.option(
+    "--overwrite",
+    is_flag=True,
+    help="Replace OUTPUT even when it is an existing file this command did not write.",
+)
 AS_JSON = click.option("--json", "as_json", is_flag=True, help="Print one JSON document.")
 
 
@@ -63,13 +68,16 @@ def cli() -> None:
 @cli.command("analyze")
 @click.argument("stage", type=click.Path(dir_okay=False))
 @_written("output", "The analysis layer to write (.usdc or .usda).")
+@OVERWRITE
 @QUIET
-def analyze_command(stage: str, output: str, quiet: bool) -> None:
+def analyze_command(stage: str, output: str, overwrite: bool, quiet: bool) -> None:
     """Segment each template of STAGE into vertex groups and build one motion graph per
     group; write them as a layer over STAGE that usdview can open."""
     from motiongraph.analyze_stage import analyze_stage
 
-    result = analyze_stage(stage, output, command=_command_line(), progress=_progress(quiet))
+    result = analyze_stage(
+        stage, output, command=_command_line(), progress=_progress(quiet), overwrite=overwrite
+    )
     groups = sum(layer.group_count for layer in result.layers.values())
     click.echo(
         f"wrote {output}: {len(result.layers)} templates, {groups} vertex groups "
@@ -122,9 +130,18 @@ def inspect_command(stage: str, as_json: bool) -> None:
     help="Keep running: recompose (incrementally) after every save of STAGE or of any "
     "layer or asset it uses, one line per run; Ctrl-C stops.",
 )
+@OVERWRITE
 @QUIET
 def compose_command(
-    stage: str, output: str, frames, seed, workers: int, fresh: bool, watch: bool, quiet: bool
+    stage: str,
+    output: str,
+    frames,
+    seed,
+    workers: int,
+    fresh: bool,
+    watch: bool,
+    overwrite: bool,
+    quiet: bool,
 ) -> None:
     """Compose STAGE into a layered output stage in which every duplicate plays its own
     long motion that follows the force arrows and paths authored in STAGE.
@@ -144,6 +161,7 @@ def compose_command(
             fresh=fresh,
             command=_command_line(),
             progress=_progress(quiet),
+            overwrite=overwrite,
         )
         return _compose_summary(output, result)
 

@@ -34,6 +34,7 @@ from motiongraph.scene import DefaultForceArrow, Instance, design_scene
 from motiongraph.stage_data import Template
 from motiongraph.synthesis.playback import Rig, play, prepare_crossfades, rig
 from motiongraph.synthesis.synthesize import GroupPlan, Settings, plan_template
+from motiongraph.usd.files import check_replaceable
 from motiongraph.usd.read import open_stage, read_stage
 from motiongraph.usd.write import (
     OutputFiles,
@@ -45,6 +46,7 @@ from motiongraph.usd.write import (
 )
 
 CHUNK_INSTANCES = 25  # instances per chunk layer: the unit a worker writes
+OUTPUT_KEYS = ("inputsHash", "seed")  # what a root layer compose wrote records
 
 
 @dataclass
@@ -96,11 +98,15 @@ def compose_stage(
     fresh: bool = False,
     command: str = "",
     progress: Callable[[str], None] = lambda message: None,
+    overwrite: bool = False,
 ) -> ComposeResult:
     """Compose the output stage of `file` into `output` (a .usda root over .usdc chunks).
 
     When `output` holds an earlier result of the same stage, only what changed since is
-    re-synthesized and rewritten (see edits.py); fresh=True composes everything anew."""
+    re-synthesized and rewritten (see edits.py); fresh=True composes everything anew. An
+    existing `output` that is not a result of compose is replaced only with overwrite=True.
+    """
+    check_replaceable(os.fspath(output), "compose", OUTPUT_KEYS, overwrite)
     for name, value, minimum in (("frames", frames, 1), ("workers", workers, 1)):
         if value is not None and (not isinstance(value, int) or value < minimum):
             raise ParameterError(

@@ -7,7 +7,7 @@ import os
 import sys
 from collections.abc import Iterator
 
-from pxr import Sdf, Usd
+from pxr import Sdf, Tf, Usd
 
 from motiongraph.atomic import atomic_file
 from motiongraph.errors import StageFileError
@@ -22,6 +22,32 @@ def check_not_input(output: str, stage: Usd.Stage) -> None:
                 f"{output}: is a file the input stage uses ({layer.identifier}); input files "
                 "are never written, choose another output path"
             )
+
+
+def check_replaceable(output: str, command: str, keys: tuple[str, ...], overwrite: bool) -> None:
+    """Refuse to replace an existing file that is not an output of `command` (its
+    customLayerData lacks a motiongraph:<key> of keys), unless overwrite is given: -o with
+    a typo must not clobber someone's layer."""
+    if overwrite or not os.path.lexists(output):
+        return
+    if os.path.isdir(output):
+        raise StageFileError(f"{output}: is a folder; give a file name for -o")
+    try:
+        header = Sdf.Layer.OpenAsAnonymous(output, metadataOnly=True)
+    except Tf.ErrorException:
+        header = None
+    data = (header.customLayerData or {}) if header is not None else {}
+    missing = [key for key in keys if f"motiongraph:{key}" not in data]
+    if missing:
+        what = (
+            "cannot be read as USD"
+            if header is None
+            else (f"has no motiongraph:{missing[0]} in its customLayerData")
+        )
+        raise StageFileError(
+            f"{output}: exists and is not an output of `motiongraph {command}` ({what}); "
+            "choose another path, or pass --overwrite to replace it"
+        )
 
 
 @contextlib.contextmanager
