@@ -345,3 +345,74 @@ def test_a_file_that_is_not_usd_is_not_replaced_either(tmp_path, capsys):
     (line,) = capsys.readouterr().err.strip().splitlines()
     assert "exists and is not an output of `motiongraph analyze` (cannot be read as USD)" in line
     assert notes.read_text() == "shot notes, not a layer\n"
+
+
+def _two_template_stage(folder):
+    """make_stage with a second template, /Templates/Banner, scattered 3 + 3."""
+    file = make_stage(folder, frames=60)
+    stage = Usd.Stage.Open(str(file))
+    define_template(stage, "/Templates/Banner", frames=60, seed=3)
+    scatter = stage.GetPrimAtPath("/World/Scatter")
+    scatter.GetRelationship("motionGraph:templates").SetTargets(
+        [Sdf.Path("/Templates/Sheet"), Sdf.Path("/Templates/Banner")]
+    )
+    scatter.GetAttribute("motionGraph:counts").Set([3, 3])
+    stage.Save()
+    return file
+
+
+def _files(folder, out) -> dict[str, tuple[bytes, int]]:
+    """Every file of the output: relative path -> (bytes, modification time)."""
+    found = [
+        out,
+        *sorted(p for p in (folder / (out.name + ".motiongraph")).rglob("*") if p.is_file()),
+    ]
+    return {str(p.relative_to(folder)): (p.read_bytes(), p.stat().st_mtime_ns) for p in found}
+
+
+@pytest.fixture
+def small_chunks(monkeypatch):
+    """Chunks of 2 instances, so that a small stage has several."""
+    import motiongraph.compose_stage as module
+
+    monkeypatch.setattr(module, "CHUNK_INSTANCES", 2)
+
+
+def test_same_inputs_give_the_same_bytes_and_a_no_op_changes_nothing(tmp_path, small_chunks):
+    stage_file = _two_template_stage(tmp_path)
+    out = tmp_path / "crowd.usda"
+    args = ["compose", str(stage_file), "-o", str(out), "--frames", "24", "-q"]
+    assert main([*args, "--fresh"]) == 0
+    first = _files(tmp_path, out)
+    assert sum(name.endswith(".usdc") for name in first) == 3
+    assert main([*args, "--fresh"]) == 0
+    second = _files(tmp_path, out)
+    assert sorted(second) == sorted(first)  # the same file names, no run-<hash>-1
+    assert {k: v[0] for k, v in second.items()} == {k: v[0] for k, v in first.items()}
+    assert main(args) == 0  # nothing to do
+    assert _files(tmp_path, out) == second  # bytes and modification times
+    leftovers = [p.name for p in tmp_path.iterdir() if p.name.startswith(".")]
+    assert leftovers == []
+
+
+def test_a_fresh_compose_over_a_different_result_ends_under_the_same_names(tmp_path, small_chunks):
+    stage_file = _two_template_stage(tmp_path)
+    out = tmp_path / "crowd.usda"
+    args = ["compose", str(stage_file), "-o", str(out), "--frames", "24", "--fresh", "-q"]
+    assert main(args) == 0
+    first = {k: v[0] for k, v in _files(tmp_path, out).items()}
+    # An earlier result under the run's own name that differs (as one left by edits would).
+    (state,) = (tmp_path / "crowd.usda.motiongraph").glob("run-*/state.npz")
+    state.write_bytes(state.read_bytes() + b"\0")
+    assert main(args) == 0
+    assert {k: v[0] for k, v in _files(tmp_path, out).items()} == first
+    assert [p.name for p in (tmp_path / "crowd.usda.motiongraph").iterdir()] == [state.parent.name]
+
+
+def test_instance_prims_compose_in_name_order(tmp_path, small_chunks):
+    out = tmp_path / "crowd.usda"
+    compose_stage(_two_template_stage(tmp_path), out, frames=24)
+    stage = Usd.Stage.Open(str(out))
+    names = [p.GetName() for p in instance_prims(stage)]
+    assert len(names) == 6 and names == sorted(names)
+    assert names[0] == "Banner_0000"

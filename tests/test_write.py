@@ -320,7 +320,8 @@ def test_rerun_replaces_the_output_cleanly(output):
     first = next(Path(data_folder(out)).iterdir())
     compose(stage_file, out, chunk_size=4)
     runs = list(Path(data_folder(out)).iterdir())
-    assert len(runs) == 1 and runs[0] != first
+    # The run's own name again (the same run name, as the same inputs would give).
+    assert len(runs) == 1 and runs[0].name == first.name
     assert sorted(p.name for p in runs[0].iterdir()) == ["chunk_0000.usdc", "chunk_0001.usdc"]
     stage = open_output(out)
     assert len(stage.GetRootLayer().subLayerPaths) == 3

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import filecmp
 import os
 import secrets
 from collections.abc import Iterator
@@ -17,7 +18,9 @@ def atomic_file(output: str | os.PathLike) -> Iterator[str]:
 
     The folder is made if needed. On any error the temporary file is removed, a folder made
     for this write goes too, and an existing `output` is left as it was; an OSError becomes
-    a one-line StageFileError naming `output`.
+    a one-line StageFileError naming `output`. A write whose bytes are those of the file
+    already at `output` leaves that file alone (its modification time too): a run with
+    nothing new to say changes nothing on disk.
     """
     output = os.fspath(output)
     folder = os.path.dirname(os.path.abspath(output))
@@ -29,7 +32,8 @@ def atomic_file(output: str | os.PathLike) -> Iterator[str]:
         raise StageFileError(f"{output}: cannot be written ({error.strerror})") from None
     try:
         yield temporary
-        os.replace(temporary, output)
+        if not _same_bytes(temporary, output):
+            os.replace(temporary, output)
     except OSError as error:
         raise StageFileError(f"{output}: cannot be written ({error.strerror or error})") from None
     finally:
@@ -49,3 +53,11 @@ def _new_file(folder: str, prefix: str, suffix: str) -> str:
         except FileExistsError:
             continue
         return path
+
+
+def _same_bytes(a: str, b: str) -> bool:
+    return (
+        os.path.isfile(b)
+        and os.path.getsize(a) == os.path.getsize(b)
+        and filecmp.cmp(a, b, shallow=False)
+    )

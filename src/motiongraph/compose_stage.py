@@ -204,7 +204,9 @@ def _compose(file, output, frames, seed, pool, fresh, command, progress) -> Comp
     )
     total = 0
     with OutputFiles(output, stage, run_hash) as files:
-        jobs = _jobs(files, instances, plans, edit, state, earlier_folder, length)
+        # In name order: instance prims come out sorted, whatever order placement gave.
+        ordered = sorted(instances, key=lambda inst: inst.name)
+        jobs = _jobs(files, ordered, plans, edit, state, earlier_folder, length)
         for done, size in enumerate(_run(jobs, shared, pool), start=1):
             total += size
             progress(f"writing chunks {done}/{len(jobs)} ({total / 1e6:.1f} MB)")
@@ -226,7 +228,7 @@ def _compose(file, output, frames, seed, pool, fresh, command, progress) -> Comp
         write_root(
             output,
             stage,
-            [job.path for job in jobs],
+            files.settle([job.path for job in jobs]),
             data,
             times,
             [a for a in arrows if isinstance(a, DefaultForceArrow)],

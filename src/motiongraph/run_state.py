@@ -10,6 +10,7 @@ earlier result: the run composes afresh.
 from __future__ import annotations
 
 import dataclasses
+import io
 import json
 import os
 import zipfile
@@ -98,8 +99,24 @@ def save_state(path: str, state: RunState) -> None:
         arrays[f"{key}.constraint"] = record.constraint
         for g, plan in enumerate(record.plans):
             arrays.update(_arrays(f"{key}.{g}", plan))
-    with atomic_file(path) as temporary, open(temporary, "wb") as handle:
-        np.savez(handle, header=np.array(json.dumps(header)), **arrays)
+    with atomic_file(path) as temporary:
+        _write_npz(temporary, {"header": np.array(json.dumps(header)), **arrays})
+
+
+# Every member's zip date: np.savez stamps the time of writing, and the same run must give
+# the same bytes (pipelines cache outputs by content).
+ZIP_DATE = (1980, 1, 1, 0, 0, 0)
+
+
+def _write_npz(path: str, arrays: dict[str, np.ndarray]) -> None:
+    """What np.savez writes (uncompressed .npy members), with fixed member dates."""
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_STORED, allowZip64=True) as archive:
+        for name, array in arrays.items():
+            buffer = io.BytesIO()
+            np.lib.format.write_array(buffer, np.asanyarray(array), allow_pickle=False)
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=ZIP_DATE)
+            info.external_attr = 0o644 << 16
+            archive.writestr(info, buffer.getvalue())
 
 
 def load_state(path: str) -> RunState | None:

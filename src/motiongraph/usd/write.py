@@ -54,10 +54,21 @@ then the previous root and its run folder are untouched, so a run that fails at 
 root is in place, every other run folder in the data folder (the previous run's, and any left
 by a run that was killed) is removed. Renaming many chunk files into fixed names was the
 alternative; it has a window in which the old root points at a mix of old and new chunks.
+
+Same inputs, same bytes. A run that had to take a numbered folder because run-<hash> held
+the earlier result ends under run-<hash> all the same, so the root names the same files:
+when that folder holds the same files byte for byte, it is kept as it was and the new one
+goes (OutputFiles.settle, before the root is written; a root whose bytes are unchanged is
+not rewritten either, so a re-run with nothing to do changes no file); otherwise, once the
+new root is in place, its files are linked under run-<hash> and the root is pointed there
+(each step leaves a root whose layers all exist). Chunk layers are listed last chunk first:
+USD orders a prim's children from its weakest layer up, so the instances, put into chunks in
+name order, compose in name order.
 """
 
 from __future__ import annotations
 
+import filecmp
 import os
 import shutil
 import warnings
@@ -461,7 +472,9 @@ def write_root(
         check_not_input(chunk, stage)
         _check_chunk(chunk, rate)
     with atomic_layer(output) as layer:
-        layer.subLayerPaths = [relative_path(path, output) for path in [*chunk_paths, source]]
+        # Last chunk first, so the instances compose in chunk order (see the module doc).
+        ordered = [*reversed(chunk_paths), source]
+        layer.subLayerPaths = [relative_path(path, output) for path in ordered]
         # The instances' root: a shot references the output with no prim path.
         layer.defaultPrim = Sdf.Path(ROOT_PRIM).name
         layer.timeCodesPerSecond = rate
@@ -579,8 +592,10 @@ class OutputFiles:
         self.folder = data_folder(self.output)
         self.run_folder: str | None = None
         # Named for the run's inputs, so the same inputs give the same file names; a
-        # number is added only while a folder of that name is still in use.
+        # number is added only while a folder of that name is still in use, and the run
+        # ends under the name all the same (settle, and __exit__).
         self.run_name = run_name or "0"
+        self.own_folder = os.path.join(self.folder, RUN_PREFIX + self.run_name[:12])
         self._created: list[str] = []
         check_not_input(self.output, stage)
         inside = os.path.realpath(self.folder) + os.sep
@@ -608,6 +623,19 @@ class OutputFiles:
             self.run_folder = candidate
         return self
 
+    def settle(self, chunk_paths: Sequence[str]) -> list[str]:
+        """The chunk paths for the root to name, once this run's files are all written: when
+        this run took a numbered folder because its own name held the earlier result, and
+        that holds the same files byte for byte, the earlier folder serves, untouched, and
+        this run's goes."""
+        chunk_paths = [os.fspath(path) for path in chunk_paths]
+        own = self.own_folder
+        if self.run_folder in (None, own) or not _same_files(self.run_folder, own):
+            return chunk_paths
+        _remove_tree(self.run_folder)
+        self.run_folder = own
+        return [os.path.join(own, os.path.basename(path)) for path in chunk_paths]
+
     def chunk_path(self, index: int) -> str:
         """The file of chunk number `index` in this run."""
         if self.run_folder is None:
@@ -622,6 +650,8 @@ class OutputFiles:
                 old = os.path.join(self.folder, entry)
                 if entry.startswith(RUN_PREFIX) and old != self.run_folder and os.path.isdir(old):
                     _remove_tree(old)
+            if self.run_folder != self.own_folder:
+                self._move_to_own_name()
         else:
             _remove_tree(self.run_folder)
             self._remove_created()
@@ -629,7 +659,32 @@ class OutputFiles:
 
     def landed(self) -> bool:
         """Whether the root on disk at OUT is this run's: it sublayers a chunk of this run."""
-        if self.run_folder is None or not os.path.isfile(self.output):
+        return self.run_folder is not None and self.landed_in(self.run_folder)
+
+    def _move_to_own_name(self) -> None:
+        """After the root landed on a numbered folder (the one of the run's own name held a
+        different earlier result, now removed): link the files under the own name, point
+        the root there, remove the numbered folder. A failure leaves the numbered run."""
+        numbered, own = self.run_folder, self.own_folder
+        try:
+            os.mkdir(own)
+            for entry in sorted(os.listdir(numbered)):
+                link_file(os.path.join(numbered, entry), os.path.join(own, entry))
+            _point_root(self.output, numbered, own)
+        except (OSError, StageFileError) as error:
+            warnings.warn(
+                f"{own}: could not take the run's files ({error}); they stay in {numbered}",
+                stacklevel=3,
+            )
+            if os.path.isdir(own) and not self.landed_in(own):
+                _remove_tree(own)
+            return
+        self.run_folder = own
+        _remove_tree(numbered)
+
+    def landed_in(self, folder: str) -> bool:
+        """Whether the root on disk at OUT sublayers a chunk in `folder`."""
+        if not os.path.isfile(self.output):
             return False
         try:
             header = Sdf.Layer.OpenAsAnonymous(self.output, metadataOnly=True)
@@ -638,7 +693,7 @@ class OutputFiles:
         if header is None:
             return False
         base = os.path.dirname(self.output)
-        inside = os.path.realpath(self.run_folder) + os.sep
+        inside = os.path.realpath(folder) + os.sep
         return any(
             os.path.realpath(os.path.join(base, path)).startswith(inside)
             for path in header.subLayerPaths
@@ -677,6 +732,42 @@ def link_file(source: str, target: str) -> int:
         with atomic_file(target) as temporary:
             shutil.copyfile(source, temporary)
     return os.path.getsize(target)
+
+
+def _same_files(a: str, b: str) -> bool:
+    """Whether folders a and b hold the same file names with the same bytes."""
+    if not (os.path.isdir(a) and os.path.isdir(b)):
+        return False
+    names = sorted(os.listdir(a))
+    if names != sorted(os.listdir(b)):
+        return False
+    for name in names:
+        x, y = os.path.join(a, name), os.path.join(b, name)
+        if not (os.path.isfile(x) and os.path.isfile(y)):
+            return False
+        if not (os.path.samefile(x, y) or filecmp.cmp(x, y, shallow=False)):
+            return False
+    return True
+
+
+def _point_root(output: str, old: str, new: str) -> None:
+    """Rewrite the root layer at output (atomically) so that its sublayers in folder old
+    name the files of the same names in folder new."""
+    layer = Sdf.Layer.OpenAsAnonymous(output)
+    if layer is None:
+        raise StageFileError(f"{output}: cannot be read back")
+    base = os.path.dirname(output)
+    old = os.path.realpath(old)
+    paths = []
+    for path in layer.subLayerPaths:
+        full = os.path.realpath(os.path.join(base, path))
+        if os.path.dirname(full) == old:
+            path = relative_path(os.path.join(new, os.path.basename(full)), output)
+        paths.append(path)
+    layer.subLayerPaths = paths
+    with atomic_file(output) as temporary:
+        if not layer.Export(temporary):
+            raise StageFileError(f"{output}: could not be written")
 
 
 def _make_folders(folder: str) -> list[str]:
