@@ -103,8 +103,8 @@ def test_plot_draws_lines_and_axes():
     assert image.shape == (50, 100, 3) and (y0, y1) == (0.0, 1.0)
     red = (image[..., 0] == 255) & (image[..., 1] == 0)
     assert red.sum() > 50  # the first segment, 2 pixels thick
-    assert red[:, 60:].sum() == 0  # the NaN breaks the second one
-    assert (image[8:40, 7] != 255).all()  # the left axis
+    assert red[:, 75:].sum() == 0  # the NaN breaks the second one
+    assert (image[8:27, 51] != 255).all()  # the left axis, right of the tick labels
 
 
 def test_report_in_chromium(made, chromium, tmp_path):

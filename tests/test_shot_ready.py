@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 from pxr import Sdf, Usd, UsdGeom
 from stages import define_template, instance_prims, make_stage
 
+from motiongraph import report as report_module
 from motiongraph.analysis import analyze
 from motiongraph.analysis.honoured import unhonoured
 from motiongraph.analyze_stage import analyze_stage
@@ -19,6 +21,7 @@ from motiongraph.edits import Edit
 from motiongraph.evaluate import FIGURES, evaluate
 from motiongraph.evaluate import _notes as evaluate_notes
 from motiongraph.preview import preview
+from motiongraph.report import nice_ticks, plot
 from motiongraph.usd.read import read_template
 
 BLUE = (0.1, 0.2, 0.9)
@@ -416,3 +419,29 @@ def test_instance_prims_compose_in_name_order(tmp_path, small_chunks):
     names = [p.GetName() for p in instance_prims(stage)]
     assert len(names) == 6 and names == sorted(names)
     assert names[0] == "Banner_0000"
+
+
+# ---------------------------------------------------------------------------- readable
+
+
+def test_report_plots_have_ticks_with_labels():
+    assert nice_ticks(0, 88).tolist() == [0, 20, 40, 60, 80]
+    assert nice_ticks(1, 480).tolist() == [100, 200, 300, 400]
+    assert nice_ticks(0.0, 1.0).tolist() == pytest.approx([0, 0.2, 0.4, 0.6, 0.8, 1.0])
+    image, _ = plot([(np.arange(1, 481), np.linspace(0, 88, 480), (255, 0, 0))])
+    height = image.shape[0]
+    ink = (image != 255).any(axis=2)
+    left = report_module.PLOT_MARGIN + report_module.LABEL_LEFT  # the plot's first column
+    labels = ink[:, : left - 3 - report_module.TICK_LENGTH]  # left of the ticks
+    rows = np.flatnonzero(labels.any(axis=1))
+    assert labels.sum() > 40 and rows.max() - rows.min() > height // 2  # y labels, spread
+    bottom = height - 1 - report_module.PLOT_MARGIN - report_module.LABEL_BOTTOM
+    ticks = ink[bottom + 2 : bottom + 2 + report_module.TICK_LENGTH, left:]
+    assert (ticks.any(axis=0)).sum() == 4  # x ticks at 100, 200, 300, 400
+    assert ink[bottom + 2 + report_module.TICK_LENGTH :, left:].sum() > 40  # their labels
+
+
+def test_pillow_is_a_dependency():
+    tomllib = pytest.importorskip("tomllib")
+    project = tomllib.loads((Path(__file__).parents[1] / "pyproject.toml").read_text())
+    assert any(d.startswith("Pillow") for d in project["project"]["dependencies"])

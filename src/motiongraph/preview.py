@@ -11,7 +11,7 @@ light, z-buffered), draws the force arrows and path routes on top as guide lines
 Without a camera prim the view frames the box of all instances over the frames rendered,
 looking down at 35 degrees from the front the stage's up axis implies (render.frame_bounds),
 the same camera for every frame; a named UsdGeom.Camera is evaluated at each frame. Pillow
-(the `viz` extra) encodes the images; the file is written under a temporary name in its
+(a dependency) encodes the images; the file is written under a temporary name in its
 folder and renamed when complete.
 """
 

@@ -38,6 +38,10 @@ GROUPS_SIZE = (480, 320)
 MATRIX_SIDE = 400  # cost matrices are downsampled to at most this many pixels a side
 PLOT_SIZE = (560, 180)
 PLOT_MARGIN = 8  # pixels
+LABEL_LEFT = 44  # pixels left of a plot's axis for the y tick labels...
+LABEL_BOTTOM = 14  # ...and below it for the x ones
+TICK_LENGTH = 4
+TICKS = 5  # about this many ticks an axis
 AXIS_COLOUR = (90, 90, 90)
 CONSTRAINT_COLOUR = (20, 20, 20)
 MARK_COLOUR = (230, 30, 30)
@@ -247,7 +251,8 @@ def plot(
     size: tuple[int, int] = PLOT_SIZE,
 ) -> tuple[np.ndarray, tuple[float, float]]:
     """Polylines (x, y, sRGB colour) on a white (H, W, 3) uint8 image with axis lines on
-    the left and bottom; NaN in y breaks a line. Returns the image and its y range."""
+    the left and bottom, ticks at round values and their labels; NaN in y breaks a line.
+    Returns the image and its y range."""
     width, height = size
     image = np.full((height, width, 3), 255, dtype=np.uint8)
     xs = np.concatenate([np.asarray(x, dtype=np.float64) for x, _, _ in series])
@@ -260,14 +265,61 @@ def plot(
     if y1 == y0:
         y0, y1 = y0 - 0.5, y1 + 0.5
     m = PLOT_MARGIN
-    left, right, top, bottom = m, width - 1 - m, m, height - 1 - m
+    left, right = m + LABEL_LEFT, width - 1 - m
+    top, bottom = m, height - 1 - m - LABEL_BOTTOM
     image[top : bottom + 1, left - 1] = AXIS_COLOUR
     image[bottom + 1, left - 1 : right + 1] = AXIS_COLOUR
     for x, y, colour in series:
         px = left + (np.asarray(x, dtype=np.float64) - x0) / (x1 - x0) * (right - left)
         py = bottom - (np.asarray(y, dtype=np.float64) - y0) / (y1 - y0) * (bottom - top)
         _polyline(image, px, py, colour)
+    image = _ticks(image, (x0, x1), (y0, y1), (left, right, top, bottom))
     return image, (y0 + 0.0, y1 + 0.0)  # + 0.0: no '-0' in labels
+
+
+def nice_ticks(lo: float, hi: float, count: int = TICKS) -> np.ndarray:
+    """About `count` round values in [lo, hi], 1, 2 or 5 times a power of ten apart."""
+    span = hi - lo
+    if not (np.isfinite(span) and span > 0):
+        return np.array([lo])
+    raw = span / max(count, 1)
+    power = 10.0 ** np.floor(np.log10(raw))
+    step = next(m * power for m in (1, 2, 5, 10) if m * power >= raw * (1 - 1e-9))
+    first = np.ceil(lo / step - 1e-9) * step
+    return np.arange(first, hi + step * 1e-9, step) + 0.0  # + 0.0: no -0
+
+
+def _tick_text(value: float, ticks: np.ndarray) -> str:
+    step = float(np.diff(ticks).min()) if len(ticks) > 1 else 1.0
+    decimals = max(0, int(-np.floor(np.log10(step)))) if step > 0 else 0
+    return f"{value:.{decimals}f}"
+
+
+def _ticks(image: np.ndarray, xs: tuple, ys: tuple, box: tuple) -> np.ndarray:
+    """Tick marks outside the axes at round values, each with its label."""
+    from PIL import Image, ImageDraw
+
+    (x0, x1), (y0, y1), (left, right, top, bottom) = xs, ys, box
+    picture = Image.fromarray(image)
+    draw = ImageDraw.Draw(picture)
+    ticks = nice_ticks(x0, x1)
+    for value in ticks:
+        px = round(left + (value - x0) / (x1 - x0) * (right - left))
+        draw.line([(px, bottom + 1), (px, bottom + 1 + TICK_LENGTH)], fill=AXIS_COLOUR)
+        text = _tick_text(value, ticks)
+        x_left, _, x_right, _ = draw.textbbox((0, 0), text)
+        width = x_right - x_left
+        column = min(max(px - width // 2, 0), image.shape[1] - width)
+        draw.text((column, bottom + 2 + TICK_LENGTH), text, fill=AXIS_COLOUR)
+    ticks = nice_ticks(y0, y1)
+    for value in ticks:
+        py = round(bottom - (value - y0) / (y1 - y0) * (bottom - top))
+        draw.line([(left - 2 - TICK_LENGTH, py), (left - 2, py)], fill=AXIS_COLOUR)
+        text = _tick_text(value, ticks)
+        x_left, y_top, x_right, y_bottom = draw.textbbox((0, 0), text)
+        row = min(max(py - (y_bottom - y_top) // 2 - y_top, 0), image.shape[0] - y_bottom)
+        draw.text((left - 4 - TICK_LENGTH - (x_right - x_left), row), text, fill=AXIS_COLOUR)
+    return np.asarray(picture).copy()
 
 
 def _polyline(image: np.ndarray, px: np.ndarray, py: np.ndarray, colour) -> None:
