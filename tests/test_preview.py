@@ -205,7 +205,7 @@ def test_contact_sheet_grid():
 def test_instances_are_drawn_where_the_stage_puts_them(tmp_path, up_axis):
     out = composed(tmp_path, up_axis=up_axis, coloured=up_axis == "Y")
     png = tmp_path / "frame.png"
-    summary = preview(out, png, frames=6, size=SIZE, guides=False)
+    summary = preview(out, png, frames=6, size=SIZE, guides=False, scenery=False)
     image = np.asarray(Image.open(png).convert("RGB"))
     assert image.shape == (SIZE[1], SIZE[0], 3)
     assert summary["imageSize"] == list(SIZE) and summary["kind"] == "frame"

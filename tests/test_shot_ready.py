@@ -8,9 +8,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from PIL import Image
 from pxr import Sdf, Usd, UsdGeom
 from stages import define_template, instance_prims, make_stage
 
+from motiongraph import render
 from motiongraph import report as report_module
 from motiongraph.analysis import analyze
 from motiongraph.analysis.honoured import unhonoured
@@ -23,6 +25,7 @@ from motiongraph.evaluate import _notes as evaluate_notes
 from motiongraph.preview import preview
 from motiongraph.report import nice_ticks, plot
 from motiongraph.usd.read import read_template
+from motiongraph.usd.scene_geometry import SceneGeometry
 
 BLUE = (0.1, 0.2, 0.9)
 
@@ -445,3 +448,64 @@ def test_pillow_is_a_dependency():
     tomllib = pytest.importorskip("tomllib")
     project = tomllib.loads((Path(__file__).parents[1] / "pyproject.toml").read_text())
     assert any(d.startswith("Pillow") for d in project["project"]["dependencies"])
+
+
+@pytest.fixture(scope="module")
+def field(tmp_path_factory):
+    """make_stage with 16 sheets, composed to 12 frames: (its folder, the output)."""
+    folder = tmp_path_factory.mktemp("field")
+    file = make_stage(folder, frames=60)
+    stage = Usd.Stage.Open(str(file))
+    stage.GetPrimAtPath("/World/Scatter").GetAttribute("motionGraph:counts").Set([16])
+    stage.Save()
+    compose_stage(file, folder / "field.usda", frames=12)
+    return folder, folder / "field.usda"
+
+
+def _image(file) -> np.ndarray:
+    return np.asarray(Image.open(file).convert("RGB"))
+
+
+def _inside(camera: dict, points: np.ndarray, size) -> np.ndarray:
+    xy, depth = render.project(camera, points)
+    return (
+        (depth > 0)
+        & (xy[:, 0] >= 0)
+        & (xy[:, 0] < size[0])
+        & (xy[:, 1] >= 0)
+        & (xy[:, 1] < size[1])
+    )
+
+
+def test_the_default_view_frames_a_readable_part_of_a_large_field(field):
+    folder, out = field
+    size = (320, 180)
+    summary = preview(out, folder / "view.png", frames=1, size=size, guides=False)
+    origins = SceneGeometry(out).instance_positions(1.0)
+    assert len(origins) == 16
+    flat = origins[:, [0, 2]]
+    nearest = np.argsort(np.linalg.norm(flat - np.median(flat, axis=0), axis=1))[:5]
+    assert _inside(summary["camera"], origins, size)[nearest].all()  # the five in the middle
+    # Nearer than a view of the whole field (which made each instance a speck).
+    geometry = SceneGeometry(out)
+    whole = render.frame_bounds(*geometry.bounds(np.array([1.0])), "Y", size)
+    centre = np.median(origins, axis=0)
+    eye = np.asarray(summary["camera"]["position"])
+    assert np.linalg.norm(eye - centre) < 0.8 * np.linalg.norm(whole.position - centre)
+
+
+def test_the_ground_is_drawn_under_the_instances(field):
+    folder, out = field
+    size = (320, 180)
+    summary = preview(out, folder / "ground.png", frames=1, size=size, guides=False)
+    preview(out, folder / "bare.png", frames=1, size=size, guides=False, scenery=False)
+    ground, bare = _image(folder / "ground.png"), _image(folder / "bare.png")
+    u, v = np.meshgrid(np.linspace(-9.5, 9.5, 39), np.linspace(-9.5, 9.5, 39))
+    points = np.stack([u.ravel(), np.zeros(u.size), v.ravel()], axis=1)  # on /World/Ground
+    xy, _ = render.project(summary["camera"], points)
+    seen = _inside(summary["camera"], points, size)
+    columns, rows = xy[seen, 0].astype(int), xy[seen, 1].astype(int)
+    empty = np.all(bare[rows, columns] == render.BACKGROUND, axis=-1)
+    assert empty.sum() > 50  # ground in view where no instance is
+    drawn = np.any(ground[rows, columns][empty] != render.BACKGROUND, axis=-1)
+    assert drawn.mean() > 0.95

@@ -226,6 +226,9 @@ def evaluate_command(output: str, as_json: bool) -> None:
     "--size", default="960x540", show_default=True, metavar="WxH", help="Pixels per frame."
 )
 @click.option("--no-guides", is_flag=True, help="Leave out the force arrows and routes.")
+@click.option(
+    "--no-scenery", is_flag=True, help="Leave out the stage's other meshes (ground, regions)."
+)
 @QUIET
 def preview_command(
     output: str,
@@ -235,6 +238,7 @@ def preview_command(
     camera,
     size: str,
     no_guides: bool,
+    no_scenery: bool,
     quiet: bool,
 ) -> None:
     """Render OUTPUT, a stage made by `motiongraph compose`, to an image: its instances
@@ -252,6 +256,7 @@ def preview_command(
         camera=camera,
         size=parse_size(size),
         guides=not no_guides,
+        scenery=not no_scenery,
         progress=_progress(quiet),
     )
     width, height = result["imageSize"]

@@ -8,7 +8,9 @@ light, z-buffered), draws the force arrows and path routes on top as guide lines
 - FILE.png with several frames: a contact sheet, the frames row by row (render.sheet_grid);
 - FILE.gif: an animation of the frames, at the stage's frame rate times the frame step.
 
-Without a camera prim the view frames the box of all instances over the frames rendered,
+The stage's other visible meshes (ground, scatter regions) are drawn too. Without a camera
+prim the view frames the box over the frames rendered of the five instances nearest the
+middle of the field (all of them when there are fewer; SceneGeometry.readable_bounds),
 looking down at 35 degrees from the front the stage's up axis implies (render.frame_bounds),
 the same camera for every frame; a named UsdGeom.Camera is evaluated at each frame. Pillow
 (a dependency) encodes the images; the file is written under a temporary name in its
@@ -76,13 +78,15 @@ def preview(
     size: tuple[int, int] = DEFAULT_SIZE,
     *,
     guides: bool = True,
+    scenery: bool = True,
     progress: Callable[[str], None] = lambda message: None,
 ) -> dict:
     """Render frames of `output` (a compose output) into `file` (.png or .gif).
 
     frames: a time code, several, or None for the output's first. camera: the path of a
     UsdGeom.Camera in the output stage, or None for the default view. guides: draw the
-    arrows and routes. Returns a JSON-ready summary: file, output, format ('png', 'gif'),
+    arrows and routes. scenery: draw the stage's other meshes (ground, regions). Returns a
+    JSON-ready summary: file, output, format ('png', 'gif'),
     kind ('frame', 'contactSheet', 'animation'), frames, size (per frame), imageSize, grid
     (columns, rows), upAxis, cameraPrim, instances and triangles (most in one frame),
     arrowLength (stage units per unit of force), seconds (read, render, write, total),
@@ -101,6 +105,7 @@ def preview(
         )
     size = _check_size(size)
     geometry = SceneGeometry(output)
+    geometry.draw_scenery = scenery
     times = _check_times(frames, geometry)
     if extension == ".png" and len(times) > 1:
         width, height = render.sheet_size(len(times), size)
@@ -202,7 +207,7 @@ def _render(
     fixed = None
     if camera is not None:
         geometry.camera(camera, times[0])  # a bad prim fails before any work
-    bounds = geometry.bounds(times)
+    bounds = geometry.readable_bounds(times)
     if bounds is None:  # nothing visible: frame the guides' neighbourhood
         bounds = (np.full(3, -1.0), np.full(3, 1.0))
     lo, hi = bounds

@@ -1,14 +1,17 @@
 """What `motiongraph preview` draws, read from an output of compose. Plain numpy out.
 
-Per time code: every visible instance mesh as world-space triangles (faces fanned) with one
-display colour per triangle; the guide lines (each MotionGraphForceArrow as a line along its
-force from its world origin, with a head, and the route of each MotionGraphPath); the
-parameters of a named UsdGeom.Camera; and, for the default camera, the world bounds of the
-instances over the frames rendered. Only this module of the preview imports pxr.
+Per time code: every visible instance mesh, and every other visible mesh of the stage (the
+ground, the scatter regions, set dressing: the scenery), as world-space triangles (faces
+fanned) with one display colour per triangle; the guide lines (each MotionGraphForceArrow
+as a line along its force from its world origin, with a head, and the route of each
+MotionGraphPath); the parameters of a named UsdGeom.Camera; and, for the default camera,
+the world bounds of the instances over the frames rendered. Only this module of the
+preview imports pxr.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
 from dataclasses import dataclass
@@ -25,6 +28,9 @@ FALLBACK_COLOUR = (0.5, 0.5, 0.5)  # mid grey, for a mesh without a usable displ
 ARROW_COLOUR = (1.0, 0.78, 0.1)
 ROUTE_COLOUR = (0.1, 0.85, 1.0)
 ARROW_HEAD = 0.25  # head length, as a share of the arrow's length
+# The default view frames this many instances, those nearest the field's middle: framing a
+# whole field of hundreds makes each a speck, and no motion shows in a contact sheet.
+READABLE_INSTANCES = 5
 
 
 @dataclass(frozen=True)
@@ -102,7 +108,8 @@ class SceneGeometry:
             self._mesh(prim) for prim in self._scope.GetChildren() if prim.IsA(UsdGeom.Mesh)
         ]
         self.instance_count = len(self._meshes)
-        self._arrows, self._paths = [], []
+        self.draw_scenery = True  # triangles() includes the stage's other meshes
+        self._arrows, self._paths, self._scenery = [], [], []
         prims = iter(Usd.PrimRange(stage.GetPseudoRoot()))
         for prim in prims:
             if prim == self._scope:
@@ -111,6 +118,9 @@ class SceneGeometry:
                 self._arrows.append(prim)
             elif prim.GetTypeName() == PATH_TYPE:
                 self._paths.append(prim)
+            elif prim.IsA(UsdGeom.Mesh):  # templates are hidden in an output: left out
+                with contextlib.suppress(ContractError):  # broken scenery is not drawn
+                    self._scenery.append(self._mesh(prim))
 
     # ------------------------------------------------------------------------ instances
 
@@ -168,7 +178,9 @@ class SceneGeometry:
         mesh visible at `time`, and how many instances they come from."""
         cache = UsdGeom.XformCache(Usd.TimeCode(time))
         triangles, colours = [], []
-        for mesh in self._meshes:
+        scenery = self._scenery if self.draw_scenery else []
+        instances = 0
+        for n, mesh in enumerate([*self._meshes, *scenery]):
             if UsdGeom.Imageable(mesh.prim).ComputeVisibility(time) == UsdGeom.Tokens.invisible:
                 continue
             points = np.asarray(mesh.points.Get(time), dtype=np.float64).reshape(-1, 3)
@@ -187,9 +199,10 @@ class SceneGeometry:
                 if mesh.colours is not None
                 else self._colours(mesh, Usd.TimeCode(time), len(points))
             )
+            instances += n < len(self._meshes)
         if not triangles:
             return np.zeros((0, 3, 3), np.float32), np.zeros((0, 3), np.float32), 0
-        return np.concatenate(triangles), np.concatenate(colours), len(triangles)
+        return np.concatenate(triangles), np.concatenate(colours), instances
 
     def instance_positions(self, time: float) -> np.ndarray:
         """(N, 3) the world origin of every instance mesh at `time` (for tests and checks)."""
@@ -210,6 +223,30 @@ class SceneGeometry:
                 continue
             lo = np.minimum(lo, np.array(box.GetMin()))
             hi = np.maximum(hi, np.array(box.GetMax()))
+        return (lo, hi) if np.all(lo <= hi) else None
+
+    def readable_bounds(
+        self, times: np.ndarray, count: int = READABLE_INSTANCES
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """The box (lo, hi) over `times` of the `count` instances nearest the middle of the
+        field (horizontally, at the first time): the default view, in which motion reads.
+        All of them (bounds()) when there are no more than `count`."""
+        times = np.asarray(times, dtype=np.float64).ravel()
+        if self.instance_count <= count:
+            return self.bounds(times)
+        positions = self.instance_positions(float(times[0]))
+        flat = np.delete(positions, 2 if self.up_axis == "Z" else 1, axis=1)
+        distance = np.linalg.norm(flat - np.median(flat, axis=0), axis=1)
+        nearest = np.sort(np.argsort(distance, kind="stable")[:count])
+        purposes = [UsdGeom.Tokens.default_, UsdGeom.Tokens.render]
+        lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+        for t in times:
+            cache = UsdGeom.BBoxCache(Usd.TimeCode(float(t)), purposes)
+            for index in nearest:
+                box = cache.ComputeWorldBound(self._meshes[index].prim).ComputeAlignedRange()
+                if not box.IsEmpty():
+                    lo = np.minimum(lo, np.array(box.GetMin()))
+                    hi = np.maximum(hi, np.array(box.GetMax()))
         return (lo, hi) if np.all(lo <= hi) else None
 
     # ------------------------------------------------------------------------ guides
