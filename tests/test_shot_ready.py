@@ -509,3 +509,13 @@ def test_the_ground_is_drawn_under_the_instances(field):
     assert empty.sum() > 50  # ground in view where no instance is
     drawn = np.any(ground[rows, columns][empty] != render.BACKGROUND, axis=-1)
     assert drawn.mean() > 0.95
+
+
+def test_compose_onto_its_input_says_inputs_are_never_written(tmp_path, capsys):
+    stage_file = make_stage(tmp_path, frames=60)
+    before = stage_file.read_bytes()
+    for extra in ([], ["--overwrite"]):
+        assert main(["compose", str(stage_file), "-o", str(stage_file), "-q", *extra]) == 1
+        (line,) = capsys.readouterr().err.strip().splitlines()
+        assert "input files are never written" in line
+    assert stage_file.read_bytes() == before

@@ -41,7 +41,7 @@ def analyze_stage(
     (an existing file there that motiongraph did not write only with overwrite=True)."""
     start = time.perf_counter()
     if output is not None:
-        check_replaceable(os.fspath(output), "analyze", ("version",), overwrite)
+        check_replaceable(os.fspath(output), "analyze", ("version",), overwrite, os.fspath(file))
     stage = open_stage(file)
     data = read_stage(stage)
     if not data.templates:

@@ -106,7 +106,7 @@ def compose_stage(
     re-synthesized and rewritten (see edits.py); fresh=True composes everything anew. An
     existing `output` that is not a result of compose is replaced only with overwrite=True.
     """
-    check_replaceable(os.fspath(output), "compose", OUTPUT_KEYS, overwrite)
+    check_replaceable(os.fspath(output), "compose", OUTPUT_KEYS, overwrite, os.fspath(file))
     for name, value, minimum in (("frames", frames, 1), ("workers", workers, 1)):
         if value is not None and (not isinstance(value, int) or value < minimum):
             raise ParameterError(

@@ -24,10 +24,13 @@ def check_not_input(output: str, stage: Usd.Stage) -> None:
             )
 
 
-def check_replaceable(output: str, command: str, keys: tuple[str, ...], overwrite: bool) -> None:
+def check_replaceable(
+    output: str, command: str, keys: tuple[str, ...], overwrite: bool, stage_file: str
+) -> None:
     """Refuse to replace an existing file that is not an output of `command` (its
     customLayerData lacks a motiongraph:<key> of keys), unless overwrite is given: -o with
-    a typo must not clobber someone's layer."""
+    a typo must not clobber someone's layer. A file the input stage at stage_file uses is
+    refused as such (check_not_input; with overwrite, the writing refuses it later)."""
     if overwrite or not os.path.lexists(output):
         return
     if os.path.isdir(output):
@@ -39,10 +42,13 @@ def check_replaceable(output: str, command: str, keys: tuple[str, ...], overwrit
     data = (header.customLayerData or {}) if header is not None else {}
     missing = [key for key in keys if f"motiongraph:{key}" not in data]
     if missing:
+        from motiongraph.usd.read import open_stage  # (read does not import this module)
+
+        check_not_input(output, open_stage(stage_file))  # the more telling refusal
         what = (
             "cannot be read as USD"
             if header is None
-            else (f"has no motiongraph:{missing[0]} in its customLayerData")
+            else f"has no motiongraph:{missing[0]} in its customLayerData"
         )
         raise StageFileError(
             f"{output}: exists and is not an output of `motiongraph {command}` ({what}); "
