@@ -23,7 +23,7 @@ from motiongraph.edits import Edit
 from motiongraph.evaluate import FIGURES, evaluate
 from motiongraph.evaluate import _notes as evaluate_notes
 from motiongraph.preview import preview
-from motiongraph.report import nice_ticks, plot
+from motiongraph.report import nice_ticks, plot, report
 from motiongraph.usd.read import read_template
 from motiongraph.usd.scene_geometry import SceneGeometry
 
@@ -299,6 +299,14 @@ def test_preview_and_evaluate_take_a_shot_layer_over_the_output(crowd, capsys):
     assert through_shot["frames"] == 24 and through_shot["timeRange"] == [1.0, 24.0]
     assert through_shot["overall"] == direct["overall"]
     assert through_shot["templates"] == direct["templates"]
+
+
+def test_report_takes_a_shot_layer_over_the_output(crowd):
+    folder, out = crowd
+    shot = _shot_over(folder, out, "report_shot.usda")
+    result = report(shot, folder / "report.html")
+    assert result["templates"] == 1 and result["instances"] == 3
+    assert "/Templates/Sheet" in (folder / "report.html").read_text()
 
 
 def test_a_layer_that_holds_no_output_is_still_refused(tmp_path, capsys):
