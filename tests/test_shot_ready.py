@@ -527,3 +527,22 @@ def test_compose_onto_its_input_says_inputs_are_never_written(tmp_path, capsys):
         (line,) = capsys.readouterr().err.strip().splitlines()
         assert "input files are never written" in line
     assert stage_file.read_bytes() == before
+
+
+def test_the_first_key_of_an_unauthored_force_keeps_its_fallback(tmp_path, capsys):
+    stage_file = make_stage(tmp_path, frames=60)
+    stage = Usd.Stage.Open(str(stage_file))
+    stage.DefinePrim("/World/Calm", "MotionGraphForceArrow")  # no force authored: (0, 0, 0)
+    stage.Save()
+    edit = tmp_path / "edit.usda"
+    args = ["arrow", "set", str(stage_file), "/World/Calm", "-o", str(edit), "--time", "30"]
+    assert main([*args, "--force", "0.3", "0", "0"]) == 0
+    assert "constant force (0, 0, 0) is kept as a key at time 1" in capsys.readouterr().out
+    edited = Usd.Stage.Open(str(edit))
+    force = edited.GetPrimAtPath("/World/Calm").GetAttribute("motionGraph:force")
+    assert force.GetTimeSamples() == [1.0, 30.0]
+    # A first key at the start itself replaces the constant there: nothing to keep.
+    other = tmp_path / "other.usda"
+    start = ["arrow", "set", str(stage_file), "/World/Calm", "-o", str(other), "--time", "1"]
+    assert main([*start, "--force", "0.3", "0", "0"]) == 0
+    assert "kept" not in capsys.readouterr().out

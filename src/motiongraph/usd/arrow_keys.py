@@ -250,14 +250,17 @@ def _code(time: float | None) -> Usd.TimeCode:
 
 
 def _set_key(attr: Usd.Attribute, value, time: float) -> Vector | None:
-    """Key value at time. The first key of an attribute with an authored constant would
-    hide that constant at every time (USD takes keys over a default), so the constant is
-    keyed first at the stage's start time code; it is returned when so."""
+    """Key value at time. The first key of an attribute with a constant value (authored or
+    the schema's fallback) would replace that constant at every time (USD takes keys over
+    a default), so the constant is keyed first at the stage's start time code; it is
+    returned when so."""
     start = attr.GetStage().GetStartTimeCode()
-    constant = None
-    if not attr.GetNumTimeSamples() and attr.HasAuthoredValue() and time != start:
-        constant = tuple(float(v) for v in attr.Get())
-        attr.Set(attr.Get(), Usd.TimeCode(start))
+    constant = None if attr.GetNumTimeSamples() else attr.Get()
+    if constant is not None and time != start:
+        attr.Set(constant, Usd.TimeCode(start))
+        constant = tuple(float(v) for v in constant)
+    else:
+        constant = None
     _own_keys(attr)
     attr.Set(value, _code(time))
     return constant
