@@ -5,15 +5,17 @@ from __future__ import annotations
 
 import os
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from motiongraph.analysis import MotionGraphLayer, analyze, data_hash
-from motiongraph.core.errors import ContractError
+from motiongraph.analysis.honoured import unhonoured
+from motiongraph.core.errors import ContractError, MotionGraphWarning
 from motiongraph.core.stage_data import StageData
 from motiongraph.usd.analysis_layer import read_analysis, write_analysis_layer
-from motiongraph.usd.files import check_output_path
+from motiongraph.usd.files import check_output_path, check_replaceable
 from motiongraph.usd.read import open_stage, read_stage
 
 if TYPE_CHECKING:
@@ -33,11 +35,14 @@ def analyze_stage(
     output: str | os.PathLike | None = None,
     command: str = "",
     progress: Callable[[str], None] = lambda message: None,
+    overwrite: bool = False,
 ) -> StageAnalysis:
-    """Analyse every template of the stage; write the analysis layer to `output` if given."""
+    """Analyse every template of the stage; write the analysis layer to `output` if given
+    (an existing file there that motiongraph did not write only with overwrite=True)."""
     start = time.perf_counter()
     if output is not None:
         check_output_path(os.fspath(output), os.fspath(file))
+        check_replaceable(os.fspath(output), "analyze", ("version",), overwrite, os.fspath(file))
     stage = open_stage(file)
     data = read_stage(stage)
     if not data.templates:
@@ -70,13 +75,15 @@ def analyze_templates(
             layers[path] = stored
             reused.add(path)
             progress(f"{path}: analysis is current, reused")
-            continue
-        began = time.perf_counter()
-        layers[path] = analyze(template)
-        progress(
-            f"{path}: {template.vertex_count} vertices x {template.frame_count} frames -> "
-            f"{_groups(layers[path].group_count)} in {time.perf_counter() - began:.2f} s"
-        )
+        else:
+            began = time.perf_counter()
+            layers[path] = analyze(template)
+            progress(
+                f"{path}: {template.vertex_count} vertices x {template.frame_count} frames -> "
+                f"{_groups(layers[path].group_count)} in {time.perf_counter() - began:.2f} s"
+            )
+        for line in unhonoured(template, layers[path]):
+            warnings.warn(line, MotionGraphWarning, stacklevel=2)
     return layers, frozenset(reused)
 
 
