@@ -45,12 +45,15 @@ def test_an_output_adds_no_error(outputs, which):
     assert validation_errors(outputs[which]) - validation_errors(outputs[0]) == set()
 
 
-def test_outputs_keep_the_inputs_default_prim(outputs):
+def test_default_prims(outputs):
+    """The analysis layer keeps the input's default prim (it is the input, annotated); the
+    compose root names its own, MotionGraph, so a shot references it with no prim path."""
+
     def default_prim(file) -> str:
         stage = Usd.Stage.Open(str(file))
         return stage.GetRootLayer().defaultPrim
 
-    default = default_prim(outputs[0])
-    assert default == "World"
-    for output in outputs[1:]:
-        assert default_prim(output) == default
+    stage_file, composed, analysis = outputs
+    assert default_prim(stage_file) == "World"
+    assert default_prim(analysis) == "World"
+    assert default_prim(composed) == "MotionGraph"

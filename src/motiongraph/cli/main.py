@@ -6,11 +6,12 @@ import json
 import re
 import shlex
 import sys
+import warnings
 
 import click
 
 from motiongraph import __version__
-from motiongraph.core.errors import MotionGraphError
+from motiongraph.core.errors import MotionGraphError, MotionGraphWarning
 
 COUNTED = re.compile(r"^(?P<label>.*?)\(?(?P<done>\d+)/(?P<total>\d+)\)?(?P<rest>.*)$")
 
@@ -42,6 +43,11 @@ def _progress(quiet: bool):
 
 
 QUIET = click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
+OVERWRITE = click.option(
+    "--overwrite",
+    is_flag=True,
+    help="Replace OUTPUT even when it is an existing file this command did not write.",
+)
 AS_JSON = click.option("--json", "as_json", is_flag=True, help="Print one JSON document.")
 
 
@@ -62,13 +68,16 @@ def cli() -> None:
 @cli.command("analyze")
 @click.argument("stage", type=click.Path(dir_okay=False))
 @_written("output", "The analysis layer to write (.usdc or .usda).")
+@OVERWRITE
 @QUIET
-def analyze_command(stage: str, output: str, quiet: bool) -> None:
+def analyze_command(stage: str, output: str, overwrite: bool, quiet: bool) -> None:
     """Segment each template of STAGE into vertex groups and build one motion graph per
     group; write them as a layer over STAGE that usdview can open."""
     from motiongraph.compose.analyze_stage import analyze_stage
 
-    result = analyze_stage(stage, output, command=_command_line(), progress=_progress(quiet))
+    result = analyze_stage(
+        stage, output, command=_command_line(), progress=_progress(quiet), overwrite=overwrite
+    )
     groups = sum(layer.group_count for layer in result.layers.values())
     click.echo(
         f"wrote {output}: {len(result.layers)} templates, {groups} vertex groups "
@@ -91,8 +100,18 @@ def inspect_command(stage: str, as_json: bool) -> None:
 @cli.command("compose")
 @click.argument("stage", type=click.Path(dir_okay=False))
 @_written("output", "The root layer to write (.usda); chunk layers go in OUTPUT.motiongraph/.")
-@click.option("--frames", type=click.IntRange(min=1), help="Output length in frames.")
-@click.option("--seed", type=int, help="Synthesis seed (overrides the scene prim's).")
+@click.option(
+    "--frames",
+    type=click.IntRange(min=1),
+    help="Output length in frames. Default: the MotionGraphScene prim's motionGraph:frames "
+    "(when 0 or there is no scene prim, the stage's endTimeCode - startTimeCode + 1).",
+)
+@click.option(
+    "--seed",
+    type=int,
+    help="Synthesis seed. Default: the MotionGraphScene prim's motionGraph:seed (0 without "
+    "a scene prim).",
+)
 @click.option(
     "--workers",
     type=click.IntRange(min=1),
@@ -111,9 +130,18 @@ def inspect_command(stage: str, as_json: bool) -> None:
     help="Keep running: recompose (incrementally) after every save of STAGE or of any "
     "layer or asset it uses, one line per run; Ctrl-C stops.",
 )
+@OVERWRITE
 @QUIET
 def compose_command(
-    stage: str, output: str, frames, seed, workers: int, fresh: bool, watch: bool, quiet: bool
+    stage: str,
+    output: str,
+    frames,
+    seed,
+    workers: int,
+    fresh: bool,
+    watch: bool,
+    overwrite: bool,
+    quiet: bool,
 ) -> None:
     """Compose STAGE into a layered output stage in which every duplicate plays its own
     long motion that follows the force arrows and paths authored in STAGE.
@@ -137,6 +165,7 @@ def compose_command(
             command=_command_line(),
             progress=_progress(quiet),
             cache=cache,
+            overwrite=overwrite,
         )
         return _compose_summary(output, result)
 
@@ -162,7 +191,8 @@ def compose_command(
 def _compose_summary(output: str, result) -> str:
     phases = ", ".join(f"{name} {value:.2f} s" for name, value in result.seconds.items())
     return (
-        f"wrote {output}: {result.instances} instances x {result.frames} frames in "
+        f"wrote {output}: {result.instances} instances x {result.frames} frames (time codes "
+        f"{result.start:g}-{result.start + result.frames - 1:g}) in "
         f"{result.layers} layers, {result.bytes_written / 1e6:.1f} MB ({phases}); "
         f"{result.redone}"
     )
@@ -200,6 +230,9 @@ def evaluate_command(output: str, as_json: bool) -> None:
     "--size", default="960x540", show_default=True, metavar="WxH", help="Pixels per frame."
 )
 @click.option("--no-guides", is_flag=True, help="Leave out the force arrows and routes.")
+@click.option(
+    "--no-scenery", is_flag=True, help="Leave out the stage's other meshes (ground, regions)."
+)
 @QUIET
 def preview_command(
     output: str,
@@ -209,6 +242,7 @@ def preview_command(
     camera,
     size: str,
     no_guides: bool,
+    no_scenery: bool,
     quiet: bool,
 ) -> None:
     """Render OUTPUT, a stage made by `motiongraph compose`, to an image: its instances
@@ -226,6 +260,7 @@ def preview_command(
         camera=camera,
         size=parse_size(size),
         guides=not no_guides,
+        scenery=not no_scenery,
         progress=_progress(quiet),
     )
     width, height = result["imageSize"]
@@ -326,8 +361,9 @@ def arrow_add_command(stage: str, prim_path: str, layer: str, in_place: bool, **
 
 @_arrow_command(
     "set",
-    "Key --position and --force at time code T, keeping their other keys. Without it, "
-    "they become constant values (replacing any keys).",
+    "Key --position and --force at time code T, keeping their other keys (a constant value "
+    "is kept as a key at the stage's start). Without it, they become constant values "
+    "(replacing any keys).",
     values=True,
 )
 def arrow_set_command(stage: str, prim_path: str, layer: str, in_place: bool, **values) -> None:
@@ -365,7 +401,23 @@ def _command_line() -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run the command line; return the exit status instead of raising."""
+    """Run the command line; return the exit status instead of raising. motiongraph's own
+    warnings print as one line each on stderr; others as Python shows them."""
+    with warnings.catch_warnings():
+        shown = warnings.showwarning
+
+        def show(message, category, *args, **kwargs) -> None:
+            if issubclass(category, MotionGraphWarning):
+                click.echo(f"motiongraph: warning: {message}", err=True)
+            else:
+                shown(message, category, *args, **kwargs)
+
+        warnings.simplefilter("always", MotionGraphWarning)  # every run of --watch says it
+        warnings.showwarning = show
+        return _main(argv)
+
+
+def _main(argv: list[str] | None) -> int:
     try:
         cli.main(args=argv, prog_name="motiongraph", standalone_mode=False)
     except MotionGraphError as error:

@@ -25,7 +25,9 @@ from motiongraph.compose.cache import PlaybackCache
 from motiongraph.compose.context import Request, RunContext
 from motiongraph.compose.executor import workers as start_workers
 from motiongraph.core.errors import ParameterError
-from motiongraph.usd.files import check_output_path
+from motiongraph.usd.files import check_output_path, check_replaceable
+
+OUTPUT_KEYS = ("inputsHash", "seed")  # what a root layer compose wrote records
 
 
 @dataclass
@@ -37,6 +39,7 @@ class ComposeResult:
     seconds: dict[str, float] = field(default_factory=dict)
     redone: str = ""  # what was composed afresh, or what an edit reused and redid
     replayed: dict[str, tuple[int, int]] = field(default_factory=dict)  # edited: frames
+    start: float = 0.0  # the time code of the first output frame
 
 
 def compose_stage(
@@ -50,21 +53,23 @@ def compose_stage(
     progress: Callable[[str], None] = lambda message: None,
     executor: Executor | None = None,
     cache: PlaybackCache | None = None,
+    overwrite: bool = False,
 ) -> ComposeResult:
     """Compose the output stage of `file` into `output` (a .usda root over .usdc chunks).
 
     When `output` holds an earlier result of the same stage, only what changed since is
-    re-synthesized and rewritten (see edits.py); fresh=True composes everything anew.
+    re-synthesized and rewritten (see edits.py); fresh=True composes everything anew. An
+    existing `output` that is not a result of compose is replaced only with overwrite=True.
     Templates are planned and chunks written in `workers` spawned processes, or through
     `executor` when given (any concurrent.futures.Executor; the caller owns it); the result
     is the same. `cache` keeps rigs and their crossfades between runs in this process."""
-    request = _request(file, output, frames, seed, workers, fresh, command)
+    request = _request(file, output, frames, seed, workers, fresh, command, overwrite)
     with start_workers(workers, executor) as pool:
         ctx = RunContext(request, pool, cache or PlaybackCache(), progress)
         return _compose(ctx)
 
 
-def _request(file, output, frames, seed, workers, fresh, command) -> Request:
+def _request(file, output, frames, seed, workers, fresh, command, overwrite) -> Request:
     """The request, once every option and the output path are valid (before any work)."""
     for name, value, minimum in (("frames", frames, 1), ("workers", workers, 1)):
         if value is not None and (not isinstance(value, int) or value < minimum):
@@ -75,6 +80,7 @@ def _request(file, output, frames, seed, workers, fresh, command) -> Request:
         raise ParameterError(f"The 'seed' parameter must be an int. Got {seed!r} instead.")
     file, output = os.fspath(file), os.fspath(output)
     check_output_path(output, file)
+    check_replaceable(output, "compose", OUTPUT_KEYS, overwrite, file)
     return Request(file, output, frames, seed, fresh, command)
 
 
@@ -92,6 +98,7 @@ def _compose(ctx: RunContext) -> ComposeResult:
     ctx.lap("write")
     redone, spans = phases.summarize(ctx, jobs)
     instances = len(ctx.placed.instances)
+    start = float(ctx.settled.times[0])
     return ComposeResult(
-        instances, ctx.settled.length, len(jobs) + 1, total, ctx.seconds, redone, spans
+        instances, ctx.settled.length, len(jobs) + 1, total, ctx.seconds, redone, spans, start
     )

@@ -162,7 +162,8 @@ def write_output(ctx: RunContext) -> tuple[list[ChunkJob], int]:
     with OutputFiles(ctx.request.output, stage, run_hash) as files:
         jobs = chunk_jobs(
             files,
-            placed.instances,
+            # In name order: instance prims come out sorted, whatever order placement gave.
+            sorted(placed.instances, key=lambda inst: inst.name),
             ctx.plans,
             placed.edit,
             earlier.state if earlier else None,
@@ -172,15 +173,16 @@ def write_output(ctx: RunContext) -> tuple[list[ChunkJob], int]:
         for done, size in enumerate(play_and_write(jobs, shared, ctx.workers), start=1):
             total += size
             ctx.progress(f"writing chunks {done}/{len(jobs)} ({total / 1e6:.1f} MB)")
-        _assemble(ctx, files.run_folder, jobs, used, run_hash)
+        _assemble(ctx, files, jobs, used, run_hash)
     return jobs, total + os.path.getsize(ctx.request.output)
 
 
-def _assemble(ctx: RunContext, run_folder: str, jobs: list[ChunkJob], used, run_hash) -> None:
-    """The run's state (what a later edit starts from), then the root layer over the chunks."""
+def _assemble(ctx: RunContext, files: OutputFiles, jobs: list[ChunkJob], used, run_hash) -> None:
+    """The run's state (what a later edit starts from), then the root layer over the chunks
+    (those of an earlier run under the same name when they are the same bytes)."""
     stage, data, placed, settled = ctx.stage, ctx.data, ctx.placed, ctx.settled
     save_state(
-        os.path.join(run_folder, STATE_NAME),
+        os.path.join(files.run_folder, STATE_NAME),
         RunState(
             os.path.realpath(stage.GetRootLayer().realPath),
             settled.state,
@@ -197,7 +199,7 @@ def _assemble(ctx: RunContext, run_folder: str, jobs: list[ChunkJob], used, run_
     write_root(
         ctx.request.output,
         stage,
-        [job.path for job in jobs],
+        files.settle([job.path for job in jobs]),
         data,
         settled.times,
         [a for a in placed.arrows if isinstance(a, DefaultForceArrow)],
@@ -214,4 +216,5 @@ def summarize(ctx: RunContext, jobs: list[ChunkJob]) -> tuple[str, dict[str, tup
     if edit is None:
         return f"composed afresh ({ctx.placed.reason})", {}
     linked = sum(job.same_as is not None for job in jobs)
-    return f"edited: {edit.describe()}; {linked} of {len(jobs)} chunks reused", edit.spans
+    described = edit.describe(ctx.settled.times[0])
+    return f"edited: {described}; {linked} of {len(jobs)} chunks reused", edit.spans

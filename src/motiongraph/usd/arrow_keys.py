@@ -86,7 +86,12 @@ def set_arrow(
         notes = []
         for name, attr, value in edits:
             if time is not None:
-                _set_key(attr, value, time)
+                kept = _set_key(attr, value, time)
+                if kept is not None:
+                    notes.append(
+                        f"its constant {name} {_vector(kept)} is kept as a key at time "
+                        f"{stage.GetStartTimeCode():g}, the stage's start"
+                    )
                 continue
             replaced = _set_constant(attr, value)
             if replaced:
@@ -239,9 +244,21 @@ def _code(time: float | None) -> Usd.TimeCode:
     return Usd.TimeCode.Default() if time is None else Usd.TimeCode(time)
 
 
-def _set_key(attr: Usd.Attribute, value, time: float) -> None:
+def _set_key(attr: Usd.Attribute, value, time: float) -> Vector | None:
+    """Key value at time. The first key of an attribute with a constant value (authored or
+    the schema's fallback) would replace that constant at every time (USD takes keys over
+    a default), so the constant is keyed first at the stage's start time code; it is
+    returned when so."""
+    start = attr.GetStage().GetStartTimeCode()
+    constant = None if attr.GetNumTimeSamples() else attr.Get()
+    if constant is not None and time != start:
+        attr.Set(constant, Usd.TimeCode(start))
+        constant = tuple(float(v) for v in constant)
+    else:
+        constant = None
     _own_keys(attr)
     attr.Set(value, _code(time))
+    return constant
 
 
 def _set_constant(attr: Usd.Attribute, value) -> int:

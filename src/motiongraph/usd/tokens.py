@@ -28,3 +28,5 @@ SOURCE_FRAMES = NS + "sourceFrames"  # per instance and group, the template time
 VERTEX_GROUPS = NS + "vertexGroups"  # the GeomSubset family of a template's vertex groups
 ANALYSIS_PREFIX = NS + "analysis:"
 ANALYSIS_HASH = ANALYSIS_PREFIX + "hash"
+DISPLAY_SET = "motionGraphDisplay"  # the variant set over a template that holds its analysis
+DISPLAY_SHOWN, DISPLAY_HIDDEN = "groups", "none"  # its variants; DISPLAY_HIDDEN is selected
