@@ -46,10 +46,10 @@ class PlaybackParams:
     projection_slack: float = 0.03  # edges kept within 3% of their range in the clip
     projection_tolerance: float = 0.005  # an edge this close to its range counts as inside
     pop_guard: float = 1.4  # smooth where a vertex accelerates past 1.4x the clip's largest
-    pop_passes: int = 4
+    pop_passes: int = 1  # smoothing passes per guard round...
     correction_passes: int = 5  # temporal smoothing of edge projection's corrections...
     correction_rounds: int = 4  # ...in this many rounds
-    guard_rounds: int = 2  # rounds of projection and pop smoothing after the first smoothing
+    guard_rounds: int = 12  # ...in rounds of projection and pop smoothing, each on what still pops
 
     def __post_init__(self) -> None:
         check_non_negative(self)
