@@ -76,7 +76,7 @@ def test_cli_summary_and_bad_options(tmp_path, capsys):
     assert main(["compose", str(stage_file), "-o", str(out), "--frames", "40", "-q"]) == 0
     summary = capsys.readouterr().out
     assert "4 instances x 40 frames" in summary and "MB" in summary
-    assert main(["compose", str(stage_file), "-o", str(out), "--frames", "0"]) == 2
+    assert main(["compose", str(stage_file), "-o", str(out), "--frames", "0"]) == 1
     assert main(["compose", str(stage_file), "-o", str(stage_file)]) == 1
 
 

@@ -88,11 +88,29 @@ def inspect_command(stage: str, as_json: bool) -> None:
     click.echo(json.dumps(report, indent=2) if as_json else format_text(report))
 
 
+@cli.command("validate")
+@click.argument("stage", type=click.Path(dir_okay=False))
+@AS_JSON
+def validate_command(stage: str, as_json: bool) -> None:
+    """Check STAGE against the stage contract without analysing any motion: every problem
+    that would stop `motiongraph compose`, one line each, and what OpenUSD's own validators
+    find. Exit status 0 when the stage composes, 1 otherwise."""
+    from motiongraph.validate import format_text, validate_stage
+
+    result = validate_stage(stage)
+    click.echo(json.dumps(result.as_dict(), indent=2) if as_json else format_text(result))
+    if not result.valid:
+        raise click.exceptions.Exit(1)
+
+
 @cli.command("compose")
 @click.argument("stage", type=click.Path(dir_okay=False))
 @_written("output", "The root layer to write (.usda); chunk layers go in OUTPUT.motiongraph/.")
-@click.option("--frames", type=click.IntRange(min=1), help="Output length in frames.")
-@click.option("--seed", type=int, help="Synthesis seed (overrides the scene prim's).")
+# --frames and --seed are checked by compose_stage: a bad value is one line and exit 1.
+@click.option("--frames", type=int, help="Output length in frames, 2 to 100000.")
+@click.option(
+    "--seed", type=int, help="Synthesis seed, 0 to 2147483647 (overrides the scene prim's)."
+)
 @click.option(
     "--workers",
     type=click.IntRange(min=1),
@@ -361,7 +379,8 @@ def _command_line() -> str:
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; return the exit status instead of raising."""
     try:
-        cli.main(args=argv, prog_name="motiongraph", standalone_mode=False)
+        # Without standalone mode, click returns a command's Exit status instead of exiting.
+        status = cli.main(args=argv, prog_name="motiongraph", standalone_mode=False)
     except MotionGraphError as error:
         click.echo(f"motiongraph: error: {error}", err=True)
         return 1
@@ -371,7 +390,7 @@ def main(argv: list[str] | None = None) -> int:
     except click.ClickException as error:
         error.show()
         return error.exit_code
-    return 0
+    return status if isinstance(status, int) else 0
 
 
 def run() -> None:

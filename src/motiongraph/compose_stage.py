@@ -34,6 +34,7 @@ from motiongraph.scene import DefaultForceArrow, Instance, design_scene
 from motiongraph.stage_data import Template
 from motiongraph.synthesis.playback import Rig, play, prepare_crossfades, rig
 from motiongraph.synthesis.synthesize import GroupPlan, Settings, plan_template
+from motiongraph.usd.contract import MAX_FRAMES, MAX_SEED, MIN_FRAMES
 from motiongraph.usd.read import open_stage, read_stage
 from motiongraph.usd.write import (
     OutputFiles,
@@ -43,6 +44,7 @@ from motiongraph.usd.write import (
     write_chunk,
     write_root,
 )
+from motiongraph.validate import check_output_length
 
 CHUNK_INSTANCES = 25  # instances per chunk layer: the unit a worker writes
 
@@ -100,11 +102,15 @@ def compose_stage(
 
     When `output` holds an earlier result of the same stage, only what changed since is
     re-synthesized and rewritten (see edits.py); fresh=True composes everything anew."""
-    for name, value, minimum in (("frames", frames, 1), ("workers", workers, 1)):
-        if value is not None and (not isinstance(value, int) or value < minimum):
-            raise ParameterError(
-                f"The '{name}' parameter must be an int >= {minimum}. Got {value!r} instead."
-            )
+    for name, value, minimum, maximum in (
+        ("frames", frames, MIN_FRAMES, MAX_FRAMES),
+        ("seed", seed, 0, MAX_SEED),
+        ("workers", workers, 1, None),
+    ):
+        valid = isinstance(value, int) and not isinstance(value, bool) and value >= minimum
+        if value is not None and not (valid and (maximum is None or value <= maximum)):
+            bound = f"an int >= {minimum}" + (f" and <= {maximum}" if maximum else "")
+            raise ParameterError(f"The '{name}' parameter must be {bound}. Got {value!r} instead.")
     with _workers(workers) as pool:
         return _compose(file, output, frames, seed, pool, fresh, command, progress)
 
@@ -123,7 +129,11 @@ def _compose(file, output, frames, seed, pool, fresh, command, progress) -> Comp
     stage = open_stage(file)
     data = read_stage(stage)
     if not data.templates:
-        raise ContractError(f"{file}: has no motion templates to compose")
+        raise ContractError(
+            f"{file}: has no motion templates; apply MotionGraphTemplateAPI to a Mesh whose "
+            "points are time-sampled"
+        )
+    length = frames or check_output_length(data, os.fspath(file))  # before any analysis
     earlier_folder = None if fresh else earlier_run(output)
     state = load_state(os.path.join(earlier_folder, STATE_NAME)) if earlier_folder else None
     if state and not all(os.path.isfile(os.path.join(earlier_folder, c)) for c in state.chunks):
@@ -131,7 +141,6 @@ def _compose(file, output, frames, seed, pool, fresh, command, progress) -> Comp
     layers, _ = analyze_templates(stage, data, progress, state.analyses if state else None)
     phase("analyze")
 
-    length = frames or data.settings.frames or int(data.end_time_code - data.start_time_code + 1)
     used_seed = data.settings.seed if seed is None else seed
     times = data.start_time_code + np.arange(length, dtype=np.float64)
     instances, arrows = design_scene(data, length, data.start_time_code)

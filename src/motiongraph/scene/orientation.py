@@ -15,7 +15,6 @@ has one; where the feature (or the flow at every frame) has none, the scattered 
 from __future__ import annotations
 
 import numpy as np
-from scipy.ndimage import gaussian_filter1d
 
 from motiongraph.errors import ContractError
 from motiongraph.scene.axes import (
@@ -107,6 +106,9 @@ def follow_flow(
     target = hold_nearest(heading_angles(flows, up_axis), has_flow)
     target = np.unwrap(target, period=360.0, axis=1)
     if length > 1:
+        # Imported here: scipy.ndimage takes half a second, which validate never needs.
+        from scipy.ndimage import gaussian_filter1d
+
         target = gaussian_filter1d(target, FOLLOW_SMOOTHING_SECONDS * fps, axis=1, mode="nearest")
     yaws = _limit_rate(target, max_turn_per_frame(fps)) - np.nan_to_num(feature)[:, None]
     # Start in [0, 360); later frames go on continuously so interpolation never spins.

@@ -25,6 +25,7 @@ from motiongraph.stage_data import (
     StageData,
     Template,
 )
+from motiongraph.usd.contract import check_stage, raise_first
 
 TEMPLATE_API = "MotionGraphTemplateAPI"
 ARROW_TYPE = "MotionGraphForceArrow"
@@ -75,6 +76,8 @@ def read_stage(stage_or_file: Usd.Stage | str | os.PathLike) -> StageData:
     """Read everything motiongraph needs from an input stage, validated."""
     is_stage = isinstance(stage_or_file, Usd.Stage)
     stage = stage_or_file if is_stage else open_stage(stage_or_file)
+    # Types, variability and ranges first, so nothing below meets a value of the wrong kind.
+    raise_first(check_stage(stage))
     prims = list(stage.Traverse())
     templates = {str(p.GetPath()): read_template(p) for p in prims if p.HasAPI(TEMPLATE_API)}
     arrows = tuple(_read_arrow(p) for p in prims if p.GetTypeName() == ARROW_TYPE)
