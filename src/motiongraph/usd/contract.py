@@ -211,6 +211,8 @@ TEMPLATE_GEOMETRY = ("points", "faceVertexCounts", "faceVertexIndices")
 PER_POINT = ("normals", "velocities", "accelerations")
 REGION_GEOMETRY = ("points", "faceVertexCounts", "faceVertexIndices")
 ROUTE_GEOMETRY = ("points", "curveVertexCounts")
+# Those that must have a value (a template's points must be time-sampled: read.py says so).
+REQUIRED = ("faceVertexCounts", "faceVertexIndices", "curveVertexCounts")
 
 
 # ---------------------------------------------------------------------------- the stage
@@ -361,6 +363,11 @@ def _check_type(attr: Usd.Attribute, expected: Sdf.ValueTypeName) -> str | None:
     """The value type of every authored opinion must be the contract's (a role such as
     vector3f for float3 may differ: the values are the same)."""
     for spec in attr.GetPropertyStack(Usd.TimeCode.EarliestTime()):
+        if not isinstance(spec, Sdf.AttributeSpec):
+            return (
+                f"is authored as a relationship in @{spec.layer.identifier}@; it must be an "
+                f"attribute of type {expected}"
+            )
         found = spec.typeName
         if found.type != expected.type:
             return (
@@ -369,8 +376,11 @@ def _check_type(attr: Usd.Attribute, expected: Sdf.ValueTypeName) -> str | None:
     return None
 
 
-def _check_geometry(prim: Usd.Prim, names: Iterable[str], sampled: bool) -> list[Problem]:
-    """USD schema attributes motiongraph reads: their declared types, points in range."""
+def _check_geometry(
+    prim: Usd.Prim, names: Iterable[str], sampled: bool, required: bool = False
+) -> list[Problem]:
+    """USD schema attributes motiongraph reads: their declared types, that those it needs
+    have a value (every one when `required`), points in range."""
     problems = []
     definition = prim.GetPrimDefinition()
     for name in names:
@@ -379,6 +389,14 @@ def _check_geometry(prim: Usd.Prim, names: Iterable[str], sampled: bool) -> list
         if not declared or not attr:
             continue
         found = _check_type(attr, declared.GetTypeName())
+        if (
+            not found
+            and (required or name in REQUIRED)
+            and attr.Get(Usd.TimeCode.EarliestTime()) is None
+        ):
+            found = (
+                f"has no value; give the {declared.GetTypeName()} the {prim.GetTypeName()} needs"
+            )
         if found:
             problems.append(Problem(str(prim.GetPath()), name, found))
         elif name == "points":
@@ -429,8 +447,36 @@ def _check_targets(
     for path in rel.GetForwardedTargets():
         target = stage.GetPrimAtPath(path)
         if target and target.IsActive() and target.IsA(schema):
-            problems += _check_geometry(target, geometry, sampled=False)
+            found = _check_geometry(target, geometry, sampled=False, required=True)
+            if not found and schema is UsdGeom.Mesh:
+                found = _check_faces(target)
+            problems += found
     return problems
+
+
+def _check_faces(mesh: Usd.Prim) -> list[Problem]:
+    """A region's faces: counts >= 0 that add up to the indices, indices into the points."""
+    first = Usd.TimeCode.EarliestTime()
+    points = len(mesh.GetAttribute("points").Get(first))
+    counts = np.asarray(mesh.GetAttribute("faceVertexCounts").Get(first), dtype=np.int64)
+    indices = np.asarray(mesh.GetAttribute("faceVertexIndices").Get(first), dtype=np.int64)
+    where = str(mesh.GetPath())
+    if counts.size and counts.min() < 0:
+        return [Problem(where, "faceVertexCounts", "has a negative count; counts must be >= 0")]
+    if int(counts.sum()) != indices.size:
+        return [
+            Problem(
+                where,
+                "faceVertexCounts",
+                f"the counts add up to {int(counts.sum())} but faceVertexIndices has "
+                f"{indices.size} entries",
+            )
+        ]
+    if indices.size and (indices.min() < 0 or indices.max() >= points):
+        return [
+            Problem(where, "faceVertexIndices", f"indices must lie in [0, {max(points - 1, 0)}]")
+        ]
+    return []
 
 
 def _no_value() -> str:

@@ -73,14 +73,17 @@ def stage_problems(stage: Usd.Stage) -> tuple[list[Problem], StageData | None]:
             template = attempt(prim, read.read_template)
             if template is not None:
                 templates[template.path] = template
-    for prim in prims:
-        kind = str(prim.GetTypeName())
-        if kind == ARROW_TYPE:
-            attempt(prim, read._read_arrow)
-        elif kind == PATH_TYPE and not _targets_broken(prim, kind, broken):
-            attempt(prim, read._read_path, templates)
-        elif kind == SCATTER_TYPE and not _targets_broken(prim, kind, broken):
-            attempt(prim, read._read_scatter, templates)
+    # In read_stage's order (arrows, paths, scatters), so that its first problem is ours.
+    for kind, reader, args in (
+        (ARROW_TYPE, read._read_arrow, ()),
+        (PATH_TYPE, read._read_path, (templates,)),
+        (SCATTER_TYPE, read._read_scatter, (templates,)),
+    ):
+        for prim in prims:
+            if prim.GetTypeName() != kind or str(prim.GetPath()) in broken:
+                continue  # a broken prim's relationships may not even be relationships
+            if kind == ARROW_TYPE or not _targets_broken(prim, kind, broken):
+                attempt(prim, reader, *args)
     scenes = [p for p in prims if p.GetTypeName() == SCENE_TYPE]
     if len(scenes) > 1:
         names = ", ".join(str(p.GetPath()) for p in scenes)
