@@ -236,7 +236,7 @@ def test_an_unreadable_state_composes_afresh(tmp_path):
     compose_stage(file, out)
     (state,) = (tmp_path / "out.usda.motiongraph").glob("run-*/state.npz")
     state.write_bytes(b"not a state")
-    assert compose_stage(file, out).redone == "composed afresh (no earlier result)"
+    assert "state.npz is truncated or corrupt" in compose_stage(file, out).redone
     assert "4 kept" in compose_stage(file, out).redone
 
 
@@ -302,16 +302,16 @@ def test_a_rerun_with_nothing_to_plan_works_with_two_workers(tmp_path):
     assert "4 kept" in compose_stage(file, out, workers=2).redone
 
 
-def test_an_unreadable_earlier_chunk_is_one_clear_error(tmp_path):
+def test_an_unreadable_earlier_chunk_is_not_reused(tmp_path):
     file = make_stage(tmp_path, frames=90)
     out = tmp_path / "out.usda"
     compose_stage(file, out)
     (chunk,) = (tmp_path / "out.usda.motiongraph").glob("run-*/chunk_0000.usdc")
     chunk.write_bytes(b"PXR-USDC broken")
     edit(file, lambda stage: set_counts(stage, 5))
-    with pytest.raises(StageFileError, match="compose with --fresh"):
-        compose_stage(file, out)
-    assert "composed afresh (--fresh)" in compose_stage(file, out, fresh=True).redone
+    redone = compose_stage(file, out).redone  # composed afresh, saying why
+    assert redone.startswith("composed afresh (the earlier run is not reused: ")
+    assert "chunk_0000.usdc cannot be read as USD" in redone
 
 
 def test_composing_an_arrow_edit_layer_edits_the_earlier_result(tmp_path):

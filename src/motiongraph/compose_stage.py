@@ -29,13 +29,14 @@ from motiongraph.analysis import MotionGraphLayer
 from motiongraph.analyze_stage import analyze_templates
 from motiongraph.edits import find_edit, fresh_reason, template_hash
 from motiongraph.errors import ContractError, ParameterError
-from motiongraph.run_state import STATE_NAME, Record, RunState, load_state, save_state
+from motiongraph.run_state import STATE_NAME, Record, RunState, save_state
 from motiongraph.scene import DefaultForceArrow, Instance, design_scene
 from motiongraph.stage_data import Template
 from motiongraph.synthesis.playback import Rig, play, prepare_crossfades, rig
 from motiongraph.synthesis.synthesize import GroupPlan, Settings, plan_template
 from motiongraph.usd.contract import MAX_FRAMES, MAX_SEED, MIN_FRAMES
 from motiongraph.usd.read import open_stage, read_stage
+from motiongraph.usd.trusted_run import trusted_state
 from motiongraph.usd.write import (
     OutputFiles,
     earlier_run,
@@ -135,9 +136,7 @@ def _compose(file, output, frames, seed, pool, fresh, command, progress) -> Comp
         )
     length = frames or check_output_length(data, os.fspath(file))  # before any analysis
     earlier_folder = None if fresh else earlier_run(output)
-    state = load_state(os.path.join(earlier_folder, STATE_NAME)) if earlier_folder else None
-    if state and not all(os.path.isfile(os.path.join(earlier_folder, c)) for c in state.chunks):
-        state = None  # its chunks are gone: nothing to edit
+    state, distrust = trusted_state(earlier_folder)  # None unless the earlier run is whole
     layers, _ = analyze_templates(stage, data, progress, state.analyses if state else None)
     phase("analyze")
 
@@ -168,7 +167,7 @@ def _compose(file, output, frames, seed, pool, fresh, command, progress) -> Comp
         "upAxis": data.up_axis,
     }
     input_path = os.path.realpath(stage.GetRootLayer().realPath)
-    reason = "--fresh" if fresh else fresh_reason(state, state_settings)
+    reason = "--fresh" if fresh else distrust or fresh_reason(state, state_settings)
     hashes = {path: template_hash(template) for path, template in data.templates.items()}
     known = {path: (hashes[path], layers[path].data_hash) for path in data.templates}
     edit = None if reason else find_edit(state, instances, known)

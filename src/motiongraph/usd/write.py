@@ -67,6 +67,7 @@ from pxr import Gf, Sdf, Tf, Usd, UsdGeom, Vt
 
 from motiongraph.atomic import atomic_file
 from motiongraph.errors import ParameterError, StageFileError
+from motiongraph.run_files import is_own_run
 from motiongraph.usd.files import atomic_layer, check_not_input, provenance, relative_path
 
 if TYPE_CHECKING:  # plain data classes; only their attributes are used here
@@ -616,7 +617,8 @@ class OutputFiles:
         if self.landed():
             for entry in os.listdir(self.folder):
                 old = os.path.join(self.folder, entry)
-                if entry.startswith(RUN_PREFIX) and old != self.run_folder and os.path.isdir(old):
+                # only run folders compose made: never a user's file or folder
+                if entry.startswith(RUN_PREFIX) and old != self.run_folder and is_own_run(old):
                     _remove_tree(old)
         else:
             _remove_tree(self.run_folder)
