@@ -17,7 +17,7 @@ from pxr import Sdf, Usd, UsdGeom
 
 from motiongraph.atomic import atomic_file
 from motiongraph.errors import ContractError, ParameterError, StageFileError
-from motiongraph.usd.files import relative_path
+from motiongraph.usd.files import export_quietly, relative_path
 from motiongraph.usd.read import ARROW_TYPE, LENGTH_TOLERANCE, NS, open_stage
 
 FORCE = NS + "force"
@@ -138,8 +138,7 @@ def _editing(
     stage = _edit_stage(os.fspath(stage_file), os.fspath(layer_file), in_place)
     yield stage
     with atomic_file(layer_file) as temporary:
-        if not stage.GetRootLayer().Export(temporary):
-            raise StageFileError(f"{layer_file}: could not be written")
+        export_quietly(stage.GetRootLayer(), temporary, os.fspath(layer_file))
 
 
 def _edit_stage(stage_file: str, layer_file: str, in_place: bool) -> Usd.Stage:

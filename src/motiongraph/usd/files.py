@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import sys
 from collections.abc import Iterator
 
-from pxr import Sdf, Usd
+from pxr import Sdf, Tf, Usd
 
 from motiongraph.atomic import atomic_file
 from motiongraph.errors import StageFileError
@@ -40,8 +41,46 @@ def atomic_layer(output: str) -> Iterator[Sdf.Layer]:
     with atomic_file(output) as temporary:
         layer = Sdf.Layer.CreateAnonymous(extension)
         yield layer
-        if not layer.Export(temporary):
-            raise StageFileError(f"{output}: could not be written")
+        export_quietly(layer, temporary, output)
+
+
+def export_quietly(layer: Sdf.Layer, path: str, output: str) -> None:
+    """layer.Export(path), or a one-line StageFileError naming `output` and the cause (a
+    full disk, a quota, an I/O error). USD's own diagnostics are trapped while it writes:
+    a failed crate write posts thousands of them."""
+    if not hasattr(Tf, "DiagnosticTrap"):  # older usd-core: its errors are printed
+        try:
+            written = layer.Export(path)
+        except Tf.ErrorException as error:
+            raise StageFileError(
+                f"{output}: cannot be written ({write_cause(str(error))})"
+            ) from None
+        if not written:
+            raise StageFileError(f"{output}: cannot be written")
+        return
+    with Tf.DiagnosticTrap() as trap:
+        try:
+            written, failure = layer.Export(path), ""
+        except Tf.ErrorException as error:
+            written, failure = False, str(error)
+        messages = [failure, *(e.commentary for e in trap.GetErrors())]
+        trap.Clear()
+    if not written or any(messages):
+        cause = next((write_cause(m) for m in messages if m), "USD reported no cause")
+        raise StageFileError(f"{output}: cannot be written ({cause})")
+
+
+def write_cause(text: str) -> str:
+    """The operating system's reason in a USD write error ("No space left on device"), else
+    its first message."""
+    found = re.search(r"[Ee]rror occurred writing file: ([^'\n]+)", text)
+    if found:
+        return found.group(1).strip().rstrip(".")
+    for line in text.splitlines():
+        quoted = re.search(r" : '(.*)'\s*$", line)
+        if quoted or line.strip():
+            return (quoted.group(1) if quoted else line.strip())[:200]
+    return "unknown error"
 
 
 def provenance(command: str, stage: Usd.Stage, **extra: object) -> dict:
