@@ -75,6 +75,9 @@ PROPERTIES = [
     ("/World/Ground", "faceVertexIndices"),
     ("/World/Route", "points"),
     ("/World/Route", "curveVertexCounts"),
+    ("/World/Wind", "xformOp:translate"),
+    ("/World/Wind", "xformOpOrder"),
+    ("/Templates/Sheet", "xformOp:translate"),
 ]
 
 SPECIAL_FLOATS = [
@@ -121,6 +124,10 @@ VALUES = {
     T.FloatArray: st.lists(FLOAT32, max_size=6).map(Vt.FloatArray),
     T.Float3Array: st.lists(VEC3, max_size=6).map(Vt.Vec3fArray),
     T.Point3fArray: st.lists(VEC3, max_size=6).map(Vt.Vec3fArray),
+    T.TokenArray: st.lists(
+        st.sampled_from(["xformOp:translate", "xformOp:scale", "xformOp:rotateY", "bad"]),
+        max_size=3,
+    ).map(Vt.TokenArray),
 }
 TIMES = st.one_of(st.integers(-5, 70).map(float), st.floats(-5, 70, allow_nan=False))
 

@@ -205,6 +205,38 @@ MALFORMED = [
         "indices must lie in [0, 39]",
     ),
     ("point-count-changes", usd_edit(_shrink_points), "the count must stay constant"),
+    # transforms
+    (
+        "arrow-at-nan",
+        usd_edit(_set("/World/Wind", "xformOp:translate", Gf.Vec3d(float("nan"), 0, 0))),
+        "/World/Wind.xformOp:translate: is not finite",
+    ),
+    (
+        "arrow-far-away",
+        usd_edit(_set("/World/Wind", "xformOp:translate", Gf.Vec3d(1e300, 0, 0))),
+        "its world-space origin lies beyond",
+    ),
+    (
+        "translate-string",
+        attribute("/World/Wind", "xformOp:translate", T.String, {None: "x"}),
+        "is authored as string, which is not a value a translate op takes",
+    ),
+    (
+        "op-order-missing-op",
+        usd_edit(_set("/World/Wind", "xformOpOrder", Vt.TokenArray(["xformOp:translate:gone"]))),
+        "/World/Wind.xformOpOrder: is not valid",
+    ),
+    (
+        "region-scaled-huge",
+        usd_edit(
+            lambda stage: (
+                UsdGeom.Xformable(stage.GetPrimAtPath("/World/Ground"))
+                .AddScaleOp()
+                .Set(Gf.Vec3f(1e30, 1, 1e30))
+            )
+        ),
+        "its world-space points lie beyond",
+    ),
     # references
     ("missing-reference", _reference_missing, "gone.usda"),
     # paths

@@ -11,12 +11,14 @@ failing later in numpy.
 
 from __future__ import annotations
 
+import contextlib
 import math
+import re
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 import numpy as np
-from pxr import Sdf, Usd, UsdGeom
+from pxr import Sdf, Tf, Usd, UsdGeom
 
 from motiongraph.errors import ContractError
 
@@ -243,6 +245,9 @@ def check_prim(prim: Usd.Prim) -> list[Problem]:
             problems += _check_rule(prim, rule)
         if kind == TEMPLATE_API and prim.IsA(UsdGeom.PointBased):
             problems += _check_geometry(prim, TEMPLATE_GEOMETRY + PER_POINT, sampled=True)
+            problems += check_transforms(prim, [Usd.TimeCode.EarliestTime()])
+        if kind == ARROW_TYPE:
+            problems += check_transforms(prim)
         if kind == PATH_TYPE:
             problems += _check_targets(prim, "curve", UsdGeom.BasisCurves, ROUTE_GEOMETRY)
         if kind == SCATTER_TYPE:
@@ -450,6 +455,8 @@ def _check_targets(
             found = _check_geometry(target, geometry, sampled=False, required=True)
             if not found and schema is UsdGeom.Mesh:
                 found = _check_faces(target)
+            if not found:
+                found = check_transforms(target, [Usd.TimeCode.EarliestTime()], points=True)
             problems += found
     return problems
 
@@ -492,3 +499,95 @@ def _number(value: object) -> str:
 
 def _vector(vector: np.ndarray) -> str:
     return "(" + ", ".join(f"{v:g}" for v in vector.tolist()) + ")"
+
+
+# ---------------------------------------------------------------------------- transforms
+
+
+def check_transforms(
+    prim: Usd.Prim, times: list | None = None, points: bool = False
+) -> list[Problem]:
+    """The transforms of prim and its ancestors, at `times` (default: every time sample of
+    any of them): each xformOp computes without a USD error and is finite; the world-space
+    origin (with `points`, every point) lies within MAX_COORDINATE."""
+    chain = []
+    current = prim
+    while current and not current.IsPseudoRoot():
+        if current.IsA(UsdGeom.Xformable):
+            chain.append(current)
+        current = current.GetParent()
+    for holder in reversed(chain):
+        ops, failure = _quietly(lambda h=holder: UsdGeom.Xformable(h).GetOrderedXformOps())
+        if failure:
+            return [Problem(str(holder.GetPath()), "xformOpOrder", f"is not valid ({failure})")]
+    if times is None:
+        sampled = {t for p in chain for t in UsdGeom.Xformable(p).GetTimeSamples()}
+        times = sorted(sampled) or [Usd.TimeCode.Default()]
+    for holder in reversed(chain):
+        ops = UsdGeom.Xformable(holder).GetOrderedXformOps()
+        for op in ops:
+            problem = _check_op(holder, op, times)
+            if problem:
+                return [problem]
+    for t in times:
+        matrix = np.array(UsdGeom.Xformable(prim).ComputeLocalToWorldTransform(t))
+        if not np.isfinite(matrix).all():
+            return [Problem(str(prim.GetPath()), "", "its world transform is not finite")]
+        coordinates = matrix[3, :3]
+        if points:
+            local = np.asarray(prim.GetAttribute("points").Get(t), dtype=np.float64)
+            coordinates = local.reshape(-1, 3) @ matrix[:3, :3] + matrix[3, :3]
+        if np.abs(coordinates).max(initial=0.0) > MAX_COORDINATE:
+            what = "points lie" if points else "origin lies"
+            return [
+                Problem(
+                    str(prim.GetPath()),
+                    "",
+                    f"its world-space {what} beyond ±{MAX_COORDINATE:g} stage units; every "
+                    "coordinate must lie within that",
+                )
+            ]
+    return []
+
+
+def _check_op(holder: Usd.Prim, op: UsdGeom.XformOp, times: list) -> Problem | None:
+    name = op.GetName()
+    for t in times:
+        matrix, failure = _quietly(lambda t=t: op.GetOpTransform(t))
+        if failure:
+            kind = UsdGeom.XformOp.GetOpTypeToken(op.GetOpType())
+            return Problem(
+                str(holder.GetPath()),
+                name,
+                f"is authored as {op.GetTypeName()}, which is not a value a {kind} op takes "
+                f"({failure})",
+            )
+        if not np.isfinite(np.array(matrix)).all():
+            at = "" if isinstance(t, Usd.TimeCode) else f" at time {t:g}"
+            return Problem(
+                str(holder.GetPath()), name, f"is not finite{at}; every value must be finite"
+            )
+    return None
+
+
+def _quietly(call):
+    """call() with USD's diagnostics trapped: (its result, the first error or warning)."""
+    trapping = hasattr(Tf, "DiagnosticTrap")
+    with Tf.DiagnosticTrap() if trapping else contextlib.nullcontext() as trap:
+        try:
+            result, failure = call(), ""
+        except Tf.ErrorException as error:
+            result, failure = None, str(error)
+        if trapping:
+            posted = [d.commentary for d in (*trap.GetErrors(), *trap.GetWarnings())]
+            failure = failure or next(iter(posted), "")
+            trap.Clear()
+    return result, _plain(failure)
+
+
+def _plain(message: str) -> str:
+    """A USD diagnostic without its C++ function, file and line."""
+    message = message.strip()
+    found = re.search(r" : '(.*?)'\s*$", message.splitlines()[0] if message else "")
+    text = found.group(1) if found else message.splitlines()[0] if message else ""
+    return text.split(". ")[0].rstrip(".")  # USD's first sentence says what is wrong
