@@ -21,7 +21,7 @@ from motiongraph.analysis.velocity import windowed_speed_matrix
 from motiongraph.stage_data import Template
 
 # Bump when a change to the analysis makes earlier cached results wrong.
-ANALYSIS_VERSION = 8
+ANALYSIS_VERSION = 9
 CANDIDATES_PER_FRAME = 4  # the cheapest candidates examined, per frame of the clip
 TRANSITIONS_PER_FRAME = 3  # at most this many leave any one frame: the cheapest
 PROBE_VERTICES = 1500  # vertices on which blends and strain are judged

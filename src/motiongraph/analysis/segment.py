@@ -142,9 +142,10 @@ def _choose_groups(mixing: np.ndarray, seed: int) -> tuple[int, dict[int, float]
 def make_coherent(
     labels: np.ndarray, adjacency: sparse.csr_matrix, rest_points: np.ndarray
 ) -> np.ndarray:
-    """Majority-smooth labels over mesh neighbours, then grow the groups' large parts over
-    every island too small to move alone, so that a group is a part of the object. A small
-    group on a separate piece of the mesh joins the group nearest to it."""
+    """Majority-smooth labels over mesh neighbours, then grow each group's largest part over
+    every island too small to move alone and over the group's other parts, so that a group
+    is one part of the object. A small group on a separate piece of the mesh joins the
+    group nearest to it."""
     labels = np.asarray(labels, dtype=np.int64)
     vertices = labels.size
     adjacency = adjacency.tocsr()
@@ -161,7 +162,16 @@ def make_coherent(
             (np.ones(same.sum()), (rows[same], cols[same])), shape=(vertices, vertices)
         )
         count, parts = csgraph.connected_components(graph, directed=False)
-        doomed = (np.bincount(parts, minlength=count) < minimum)[parts]
+        sizes = np.bincount(parts, minlength=count)
+        # Each group keeps its largest part (the first, of equal ones): the rest go, as
+        # does a part too small to move alone.
+        owner = np.zeros(count, dtype=np.int64)
+        owner[parts] = labels
+        order = np.lexsort((np.arange(count), -sizes))
+        _, first = np.unique(owner[order], return_index=True)
+        keeper = np.full(labels.max() + 1, -1, dtype=np.int64)
+        keeper[owner[order[first]]] = order[first]
+        doomed = (sizes[parts] < minimum) | (keeper[labels] != parts)
         if not doomed.any():
             break
         kept = sparse.diags((~doomed).astype(np.float64))
