@@ -5,7 +5,8 @@ previous output as it was.
 The failure is real, made by the operating system: a subprocess limits the size of the
 files it may write (RLIMIT_FSIZE, so a write past it fails with "File too large"), and,
 where this machine lets the tests mount one, a tiny tmpfs fills up ("No space left on
-device").
+device"). A chunk that does not read back whole after it was written (damaged here on
+purpose) stops the run the same way.
 """
 
 from __future__ import annotations
@@ -22,6 +23,8 @@ import pytest
 from pxr import Usd
 from stages import make_stage, points_of
 
+from motiongraph import compose_stage as compose_module
+from motiongraph.cli import main
 from motiongraph.compose_stage import compose_stage
 
 LIMITED = """
@@ -129,4 +132,42 @@ def test_a_full_disk_while_writing_the_state_keeps_the_previous_output(tmp_path,
     )
     assert_one_line(done, "state.npz: cannot be written (No space left on device)")
     assert snapshot(tiny_disk) == before
+    assert_whole(out, points)
+
+
+@pytest.mark.parametrize("damage", ["truncated", "empty-link"])
+def test_a_chunk_that_does_not_read_back_keeps_the_previous_output(
+    tmp_path, monkeypatch, capfd, damage
+):
+    """A chunk written (or linked from the earlier run) is read back before the root is
+    swapped in; one that is not whole stops the run with one line."""
+    file = make_stage(tmp_path, frames=90)
+    out = tmp_path / "out.usda"
+    compose_stage(file, out)
+    before, points = snapshot(tmp_path), points_of(out, 100)
+    if damage == "truncated":
+        real = compose_module.write_chunk
+
+        def damaged(path, *args, **kwargs):
+            size = real(path, *args, **kwargs)
+            Path(path).write_bytes(Path(path).read_bytes()[: size // 2])
+            return size
+
+        monkeypatch.setattr(compose_module, "write_chunk", damaged)
+        args, expected = ["--fresh", "--seed", "3"], "cannot be read as USD after it was written"
+    else:  # an unchanged stage: the edit links its one chunk from the earlier run
+
+        def damaged(source, target):
+            Path(target).write_bytes(b"")
+            return 0
+
+        monkeypatch.setattr(compose_module, "link_file", damaged)
+        args, expected = [], "missing or empty after it was written"
+    capfd.readouterr()
+    assert main(["compose", str(file), "-o", str(out), "-q", *args]) == 1
+    _, err = capfd.readouterr()
+    (line,) = err.splitlines()
+    assert line.startswith("motiongraph: error: ") and "chunk_0000.usdc: " in line
+    assert expected in line and line.endswith("the previous output is kept")
+    assert snapshot(tmp_path) == before
     assert_whole(out, points)

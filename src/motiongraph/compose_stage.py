@@ -36,7 +36,7 @@ from motiongraph.synthesis.playback import Rig, play, prepare_crossfades, rig
 from motiongraph.synthesis.synthesize import GroupPlan, Settings, plan_template
 from motiongraph.usd.contract import MAX_FRAMES, MAX_SEED, MIN_FRAMES
 from motiongraph.usd.read import open_stage, read_stage
-from motiongraph.usd.trusted_run import trusted_state
+from motiongraph.usd.trusted_run import trusted_state, verify_written
 from motiongraph.usd.write import (
     OutputFiles,
     earlier_run,
@@ -209,6 +209,8 @@ def _compose(file, output, frames, seed, pool, fresh, command, progress) -> Comp
         for done, size in enumerate(_run(jobs, shared, pool), start=1):
             total += size
             progress(f"writing chunks {done}/{len(jobs)} ({total / 1e6:.1f} MB)")
+        # Read back what was written or linked before the root swaps the run in.
+        verify_written({job.path: [inst.name for inst in job.instances] for job in jobs})
         save_state(
             os.path.join(files.run_folder, STATE_NAME),
             RunState(

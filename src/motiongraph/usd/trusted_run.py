@@ -13,6 +13,7 @@ import zipfile
 import numpy as np
 from pxr import Sdf, Tf
 
+from motiongraph.errors import StageFileError
 from motiongraph.run_files import CHUNK_FILE, is_own_run
 from motiongraph.run_state import STATE_NAME, STATE_VERSION, RunState, _state
 from motiongraph.usd.write import instance_path
@@ -104,14 +105,36 @@ def check_chunks(folder: str, state: RunState) -> None:
         members.setdefault(record.chunk, []).append(name)
     for index, chunk in enumerate(state.chunks):
         path = os.path.join(folder, chunk)
-        if not os.path.isfile(path) or os.path.getsize(path) == 0:
-            raise Untrusted(f"{path} is missing or empty")
-        layer = _open_quietly(path)
-        if layer is None:
-            raise Untrusted(f"{path} cannot be read as USD")
-        missing = [n for n in members.get(index, []) if not layer.GetPrimAtPath(instance_path(n))]
-        if missing:
-            raise Untrusted(f"{path} does not hold the instance {missing[0]}")
+        why = chunk_problem(path, members.get(index, []))
+        if why:
+            raise Untrusted(f"{path} {why}")
+
+
+def verify_written(chunks: dict[str, list[str]]) -> None:
+    """Each chunk layer a run wrote or linked (path -> its instances' names), read back
+    before the run's root is written: a StageFileError when one is not whole, so that the
+    previous output stays."""
+    for path, names in chunks.items():
+        why = chunk_problem(path, names)
+        if why:
+            raise StageFileError(
+                f"{path}: {why.removeprefix('is ')} after it was written; the previous output "
+                "is kept"
+            )
+
+
+def chunk_problem(path: str, names: list[str]) -> str | None:
+    """Why the chunk layer at path is not whole (None when it is): missing or empty, not
+    readable by Sdf, or without a prim for one of the instances."""
+    if not os.path.isfile(path) or os.path.getsize(path) == 0:
+        return "is missing or empty"
+    layer = _open_quietly(path)
+    if layer is None:
+        return "cannot be read as USD"
+    missing = [n for n in names if not layer.GetPrimAtPath(instance_path(n))]
+    if missing:
+        return f"does not hold the instance {missing[0]}"
+    return None
 
 
 def _open_quietly(path: str) -> Sdf.Layer | None:
