@@ -21,13 +21,16 @@ from __future__ import annotations
 import hashlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from motiongraph.errors import ContractError
 from motiongraph.scene.axes import horizontal_coordinates
 from motiongraph.stage_data import Scatter, Template
+
+if TYPE_CHECKING:
+    from scipy.spatial import cKDTree
 
 # Candidates tried for one instance before the region counts as full. They are drawn in
 # batches that start small (most instances fit at the first try) and double up to BATCH.
@@ -237,6 +240,10 @@ class Footprints:
                     np.concatenate([smaller.tree.data, xy]),
                     np.concatenate([smaller.radii, radii]),
                 )
+            # Imported here: scipy.spatial takes half a second, which a scene of fewer than
+            # BUFFER instances (and `motiongraph validate` on it) never needs.
+            from scipy.spatial import cKDTree
+
             self._levels.append(_Level(cKDTree(xy), radii, float(radii.max())))
             self._new_xy, self._new_radii = [], []
 
