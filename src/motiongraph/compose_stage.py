@@ -29,6 +29,7 @@ from motiongraph.analysis import MotionGraphLayer
 from motiongraph.analyze_stage import analyze_templates
 from motiongraph.edits import find_edit, fresh_reason, template_hash
 from motiongraph.errors import ContractError, ParameterError
+from motiongraph.output_lock import output_lock
 from motiongraph.run_state import STATE_NAME, Record, RunState, save_state
 from motiongraph.scene import DefaultForceArrow, Instance, design_scene
 from motiongraph.stage_data import Template
@@ -112,7 +113,7 @@ def compose_stage(
         if value is not None and not (valid and (maximum is None or value <= maximum)):
             bound = f"an int >= {minimum}" + (f" and <= {maximum}" if maximum else "")
             raise ParameterError(f"The '{name}' parameter must be {bound}. Got {value!r} instead.")
-    with _workers(workers) as pool:
+    with output_lock(output), _workers(workers) as pool:  # one compose at a time into OUT
         return _compose(file, output, frames, seed, pool, fresh, command, progress)
 
 
