@@ -24,7 +24,9 @@ from motiongraph.compose import phases
 from motiongraph.compose.cache import PlaybackCache
 from motiongraph.compose.context import Request, RunContext
 from motiongraph.compose.executor import workers as start_workers
+from motiongraph.compose.output_lock import output_lock
 from motiongraph.core.errors import ParameterError
+from motiongraph.usd.contract import MAX_FRAMES, MAX_SEED, MIN_FRAMES
 from motiongraph.usd.files import check_output_path, check_replaceable
 
 OUTPUT_KEYS = ("inputsHash", "seed")  # what a root layer compose wrote records
@@ -64,20 +66,25 @@ def compose_stage(
     `executor` when given (any concurrent.futures.Executor; the caller owns it); the result
     is the same. `cache` keeps rigs and their crossfades between runs in this process."""
     request = _request(file, output, frames, seed, workers, fresh, command, overwrite)
-    with start_workers(workers, executor) as pool:
+    # One compose at a time into OUT (compose/output_lock.py).
+    with output_lock(request.output), start_workers(workers, executor) as pool:
         ctx = RunContext(request, pool, cache or PlaybackCache(), progress)
         return _compose(ctx)
 
 
 def _request(file, output, frames, seed, workers, fresh, command, overwrite) -> Request:
     """The request, once every option and the output path are valid (before any work)."""
-    for name, value, minimum in (("frames", frames, 1), ("workers", workers, 1)):
-        if value is not None and (not isinstance(value, int) or value < minimum):
-            raise ParameterError(
-                f"The '{name}' parameter must be an int >= {minimum}. Got {value!r} instead."
-            )
-    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, numbers.Integral)):
-        raise ParameterError(f"The 'seed' parameter must be an int. Got {seed!r} instead.")
+    for name, value, minimum, maximum in (
+        ("frames", frames, MIN_FRAMES, MAX_FRAMES),
+        ("seed", seed, 0, MAX_SEED),
+        ("workers", workers, 1, None),
+    ):
+        whole = isinstance(value, numbers.Integral) and not isinstance(value, bool)
+        if value is not None and not (
+            whole and value >= minimum and (maximum is None or value <= maximum)
+        ):
+            bound = f"an int >= {minimum}" + (f" and <= {maximum}" if maximum else "")
+            raise ParameterError(f"The '{name}' parameter must be {bound}. Got {value!r} instead.")
     file, output = os.fspath(file), os.fspath(output)
     check_output_path(output, file)
     check_replaceable(output, "compose", OUTPUT_KEYS, overwrite, file)
@@ -86,7 +93,7 @@ def _request(file, output, frames, seed, workers, fresh, command, overwrite) -> 
 
 def _compose(ctx: RunContext) -> ComposeResult:
     phases.read_input(ctx)
-    ctx.earlier = phases.load_earlier(ctx)
+    ctx.earlier, ctx.distrust = phases.load_earlier(ctx)
     phases.analyse(ctx)
     ctx.lap("analyze")
     ctx.settled = phases.settle(ctx)

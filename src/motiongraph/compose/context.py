@@ -75,6 +75,7 @@ class RunContext:
     stage: Usd.Stage | None = None
     data: StageData | None = None
     earlier: EarlierRun | None = None
+    distrust: str | None = None  # why an earlier run was not reused (one line), if one was not
     layers: dict[str, MotionGraphLayer] = field(default_factory=dict)
     settled: Settled | None = None
     placed: Placed | None = None

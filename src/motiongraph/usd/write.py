@@ -80,8 +80,15 @@ from pxr import Gf, Sdf, Tf, Usd, UsdGeom, Vt
 
 from motiongraph.core.atomic import atomic_file
 from motiongraph.core.errors import ParameterError, StageFileError
-from motiongraph.usd.files import atomic_layer, check_not_input, provenance, relative_path
+from motiongraph.usd.files import (
+    atomic_layer,
+    check_not_input,
+    export_quietly,
+    provenance,
+    relative_path,
+)
 from motiongraph.usd.metadata import copy_stage_metadata
+from motiongraph.usd.run_files import is_own_run
 from motiongraph.usd.tokens import (
     ARROW_TYPE,
     FORCE,
@@ -654,7 +661,8 @@ class OutputFiles:
         if self.landed():
             for entry in os.listdir(self.folder):
                 old = os.path.join(self.folder, entry)
-                if entry.startswith(RUN_PREFIX) and old != self.run_folder and os.path.isdir(old):
+                # only run folders compose made: never a user's file or folder
+                if entry.startswith(RUN_PREFIX) and old != self.run_folder and is_own_run(old):
                     _remove_tree(old)
             if self.run_folder != self.own_folder:
                 self._move_to_own_name()
@@ -670,8 +678,11 @@ class OutputFiles:
     def _move_to_own_name(self) -> None:
         """After the root landed on a numbered folder (the one of the run's own name held a
         different earlier result, now removed): link the files under the own name, point
-        the root there, remove the numbered folder. A failure leaves the numbered run."""
+        the root there, remove the numbered folder. A failure leaves the numbered run, and
+        a folder of the own name that compose did not make (a user's) is never touched."""
         numbered, own = self.run_folder, self.own_folder
+        if os.path.lexists(own):  # not compose's (cleanup removed its own): left as it is
+            return
         try:
             os.mkdir(own)
             for entry in sorted(os.listdir(numbered)):
@@ -772,8 +783,7 @@ def _point_root(output: str, old: str, new: str) -> None:
         paths.append(path)
     layer.subLayerPaths = paths
     with atomic_file(output) as temporary:
-        if not layer.Export(temporary):
-            raise StageFileError(f"{output}: could not be written")
+        export_quietly(layer, temporary, output)
 
 
 def _make_folders(folder: str) -> list[str]:
