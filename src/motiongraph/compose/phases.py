@@ -20,13 +20,16 @@ from motiongraph.compose.analyze_stage import analyze_templates
 from motiongraph.compose.chunks import ChunkJob, Playback, chunk_jobs, play_and_write
 from motiongraph.compose.context import EarlierRun, Placed, RunContext, Settled
 from motiongraph.compose.edits import find_edit, fresh_reason, template_hash
-from motiongraph.compose.run_state import STATE_NAME, Record, RunState, load_state, save_state
+from motiongraph.compose.run_state import STATE_NAME, Record, RunState, save_state
+from motiongraph.compose.trusted_state import trusted_state
+from motiongraph.compose.validate import check_output_length, output_length
 from motiongraph.core.errors import ContractError
 from motiongraph.core.hashing import inputs_hash
 from motiongraph.scene import DefaultForceArrow, design_scene
 from motiongraph.synthesis.synthesize import GroupPlan, Settings, plan_template
 from motiongraph.usd.files import check_not_input
 from motiongraph.usd.read import open_stage, read_stage
+from motiongraph.usd.trusted_run import verify_written
 from motiongraph.usd.write import OutputFiles, earlier_run, template_prim_types, write_root
 
 
@@ -37,16 +40,20 @@ def read_input(ctx: RunContext) -> None:
     check_not_input(request.output, ctx.stage)
     ctx.data = read_stage(ctx.stage)
     if not ctx.data.templates:
-        raise ContractError(f"{request.file}: has no motion templates to compose")
+        raise ContractError(
+            f"{request.file}: has no motion templates; apply MotionGraphTemplateAPI to a Mesh "
+            "whose points are time-sampled"
+        )
+    if not request.frames:  # the length the stage gives, checked before any analysis
+        check_output_length(ctx.data, request.file)
 
 
-def load_earlier(ctx: RunContext) -> EarlierRun | None:
-    """The result now at the output, unless fresh or it cannot be edited."""
+def load_earlier(ctx: RunContext) -> tuple[EarlierRun | None, str | None]:
+    """The result now at the output, unless fresh or it cannot be trusted whole; and why
+    an earlier run was not reused (one line), when there was one."""
     folder = None if ctx.request.fresh else earlier_run(ctx.request.output)
-    state = load_state(os.path.join(folder, STATE_NAME)) if folder else None
-    if state is None or not all(os.path.isfile(os.path.join(folder, c)) for c in state.chunks):
-        return None  # no state, or its chunks are gone: nothing to edit
-    return EarlierRun(folder, state)
+    state, distrust = trusted_state(folder)  # None unless the earlier run is whole
+    return (EarlierRun(folder, state) if state else None), distrust
 
 
 def analyse(ctx: RunContext) -> None:
@@ -58,9 +65,7 @@ def analyse(ctx: RunContext) -> None:
 def settle(ctx: RunContext) -> Settled:
     """The run's settings: the options, else the scene prim's, else the stage's range."""
     data, request = ctx.data, ctx.request
-    length = (
-        request.frames or data.settings.frames or int(data.end_time_code - data.start_time_code + 1)
-    )
+    length = output_length(data, request.frames)
     seed = data.settings.seed if request.seed is None else request.seed
     settings = Settings(
         data.settings.constraint_weight,
@@ -95,7 +100,7 @@ def place(ctx: RunContext) -> Placed:
             "MotionGraphPath"
         )
     state = ctx.earlier.state if ctx.earlier else None
-    reason = "--fresh" if ctx.request.fresh else fresh_reason(state, settled.state)
+    reason = "--fresh" if ctx.request.fresh else ctx.distrust or fresh_reason(state, settled.state)
     hashes = {path: template_hash(template) for path, template in data.templates.items()}
     known = {path: (hashes[path], ctx.layers[path].data_hash) for path in data.templates}
     edit = None if reason else find_edit(state, instances, known)
@@ -181,6 +186,8 @@ def _assemble(ctx: RunContext, files: OutputFiles, jobs: list[ChunkJob], used, r
     """The run's state (what a later edit starts from), then the root layer over the chunks
     (those of an earlier run under the same name when they are the same bytes)."""
     stage, data, placed, settled = ctx.stage, ctx.data, ctx.placed, ctx.settled
+    # Read back what was written or linked before the root swaps the run in.
+    verify_written({job.path: [inst.name for inst in job.instances] for job in jobs})
     save_state(
         os.path.join(files.run_folder, STATE_NAME),
         RunState(
