@@ -6,7 +6,8 @@ crossfade starts at the frame it jumps to and lasts its blend's frames, over whi
 plays on (its hold), so that no two crossfades overlap. A walk's cost is the sum of
 per-frame costs (constraint error and penalties, given per instance, output frame and
 template frame) plus each transition's cost; the search finds the cheapest walk exactly, by
-a Viterbi pass over (output frame, template frame) vectorized over instances.
+a Viterbi pass over (output frame, template frame), compiled (core/kernels.walk_values)
+and run instance by instance on all cores; the trace back is numpy.
 
 Repeated subsequence replacement uses the same search: frames outside the window being
 replaced are pinned to the current walk by per-frame costs, so the walk re-enters it.
