@@ -324,3 +324,45 @@ def test_composing_an_arrow_edit_layer_edits_the_earlier_result(tmp_path):
     result = compose_stage(layer, out)
     assert result.redone.startswith("edited: 0 kept, 8 re-synthesized")
     assert sum(lo > 0 for lo, _ in result.replayed.values()) >= 5
+
+
+def test_a_key_that_leaves_the_curve_as_it_was_changes_nothing(tmp_path):
+    """A key added on a linear span at the value the curve has there splits the span: the
+    curve is the same but for float rounding, which must not count as an edit."""
+    file = turning_stage(tmp_path, "fixed")
+    out = tmp_path / "out.usda"
+    compose_stage(file, out)
+    stage = Usd.Stage.Open(str(file))
+    force = stage.GetPrimAtPath("/World/Wind").GetAttribute("motionGraph:force")
+    value = force.Get(78.0)  # inside the 75 -> 85 turn, not a round number
+    assert value != force.Get(75.0) and value != force.Get(85.0)
+    set_value(file, "/World/Wind", "motionGraph:force", value, 78.0)
+    result = compose_stage(file, out)
+    assert result.redone.startswith("edited: 8 kept, 0 re-synthesized"), result.redone
+
+
+def test_rounding_is_no_change_and_a_real_change_is():
+    """Change detection ignores float rounding (a split interpolation span) in constraint,
+    position and heading, and sees any change a viewer could."""
+    from motiongraph.compose.edits import _changed_frames
+    from motiongraph.compose.run_state import Record
+    from motiongraph.scene.instance import Instance
+
+    rng = np.random.default_rng(0)
+    length = 50
+    constraint = rng.uniform(-1, 1, (length, 3))
+    translations = rng.uniform(-500, 500, (length, 3))
+    yaws = rng.uniform(-180, 180, length)
+    record = Record("/T", 0, 1.0, translations, yaws, constraint, [])
+
+    def instance(constraint, translations, yaws):
+        return Instance("T_0000", "/T", "/S", 0, translations, yaws, 1.0, constraint)
+
+    rounded = [x * (1 + 1e-12) for x in (constraint, translations, yaws)]
+    assert not _changed_frames(record, instance(*rounded)).any()
+    moved = translations.copy()
+    moved[30, 0] += 1e-3
+    keyed = constraint.copy()
+    keyed[40:, 2] += 1e-4
+    changed = _changed_frames(record, instance(keyed, moved, yaws))
+    np.testing.assert_array_equal(np.flatnonzero(changed), [30, *range(40, length)])

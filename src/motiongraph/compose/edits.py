@@ -30,6 +30,12 @@ from motiongraph.scene.instance import Instance
 from motiongraph.synthesis.playback import timelines
 from motiongraph.synthesis.synthesize import UNSOLVED, Earlier, GroupPlan
 
+# What counts as changed: far below what playback can show, far above float rounding
+# (relative to values beyond 1; features are about 1, positions in scene units, degrees).
+CONSTRAINT_TOLERANCE = 1e-6
+POSITION_TOLERANCE = 1e-7
+YAW_TOLERANCE = 1e-6
+
 # Settings whose change touches every instance (frames, a length, is an edit of its own).
 GLOBAL_SETTINGS = (
     "version",
@@ -155,22 +161,28 @@ def _same_instance(
         and earlier is not None
         and earlier.data_hash == analysis
         and record.scale == inst.scale
-        and np.array_equal(record.translations[0], inst.translations[0])
+        and _same(record.translations[0], inst.translations[0], POSITION_TOLERANCE).all()
     )
 
 
 def _changed_frames(record: Record, inst: Instance) -> np.ndarray:
-    """(L,) output frames whose constraint or transform differ (all frames past the
-    earlier output's end)."""
+    """(L,) output frames whose constraint or transform differ by more than rounding (all
+    frames past the earlier output's end). A key added where a curve already was splits an
+    interpolation span: the curve after it is the same but for float rounding."""
     length = inst.constraint.shape[0]
     common = min(length, record.constraint.shape[0])
     changed = np.ones(length, dtype=bool)
-    changed[:common] = (
-        (record.constraint[:common] != inst.constraint[:common]).any(axis=1)
-        | (record.translations[:common] != inst.translations[:common]).any(axis=1)
-        | (record.yaws[:common] != inst.yaws[:common])
+    changed[:common] = ~(
+        _same(record.constraint[:common], inst.constraint[:common], CONSTRAINT_TOLERANCE).all(1)
+        & _same(record.translations[:common], inst.translations[:common], POSITION_TOLERANCE).all(1)
+        & _same(record.yaws[:common], inst.yaws[:common], YAW_TOLERANCE)
     )
     return changed
+
+
+def _same(a: np.ndarray, b: np.ndarray, tolerance: float) -> np.ndarray:
+    """Elementwise: equal within tolerance, relative to the larger magnitude beyond 1."""
+    return np.abs(a - b) <= tolerance * np.maximum(1.0, np.maximum(np.abs(a), np.abs(b)))
 
 
 def _fit(plan: GroupPlan, length: int) -> GroupPlan:
