@@ -23,6 +23,15 @@ def author_attribute(
     spec = layer.GetPrimAtPath(prim)
     if name in spec.properties:
         spec.RemoveProperty(spec.properties[name])
+    author_values(layer, spec, name, type_name, values, uniform)
+    layer.Save()
+
+
+def author_values(
+    layer: Sdf.Layer, spec, name: str, type_name, values: dict, uniform: bool = False
+) -> None:
+    """A new attribute `name` of type_name on prim spec, with values by time code (None:
+    the default)."""
     variability = Sdf.VariabilityUniform if uniform else Sdf.VariabilityVarying
     attr = Sdf.AttributeSpec(spec, name, type_name, variability)
     for t, value in values.items():
@@ -30,7 +39,6 @@ def author_attribute(
             attr.default = value
         else:
             layer.SetTimeSample(attr.path, t, value)
-    layer.Save()
 
 
 def author_relationship(file: Path, prim: str, name: str, targets: list[str]) -> None:

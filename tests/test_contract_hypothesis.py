@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from authoring import author_values
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from pxr import Gf, Sdf, Usd, Vt
@@ -189,13 +190,7 @@ def author(layer: Sdf.Layer, prim: str, name: str, what: tuple) -> None:
             rel.targetPathList.Append(Sdf.Path(target))
         return
     _, type_name, values, uniform = what
-    variability = Sdf.VariabilityUniform if uniform else Sdf.VariabilityVarying
-    attr = Sdf.AttributeSpec(spec, name, type_name, variability)
-    for t, value in values.items():
-        if t is None:
-            attr.default = value
-        else:
-            layer.SetTimeSample(attr.path, t, value)
+    author_values(layer, spec, name, type_name, values, uniform)
 
 
 def check_reading(stage: Usd.Stage) -> None:
