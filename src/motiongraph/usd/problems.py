@@ -17,16 +17,14 @@ from pxr import Usd
 from motiongraph.core.errors import ContractError
 from motiongraph.core.stage_data import StageData
 from motiongraph.usd import read
-from motiongraph.usd.contract import (
+from motiongraph.usd.contract import Problem, check_metadata, check_prim
+from motiongraph.usd.tokens import (
     ARROW_TYPE,
     NS,
     PATH_TYPE,
     SCATTER_TYPE,
     SCENE_TYPE,
     TEMPLATE_API,
-    Problem,
-    check_metadata,
-    check_prim,
 )
 
 # "<prim path>[.<property>]: <message>", as every ContractError of read.py says it.
