@@ -323,7 +323,10 @@ def test_composing_an_arrow_edit_layer_edits_the_earlier_result(tmp_path):
     assert main([*args, "--force", "0.6", "0", "0"]) == 0
     result = compose_stage(layer, out)
     assert result.redone.startswith("edited: 0 kept, 8 re-synthesized")
-    assert sum(lo > 0 for lo, _ in result.replayed.values()) >= 5
+    # The curve changes from frame 86 on; a walk that cannot meet the new constraint within
+    # the 1 s margin re-solves over 4 s, back to the start, so only some keep early frames.
+    assert any(lo > 0 for lo, _ in result.replayed.values())
+    assert all(hi == 160 for _, hi in result.replayed.values())
 
 
 def test_a_key_that_leaves_the_curve_as_it_was_changes_nothing(tmp_path):

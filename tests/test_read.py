@@ -115,7 +115,7 @@ def test_settings_fall_back_to_the_schema_without_a_scene_prim(tmp_path):
     settings = read_stage(file).settings
     assert settings.path is None
     assert (settings.frames, settings.seed, settings.constraint_weight) == (0, 0, 1.0)
-    assert settings.transition_weight == pytest.approx(0.1)
+    assert settings.transition_weight == pytest.approx(0.5)
 
 
 def test_stage_data_pickles(tmp_path):

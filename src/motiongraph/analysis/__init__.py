@@ -21,7 +21,7 @@ from motiongraph.core.mesh_edges import vertex_adjacency
 from motiongraph.core.stage_data import Template
 
 # Bump when a change to the analysis makes earlier cached results wrong.
-ANALYSIS_VERSION = 9
+ANALYSIS_VERSION = 10
 PROBE_VERTICES = 1500  # vertices on which blends and strain are judged
 ANALYSIS_SEED = 0  # analysis is a property of the template, not of a scene's seed
 

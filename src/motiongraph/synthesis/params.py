@@ -15,7 +15,7 @@ from motiongraph.core.params import check_non_negative
 class SynthesisParams:
     """How walks are planned (synthesis/synthesize.py)."""
 
-    start_tolerance: float = 0.2  # start frames within this feature distance of the best
+    start_tolerance: float = 1.0  # start frames within this many feature spreads of the best
     blend_cost: float = 0.02  # per frame crossfaded: a blend softens the source's detail
     cost_spread: float = 0.3  # log-normal spread of each instance's transition costs
     neighbours: int = 4  # nearest duplicates of the same template compared
@@ -25,7 +25,7 @@ class SynthesisParams:
     repeat_breaking: float = 3.0  # how much dearer a repeat is in the pass that breaks them up
     repeat_seconds: float = 2.0  # a replayed stretch this long is visible
     horizon_seconds: float = 6.0  # the first pass solves this far ahead, and keeps half
-    play_seconds: float = 1.5  # a walk plays on this long after each transition
+    play_seconds: float = 1.25  # a walk plays on this long after each transition
     window_seconds: float = 4.0  # the length of a replaced subsequence
     overlap_seconds: float = 0.5  # playing a neighbour's frames this long is visible
     coupling_weight: float = 0.1  # per output frame, per squared edge length of border mismatch

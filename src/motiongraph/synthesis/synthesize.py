@@ -99,6 +99,20 @@ def plan_template(
     constraint in time), with everything else frozen, so its motion runs on unchanged into
     and out of the re-solved frames. An instance with no changed frames keeps its plans."""
     earlier = earlier or [None] * len(instances)
+    # Solved in name order (colour classes and neighbour ties follow the order), so that
+    # plans do not depend on the order instances come in.
+    order = sorted(range(len(instances)), key=lambda n: instances[n].name)
+    planned = _plan_by_name(
+        layer, template, [instances[n] for n in order], settings, [earlier[n] for n in order]
+    )
+    plans: list[list[GroupPlan]] = [[] for _ in instances]
+    for n, plan in zip(order, planned, strict=True):
+        plans[n] = plan
+    return plans
+
+
+def _plan_by_name(layer, template, instances, settings, earlier) -> list[list[GroupPlan]]:
+    """plan_template, for instances in name order."""
     rngs = [instance_rng(settings.seed, inst.name) for inst in instances]
     draws = [[rng.spawn(1)[0] for _ in layer.groups] for rng in rngs]
     constraint = np.stack([inst.constraint for inst in instances])  # (N, L, 3)
@@ -109,6 +123,7 @@ def plan_template(
     active = _dilate(changed, _margin(settings))  # widened in place where needed
     neighbours = _neighbours(instances, settings.params.neighbours)
     borders = border_costs(template, layer, settings.params.coupling_weight)
+    spread = feature_spread(template.features)
     walks: list[np.ndarray] = []
     per_group = []
     for g, group in enumerate(layer.groups):
@@ -116,7 +131,8 @@ def plan_template(
             constraint,
             template.features,
             group.kept,
-            settings.constraint_weight,
+            settings.constraint_weight / spread,
+            spread,
             [(borders[g, h][0], walks[h]) for h in range(g) if (g, h) in borders],
             np.stack(walks) if walks else np.zeros((0, *constraint.shape[:2]), np.int64),
         )
@@ -158,13 +174,16 @@ def border_costs(
 class FrameCosts:
     """A group's per-frame costs, made where a search needs them (the whole (N, L, F) cube
     would hold a float for every instance, output frame and template frame at once):
-    alpha x the feature distance to the constraint, plus the mismatch along the group's
+    alpha x the feature distance to the constraint in units of the template's feature
+    spread (so that alpha trades constraint against transitions alike on every template,
+    whatever units its features are authored in), plus the mismatch along the group's
     borders with what the groups planned before it play (BLOCKED on frames not kept)."""
 
     constraint: np.ndarray  # (N, L, 3)
     features: np.ndarray  # (F, 3)
     kept: np.ndarray  # (F,)
-    alpha: float
+    alpha: float  # the constraint weight over the spread
+    spread: float  # feature_spread of the features
     borders: list[tuple[np.ndarray, np.ndarray]]  # ((F, F) cost of f against f', (N, L) f')
     lead: np.ndarray  # (G', N, L) the walks of the groups planned before
 
@@ -256,8 +275,8 @@ def _edges(group: GroupGraph, settings: Settings) -> Edges:
 
 def _starts(costs: FrameCosts, edges: Edges, rngs, tolerance: float):
     """(N, F) start costs of each walk, and (N, F) every frame it may start on: the frames
-    within `tolerance` of the best feature at the first output frame. The first group
-    draws its start among them; later ones start where their border agrees."""
+    within `tolerance` feature spreads of the best feature at the first output frame. The
+    first group draws its start among them; later ones start where their border agrees."""
     count, frames = costs.constraint.shape[0], costs.features.shape[0]
     first = feature_distance(costs.constraint[:, :1], costs.features)[:, 0]  # (N, F)
     first[:, ~edges.playable] = np.inf
@@ -265,7 +284,7 @@ def _starts(costs: FrameCosts, edges: Edges, rngs, tolerance: float):
     open_starts = np.full((count, frames), BLOCKED)
     coupled = costs.coupled
     for n, rng in enumerate(rngs):
-        allowed = np.flatnonzero(first[n] <= first[n].min() + tolerance)
+        allowed = np.flatnonzero(first[n] <= first[n].min() + tolerance * costs.spread)
         open_starts[n, allowed] = 0.0
         starts[n, allowed if coupled else rng.choice(allowed)] = 0.0
     return starts, open_starts
@@ -562,6 +581,13 @@ def _search_end(jumps, members, b: int, hold: int, length: int) -> int:
     the new end keeps that instance's old walk, as any window it cannot rejoin does.)"""
     across = np.concatenate([jumps[n][(jumps[n] > b - hold) & (jumps[n] < b)] for n in members])
     return min(length, int(across.max()) + hold if across.size else b)
+
+
+def feature_spread(features: np.ndarray) -> float:
+    """The root mean square distance of a template's features from their mean: the unit of
+    constraint cost (1 for features that never change, which cost alike on every frame)."""
+    spread = float(np.sqrt(((features - features.mean(axis=0)) ** 2).sum(axis=1).mean()))
+    return spread if spread > 1e-9 else 1.0
 
 
 def feature_distance(constraint: np.ndarray, features: np.ndarray) -> np.ndarray:
