@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import _thread
 import json
 import re
 import shlex
+import signal
 import sys
+import threading
 import warnings
 
 import click
@@ -58,7 +61,24 @@ def _written(name: str, what: str):
     )
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+class _Commands(click.Group):
+    """The command group. A Ctrl-C in a command ends as Abort, which _main reports in one
+    line (click itself would print a blank line before it); so does an error it caused:
+    an extension module whose import or call it interrupted raises one of its own."""
+
+    def invoke(self, ctx: click.Context):
+        try:
+            return super().invoke(ctx)
+        except BaseException as error:
+            cause = error
+            while cause is not None and not isinstance(cause, KeyboardInterrupt):
+                cause = cause.__cause__ or cause.__context__
+            if cause is None:
+                raise
+            raise click.exceptions.Abort from None
+
+
+@click.group(cls=_Commands, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="motiongraph")
 def cli() -> None:
     """Background crowds for OpenUSD: analyse motion templates, then compose many
@@ -442,7 +462,8 @@ def _main(argv: list[str] | None) -> int:
         click.echo(f"motiongraph: error: {error}", err=True)
         return 1
     except click.exceptions.Abort:
-        click.echo("motiongraph: aborted", err=True)
+        after_echo = "\n" if sys.stderr.isatty() else ""  # a terminal echoed "^C"
+        click.echo(f"{after_echo}motiongraph: aborted", err=True)
         return 130
     except click.ClickException as error:
         error.show()
@@ -451,8 +472,27 @@ def _main(argv: list[str] | None) -> int:
 
 
 def run() -> None:
-    """Console-script entry point."""
+    """Console-script entry point. The first Ctrl-C stops the command (one line, exit status
+    130); later ones are ignored, so they cannot interrupt its clean-up or the exit."""
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:  # not when ignored
+        signal.signal(signal.SIGINT, _interrupt_once)
+        sys.unraisablehook = _unraisable
     sys.exit(main())
+
+
+def _interrupt_once(signum, frame) -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    raise KeyboardInterrupt
+
+
+def _unraisable(unraisable) -> None:
+    """A Ctrl-C that landed in a finalizer, where Python would print it and go on: raised
+    again in the main thread, from another one, once this one has left the finalizer."""
+    if not issubclass(unraisable.exc_type, KeyboardInterrupt):
+        sys.__unraisablehook__(unraisable)
+        return
+    signal.signal(signal.SIGINT, _interrupt_once)
+    threading.Timer(0.01, _thread.interrupt_main).start()
 
 
 if __name__ == "__main__":

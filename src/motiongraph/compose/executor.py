@@ -5,11 +5,16 @@ processes for `--workers N`, any Executor a caller passes (a thread pool in test
 client's executor on a cluster), or none (everything in this process). Tasks are plain
 functions of plain data; what the chunks of one run share travels with each task and is
 kept by the worker's PlaybackCache, installed by the pool's initializer.
+
+Ctrl-C reaches this process only: its own pool's workers start with SIGINT ignored (see
+_sigint_held), and on Ctrl-C, or any failure, this process kills and reaps them at once.
 """
 
 from __future__ import annotations
 
 import contextlib
+import signal
+import threading
 from collections.abc import Iterator
 from concurrent.futures import Executor, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass
@@ -21,17 +26,17 @@ from motiongraph.compose.cache import PlaybackCache
 @dataclass
 class Workers:
     """The executor of one compose (None: run in this process) and whether compose owns it
-    (then it may shut it down)."""
+    (then it ends its workers when a run fails)."""
 
     executor: Executor | None
     owned: bool = False
 
     def stop(self, futures: list[Future]) -> None:
-        """After a failed task: cancel what has not started and wait for what has, so no
-        task still writes once the caller removes the run's files. An owned pool is shut
-        down, which also waits for the workers of a broken pool."""
+        """After a failed task or a Ctrl-C: no task may still write once the caller removes
+        the run's files. An owned pool's workers are ended at once; on a caller's executor,
+        what has not started is cancelled and what has is waited for."""
         if self.owned and self.executor is not None:
-            self.executor.shutdown(wait=True, cancel_futures=True)
+            _end(self.executor)
             return
         for future in futures:
             future.cancel()
@@ -49,11 +54,55 @@ def workers(count: int, executor: Executor | None = None) -> Iterator[Workers]:
     if count == 1:
         yield Workers(None)
         return
-    context = get_context("spawn")
-    with ProcessPoolExecutor(count, mp_context=context, initializer=install_cache) as pool:
-        for _ in range(count):
-            pool.submit(_ready)
+    pool = ProcessPoolExecutor(count, mp_context=get_context("spawn"), initializer=install_cache)
+    try:
+        # A spawn pool starts one process in each submit while it has fewer than `count`
+        # and none idle, and none later: each of these starts one, with SIGINT ignored.
+        with _sigint_held():
+            for _ in range(count):
+                pool.submit(_ready)
         yield Workers(pool, owned=True)
+    except BaseException:
+        _end(pool)
+        raise
+    pool.shutdown()
+
+
+@contextlib.contextmanager
+def _sigint_held() -> Iterator[None]:
+    """SIGINT ignored, which a process spawned meanwhile keeps (so Ctrl-C never reaches it:
+    Python installs no KeyboardInterrupt handler when SIGINT is ignored at startup), and
+    blocked in this thread, so a Ctrl-C meanwhile is delivered once the handler is back
+    rather than lost. Only the main thread may change it; elsewhere nothing changes."""
+    handler = signal.getsignal(signal.SIGINT)
+    if handler is None or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, handler)
+        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+
+
+def _end(pool: ProcessPoolExecutor) -> None:
+    """End an owned pool at once: cancel what has not started, kill the workers (a task may
+    run for seconds, and Ctrl-C must be prompt) and reap them, with Ctrl-C held so a second
+    one cannot leave a worker running. The pool's manager thread then finds them gone and
+    ends, so nothing waits at exit; closing this process's end of the result pipe ends its
+    read of a result a killed worker sent only in part. Ending it again does nothing."""
+    with _sigint_held():
+        processes = list((pool._processes or {}).values())
+        results = pool._result_queue
+        pool.shutdown(wait=False, cancel_futures=True)
+        for process in processes:
+            process.kill()
+        for process in processes:
+            process.join()
+        if results is not None:
+            results._writer.close()
 
 
 # A worker process's cache: made by the pool's initializer (or by the first task, on an
