@@ -68,6 +68,8 @@ class _Commands(click.Group):
 
     def invoke(self, ctx: click.Context):
         try:
+            if signal.getsignal(signal.SIGINT) is _interrupt_once:  # run() is running
+                _load_usd()
             return super().invoke(ctx)
         except BaseException as error:
             cause = error
@@ -483,6 +485,19 @@ def run() -> None:
 def _interrupt_once(signum, frame) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     raise KeyboardInterrupt
+
+
+def _load_usd() -> None:
+    """Import USD with Ctrl-C held off until it is loaded, then raised: USD's own module
+    loader prints a KeyboardInterrupt it meets as a warning, traceback and all, and goes on."""
+    held = []
+    signal.signal(signal.SIGINT, lambda signum, frame: held.append(signum))
+    try:
+        import motiongraph.usd.read  # noqa: F401  (the bulk of pxr)
+    finally:
+        signal.signal(signal.SIGINT, _interrupt_once)
+    if held:
+        _interrupt_once(signal.SIGINT, None)
 
 
 def _unraisable(unraisable) -> None:

@@ -62,10 +62,10 @@ def workers(count: int, executor: Executor | None = None) -> Iterator[Workers]:
             for _ in range(count):
                 pool.submit(_ready)
         yield Workers(pool, owned=True)
+        pool.shutdown()
     except BaseException:
         _end(pool)
         raise
-    pool.shutdown()
 
 
 @contextlib.contextmanager
