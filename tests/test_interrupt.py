@@ -2,8 +2,10 @@
 to the whole foreground process group): exit status 130 and one line, from the main
 process only; no process of the run left behind; the earlier output as it was.
 
-The moments are seeded and spread over a whole compose, from the imports on; a run the
-signal reaches only after it finished ends as usual, with the same output."""
+The moments are seeded and spread over a whole compose, from the moment Python has set its
+SIGINT handler (a Ctrl-C before that ends the process by the signal's default action,
+silently, before any code of ours runs); a run the signal reaches only after it finished
+ends as usual, with the same output."""
 
 from __future__ import annotations
 
@@ -50,6 +52,16 @@ def snapshot(folder: Path) -> dict[str, str]:
     }
 
 
+def python_started(run: subprocess.Popen) -> None:
+    """Once the run's Python has set its SIGINT handler (or the run has ended)."""
+    while run.poll() is None:
+        with open(f"/proc/{run.pid}/status") as status:
+            caught = next(line for line in status if line.startswith("SigCgt:"))
+        if int(caught.split()[1], 16) & 1 << (signal.SIGINT - 1):
+            return
+        time.sleep(0.001)
+
+
 def group_left(pgid: int, wait: float = 30.0) -> str:
     """'' once no process of the group is left (a zombie too: init reaps the resource
     tracker, which outlives the run by a moment), else what ps shows of it."""
@@ -80,9 +92,10 @@ def test_ctrl_c_at_random_moments_leaves_the_output_and_no_process(tmp_path):
     length = time.monotonic() - started  # only to spread the moments over a run
     before = snapshot(out.parent)
     rng = random.Random(14)
-    # Two while click and the commands load, the others anywhere in the run.
-    delays = [rng.uniform(0.05, 0.2) for _ in range(2)]
-    delays += [rng.uniform(0.2, length) for _ in range(TRIES - 2)]
+    # From when Python is up: two while the commands, numpy and USD load, the others
+    # anywhere in the run.
+    delays = [rng.uniform(0.1, 0.4) for _ in range(2)]
+    delays += [rng.uniform(0.4, length) for _ in range(TRIES - 2)]
     codes, groups = [], []
     for index, delay in enumerate(delays):
         run = subprocess.Popen(
@@ -92,6 +105,7 @@ def test_ctrl_c_at_random_moments_leaves_the_output_and_no_process(tmp_path):
             stderr=subprocess.PIPE,
             text=True,
         )
+        python_started(run)
         time.sleep(delay)
         os.killpg(run.pid, signal.SIGINT)
         stdout, stderr = run.communicate(timeout=300)

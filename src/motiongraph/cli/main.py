@@ -479,7 +479,10 @@ def run() -> None:
     if signal.getsignal(signal.SIGINT) is signal.default_int_handler:  # not when ignored
         signal.signal(signal.SIGINT, _interrupt_once)
         sys.unraisablehook = _unraisable
-    sys.exit(main())
+    status = main()
+    # Done: Python's finalization would restore the default action, death by SIGINT.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    sys.exit(status)
 
 
 def _interrupt_once(signum, frame) -> None:
