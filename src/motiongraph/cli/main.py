@@ -2,18 +2,16 @@
 
 from __future__ import annotations
 
-import _thread
 import json
 import re
 import shlex
-import signal
 import sys
-import threading
 import warnings
 
 import click
 
 from motiongraph import __version__
+from motiongraph.cli import interrupts
 from motiongraph.core.errors import MotionGraphError, MotionGraphWarning
 
 COUNTED = re.compile(r"^(?P<label>.*?)\(?(?P<done>\d+)/(?P<total>\d+)\)?(?P<rest>.*)$")
@@ -68,8 +66,7 @@ class _Commands(click.Group):
 
     def invoke(self, ctx: click.Context):
         try:
-            if signal.getsignal(signal.SIGINT) is _interrupt_once:  # run() is running
-                _load_usd()
+            interrupts.load_usd()
             return super().invoke(ctx)
         except BaseException as error:
             cause = error
@@ -476,41 +473,10 @@ def _main(argv: list[str] | None) -> int:
 def run() -> None:
     """Console-script entry point. The first Ctrl-C stops the command (one line, exit status
     130); later ones are ignored, so they cannot interrupt its clean-up or the exit."""
-    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:  # not when ignored
-        signal.signal(signal.SIGINT, _interrupt_once)
-        sys.unraisablehook = _unraisable
+    interrupts.stop_at_first()
     status = main()
-    # Done: Python's finalization would restore the default action, death by SIGINT.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    interrupts.ignore()  # done: Python's finalization would restore death by SIGINT
     sys.exit(status)
-
-
-def _interrupt_once(signum, frame) -> None:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    raise KeyboardInterrupt
-
-
-def _load_usd() -> None:
-    """Import USD with Ctrl-C held off until it is loaded, then raised: USD's own module
-    loader prints a KeyboardInterrupt it meets as a warning, traceback and all, and goes on."""
-    held = []
-    signal.signal(signal.SIGINT, lambda signum, frame: held.append(signum))
-    try:
-        import motiongraph.usd.read  # noqa: F401  (the bulk of pxr)
-    finally:
-        signal.signal(signal.SIGINT, _interrupt_once)
-    if held:
-        _interrupt_once(signal.SIGINT, None)
-
-
-def _unraisable(unraisable) -> None:
-    """A Ctrl-C that landed in a finalizer, where Python would print it and go on: raised
-    again in the main thread, from another one, once this one has left the finalizer."""
-    if not issubclass(unraisable.exc_type, KeyboardInterrupt):
-        sys.__unraisablehook__(unraisable)
-        return
-    signal.signal(signal.SIGINT, _interrupt_once)
-    threading.Timer(0.01, _thread.interrupt_main).start()
 
 
 if __name__ == "__main__":
