@@ -8,7 +8,7 @@ from motiongraph.analysis import analyze
 from motiongraph.scene.instance import Instance
 from motiongraph.synthesis.playback import play, rig, timelines
 from motiongraph.synthesis.search import BLOCKED, best_walks, make_edges
-from motiongraph.synthesis.synthesize import Settings, plan_template
+from motiongraph.synthesis.synthesize import Settings, feature_spread, plan_template
 
 
 def brute_force(frame_costs, edges, start):
@@ -115,6 +115,21 @@ def test_plans_follow_the_constraint_better_than_a_loop():
         for o in range(0, 160, 10)
     ]
     assert error < np.mean(loops)
+
+
+def test_plans_do_not_depend_on_the_units_features_are_authored_in():
+    """Constraint cost is in units of the template's feature spread: features and
+    constraints ten times larger (wind in other units) give the same walks."""
+    tpl, layer = sheet_layer()
+    target = _features(160)[np.r_[np.arange(120, 20, -1), np.arange(20, 120)]]
+    settings = Settings(1.0, 0.5, 3, 24.0)
+    plans = plan_template(layer, tpl, instances(4, 200, target), settings)
+    scaled = type(tpl)(**{**tpl.__dict__, "features": tpl.features * 10})
+    again = plan_template(layer, scaled, instances(4, 200, target * 10), settings)
+    for first, second in zip(plans, again, strict=True):
+        for a, b in zip(first, second, strict=True):
+            np.testing.assert_array_equal(a.frames, b.frames)
+    assert feature_spread(np.tile([0.3, 0, 0], (5, 1))) == 1.0  # features that never change
 
 
 def test_plans_are_deterministic_and_independent_of_order():

@@ -231,7 +231,7 @@ def _plan_group(
     the edited ones, the global pass against neighbours and replays, and a last pass that
     breaks up what replays remain."""
     count, length = costs.constraint.shape[:2]
-    edges = _edges(group, settings)
+    edges = group_edges(group, settings)
     spread = np.stack(
         [np.exp(settings.params.cost_spread * r.standard_normal(edges.sources.size)) for r in rngs]
     )
@@ -256,7 +256,7 @@ def _plan_group(
     return _plans(walks, jumps, edges, earlier, free)
 
 
-def _edges(group: GroupGraph, settings: Settings) -> Edges:
+def group_edges(group: GroupGraph, settings: Settings) -> Edges:
     """The group's graph as the search walks it. Transition costs are relative to the
     group's threshold, whatever the template's own scale of frame-to-frame change: at most
     1 (+ beta) for a jump between like poses. A jump the analysis accepted for a long,
@@ -690,4 +690,4 @@ def _colour_classes(neighbours: np.ndarray, members: np.ndarray) -> list[np.ndar
     return [np.array([n for n in sorted(inside) if colour[n] == c]) for c in range(count)]
 
 
-__all__ = ["Earlier", "GroupPlan", "Settings", "instance_rng", "plan_template"]
+__all__ = ["Earlier", "GroupPlan", "Settings", "group_edges", "instance_rng", "plan_template"]

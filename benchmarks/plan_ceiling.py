@@ -1,0 +1,118 @@
+"""How close the planned walks come to what each group's graph allows, planning only (no
+playback, so it runs in seconds where quality_compose takes minutes):
+
+    python benchmarks/plan_ceiling.py [STAGE ...]
+
+For each template and vertex group of each STAGE (by default every sample stage and both
+stages of ../shared/realclips): the gap closed by the walks compose plans, and by the best
+single walk the group's graph allows with the same transition costs and hold but no
+neighbours, no repeats and no border to follow (its ceiling); and the planned walks'
+transitions per minute. (Self-repetition is a figure of the instance as a whole, whose
+first group may replay where the later ones do not: quality_compose reports it.) The gap
+is quality_compose's: the share of the way from a loop from a random offset (evaluate's
+offsets) to the best frame at every output frame. Where the ceiling itself is under a
+bar, the clip and the hold, not the search, hold the figure back.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from motiongraph.compose.analyze_stage import analyze_templates
+from motiongraph.compose.validate import output_length
+from motiongraph.core import metrics
+from motiongraph.measure.evaluate import transitions_per_minute
+from motiongraph.scene import design_scene
+from motiongraph.synthesis.search import BLOCKED, best_walks
+from motiongraph.synthesis.synthesize import (
+    Settings,
+    feature_distance,
+    feature_spread,
+    group_edges,
+    plan_template,
+)
+from motiongraph.usd.read import open_stage, read_stage
+
+ROOT = Path(__file__).resolve().parent.parent
+REAL = ROOT.parent / "shared" / "realclips"
+
+
+def lone_walks(group, template, members, settings: Settings) -> np.ndarray:
+    """(N, L) each instance's best walk on the group's graph alone."""
+    constraint = np.stack([inst.constraint for inst in members])
+    alpha = settings.constraint_weight / feature_spread(template.features)
+    costs = alpha * feature_distance(constraint, template.features)
+    costs[:, :, ~group.kept] = BLOCKED
+    edges = group_edges(group, settings)
+    starts = np.zeros((len(members), template.frame_count))
+    starts[:, ~edges.playable] = BLOCKED
+    walks, _ = best_walks(costs, edges, starts, edges.costs[None] + settings.transition_weight)
+    return walks
+
+
+def gap_closed(walks, features, members, offsets) -> float:
+    """The share of the way from the loop to the best frame-by-frame error the walks go."""
+    loop, ours, best = (
+        np.mean(
+            [
+                metrics.loop_error(features, i.constraint, offsets[n : n + 1])
+                for n, i in enumerate(members)
+            ]
+        ),
+        np.mean(
+            [
+                metrics.constraint_error(features, w, i.constraint)
+                for w, i in zip(walks, members, strict=True)
+            ]
+        ),
+        np.mean([metrics.best_error(features, i.constraint) for i in members]),
+    )
+    return float((loop - ours) / (loop - best))
+
+
+def stage_rows(file: Path) -> list[str]:
+    stage = open_stage(str(file))
+    data = read_stage(stage)
+    layers, _ = analyze_templates(stage, data, lambda message: None, None)
+    instances, _ = design_scene(data, output_length(data), data.start_time_code)
+    fps, scene = data.time_codes_per_second, data.settings
+    settings = Settings(scene.constraint_weight, scene.transition_weight, scene.seed, fps)
+    rng = np.random.default_rng(settings.seed)  # the loop offsets evaluate draws
+    rows = []
+    for path, template in data.templates.items():
+        members = [inst for inst in instances if inst.template == path]
+        if not members:
+            continue
+        offsets = rng.integers(0, template.frame_count, size=len(members))
+        planned = plan_template(layers[path], template, members, settings)
+        for g, group in enumerate(layers[path].groups):
+            walks = np.stack([plans[g].frames for plans in planned])
+            lone = lone_walks(group, template, members, settings)
+            rows.append(
+                f"| {file.stem} | {path.rsplit('/', 1)[-1]} | {g} "
+                f"| {gap_closed(walks, template.features, members, offsets):.0%} "
+                f"| {gap_closed(lone, template.features, members, offsets):.0%} "
+                f"| {np.mean([transitions_per_minute(w, fps) for w in walks]):.0f} |"
+            )
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("stages", nargs="*", type=Path)
+    args = parser.parse_args()
+    stages = args.stages or sorted((ROOT / "sample_stages").glob("*/*.usda")) + sorted(
+        REAL.glob("dev_*.usda")
+    )
+    print("| stage | template | group | gap closed | single-walk ceiling | trans/min |")
+    print("|---|---|---|---|---|---|")
+    for file in stages:
+        for row in stage_rows(file):
+            print(row, flush=True)
+
+
+if __name__ == "__main__":
+    main()
