@@ -2,6 +2,7 @@
 same edited stage, in the same run.
 
     python benchmarks/bench_edit.py [--flags 100] [--frames 480] [--rounds 3]
+    python benchmarks/bench_edit.py --realclips [--rounds 1]
 
 The field is bench_compose's (the sample flag field enlarged). Its wind arrow gets a key at
 3/4 of the output holding the value it has there, so that changing its last key changes
@@ -9,6 +10,12 @@ the flow over the last quarter only. Each round composes the unedited field, cha
 last key, then times the incremental compose into that output and a fresh compose of the
 edited stage into another, and puts the key back. Medians over the rounds are printed, with
 seconds per phase and what the edit reused.
+
+--realclips times the speed issue's case instead: ../shared/realclips/dev_flags.usda
+composed, then `motiongraph arrow set` keys SeaBreeze's force at 400 to its value there and
+at 480 to (0.3, -0.4, 0), in a layer over the stage (the curve changes after frame 400
+only), and that layer is composed incrementally into the same output and afresh into
+another.
 """
 
 from __future__ import annotations
@@ -22,10 +29,12 @@ from pathlib import Path
 from bench_compose import make_field
 from pxr import Gf, Usd
 
+from motiongraph.cli.main import main as motiongraph
 from motiongraph.compose.cache import PlaybackCache
 from motiongraph.compose.compose_stage import compose_stage
 
 ARROW = "/World/WindWest"
+DEV_FLAGS = Path(__file__).resolve().parent.parent.parent / "shared/realclips/dev_flags.usda"
 
 
 def set_last_key(file: Path, value: Gf.Vec3f) -> None:
@@ -50,12 +59,37 @@ def timed(**kwargs):
     return time.perf_counter() - start, result
 
 
+def real_case(rounds: int) -> None:
+    """The dev_flags edit, `rounds` times: incremental and fresh, each with a cold cache."""
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        layer = folder / "edit.usda"
+        for time_code, force in ((400, ("-0.15", "0.5", "0")), (480, ("0.3", "-0.4", "0"))):
+            where = ["-o", str(layer)] + ([] if time_code == 400 else ["--in-place"])
+            source = DEV_FLAGS if time_code == 400 else layer
+            args = ["arrow", "set", str(source), "/World/SeaBreeze", *where]
+            assert motiongraph([*args, "--time", str(time_code), "--force", *force]) == 0
+        out, fresh = folder / "out" / "flags.usda", folder / "fresh" / "flags.usda"
+        ratios = []
+        for _ in range(rounds):
+            compose_stage(file=DEV_FLAGS, output=out, fresh=True)
+            incremental, result = timed(file=layer, output=out)
+            whole, _ = timed(file=layer, output=fresh, fresh=True)
+            ratios.append(incremental / whole)
+            print(f"incremental {incremental:.2f} s, fresh {whole:.2f} s: {result.redone}")
+        print(f"incremental / fresh: {statistics.median(ratios):.2f} (median of {rounds})")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--flags", type=int, default=100)
     parser.add_argument("--frames", type=int, default=480)
     parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--realclips", action="store_true", help="the dev_flags edit instead")
     args = parser.parse_args()
+    if args.realclips:
+        real_case(args.rounds)
+        return
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         file = make_field(folder, args.flags, args.frames)
