@@ -137,6 +137,14 @@ def validate_command(stage: str, as_json: bool) -> None:
     help="Worker processes: templates are planned and chunks written in parallel.",
 )
 @click.option(
+    "--scheduler",
+    metavar="ADDRESS",
+    help="Plan, play back and write on a Dask cluster: a scheduler's address "
+    "(tcp://HOST:8786), or local:N for N worker processes on this machine. Its workers "
+    "must see STAGE and OUTPUT's folder at the same paths. Needs "
+    "pip install 'motiongraph[distributed]'.",
+)
+@click.option(
     "--fresh",
     is_flag=True,
     help="Compose everything anew, ignoring an earlier result at OUTPUT.",
@@ -155,6 +163,7 @@ def compose_command(
     frames,
     seed,
     workers: int,
+    scheduler,
     fresh: bool,
     watch: bool,
     overwrite: bool,
@@ -183,6 +192,7 @@ def compose_command(
             progress=_progress(quiet),
             cache=cache,
             overwrite=overwrite,
+            scheduler=scheduler,
         )
         return _compose_summary(output, result)
 

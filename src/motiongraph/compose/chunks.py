@@ -94,7 +94,8 @@ def play_and_write(jobs: list[ChunkJob], shared: Playback, workers: Workers) -> 
     if workers.executor is None or len(jobs) == 1:
         yield from (write_job(job, shared) for job in jobs)
         return
-    futures = [workers.executor.submit(write_task, job, shared) for job in jobs]
+    sent = workers.share(shared)
+    futures = [workers.executor.submit(write_task, job, sent) for job in jobs]
     try:
         yield from (future.result() for future in futures)
     except BaseException:

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 
 from motiongraph.compose import phases
 from motiongraph.compose.cache import PlaybackCache
+from motiongraph.compose.cluster import check_scheduler, cluster_workers
 from motiongraph.compose.context import Request, RunContext
 from motiongraph.compose.executor import workers as start_workers
 from motiongraph.compose.output_lock import output_lock
@@ -56,6 +57,7 @@ def compose_stage(
     executor: Executor | None = None,
     cache: PlaybackCache | None = None,
     overwrite: bool = False,
+    scheduler: str | None = None,
 ) -> ComposeResult:
     """Compose the output stage of `file` into `output` (a .usda root over .usdc chunks).
 
@@ -64,12 +66,28 @@ def compose_stage(
     existing `output` that is not a result of compose is replaced only with overwrite=True.
     Templates are planned and chunks written in `workers` spawned processes, or through
     `executor` when given (any concurrent.futures.Executor; the caller owns it); the result
-    is the same. `cache` keeps rigs and their crossfades between runs in this process."""
+    is the same, as it is on the Dask cluster at `scheduler` (tcp://HOST:PORT, or local:N
+    for N processes here; see cluster.py). `cache` keeps rigs and their crossfades between
+    runs in this process."""
     request = _request(file, output, frames, seed, workers, fresh, command, overwrite)
+    if scheduler is not None:
+        check_scheduler(scheduler)
+        if workers != 1 or executor is not None:
+            raise ParameterError("give a scheduler or workers (or an executor), not both")
     # One compose at a time into OUT (compose/output_lock.py).
-    with output_lock(request.output), start_workers(workers, executor) as pool:
+    with (
+        output_lock(request.output),
+        _workers(request, workers, executor, scheduler, progress) as pool,
+    ):
         ctx = RunContext(request, pool, cache or PlaybackCache(), progress)
         return _compose(ctx)
+
+
+def _workers(request: Request, count: int, executor, scheduler, progress):
+    """The run's Workers: a Dask cluster's, else the caller's executor or a local pool."""
+    if scheduler is None:
+        return start_workers(count, executor)
+    return cluster_workers(scheduler, request.file, request.output, progress)
 
 
 def _request(file, output, frames, seed, workers, fresh, command, overwrite) -> Request:

@@ -26,6 +26,11 @@ class Workers:
     executor: Executor | None
     owned: bool = False
 
+    def share(self, value: object) -> object:
+        """What tasks are given for `value`, data that every task of a run takes: the value
+        itself, or on a cluster a reference to the one copy sent to each worker."""
+        return value
+
     def stop(self, futures: list[Future]) -> None:
         """After a failed task: cancel what has not started and wait for what has, so no
         task still writes once the caller removes the run's files. An owned pool is shut

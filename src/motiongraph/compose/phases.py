@@ -178,6 +178,7 @@ def write_output(ctx: RunContext) -> tuple[list[ChunkJob], int]:
         for done, size in enumerate(play_and_write(jobs, shared, ctx.workers), start=1):
             total += size
             ctx.progress(f"writing chunks {done}/{len(jobs)} ({total / 1e6:.1f} MB)")
+        files.remove_temporaries()  # of writes whose task was lost and ran again elsewhere
         _assemble(ctx, files, jobs, used, run_hash)
     return jobs, total + os.path.getsize(ctx.request.output)
 

@@ -25,6 +25,11 @@ class AnalysisError(MotionGraphError):
     """A template whose motion cannot be made into a motion graph."""
 
 
+class ClusterError(MotionGraphError):
+    """A Dask cluster that cannot be reached or used: no scheduler at the address, no
+    workers, workers that do not share the input's and the output's folders."""
+
+
 class MotionGraphWarning(UserWarning):
     """Something done other than what was asked, said in one line: what was used instead
     and why. The command line prints each as `motiongraph: warning: ...` on stderr."""

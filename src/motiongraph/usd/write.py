@@ -649,6 +649,14 @@ class OutputFiles:
         self.run_folder = own
         return [os.path.join(own, os.path.basename(path)) for path in chunk_paths]
 
+    def remove_temporaries(self) -> None:
+        """Remove the temporary files (a dot before the name, see core/atomic.py) of chunk
+        writes that never finished in this run's folder: a worker lost mid-write, whose task
+        then ran again elsewhere. Only once every task of the run has ended."""
+        for entry in os.listdir(self.run_folder):
+            if entry.startswith("."):
+                os.remove(os.path.join(self.run_folder, entry))
+
     def chunk_path(self, index: int) -> str:
         """The file of chunk number `index` in this run."""
         if self.run_folder is None:
