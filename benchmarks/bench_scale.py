@@ -2,15 +2,14 @@
 the peak memory of the client and of each worker.
 
     python benchmarks/bench_scale.py [--flags 400 1600 6400] [--frames 480]
-        [--modes workers cluster local]
+        [--modes workers cluster]
 
 For each count it builds the flag field of bench_compose.py and runs the `motiongraph
 compose` command (a process of its own, like a user's) once per mode:
 
 - workers: `--workers 2`, a pool of two spawned processes;
 - cluster: `--scheduler tcp://...` on a `dask scheduler` and two `dask worker --nthreads 1`
-  processes started for the run (not timed: a farm's cluster is up before a compose);
-- local: `--scheduler local:2`, a LocalCluster the compose starts itself (timed).
+  processes started for the run (not timed: a farm's cluster is up before a compose).
 
 Peak memory is each process's VmHWM (Linux), sampled until it exits. Every output goes
 before the next run (6400 flags x 480 frames is about 12 GB).
@@ -38,7 +37,6 @@ BIN = Path(sys.executable).parent
 MODES = {
     "workers": "--workers 2",
     "cluster": "dask scheduler + 2 workers",
-    "local": "--scheduler local:2",
 }
 
 
@@ -140,8 +138,6 @@ def stop(processes: list[subprocess.Popen]) -> None:
 def run_mode(mode: str, field: Path, out: Path, folder: Path) -> dict:
     if mode == "workers":
         return compose(field, out, ["--workers", "2"], [])
-    if mode == "local":
-        return compose(field, out, ["--scheduler", "local:2"], [])
     address, processes = start_cluster(folder)
     try:
         return compose(field, out, ["--scheduler", address], [p.pid for p in processes[1:]])
@@ -153,9 +149,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--flags", type=int, nargs="+", default=[400, 1600, 6400])
     parser.add_argument("--frames", type=int, default=480)
-    parser.add_argument(
-        "--modes", nargs="+", default=["workers", "cluster", "local"], choices=MODES
-    )
+    parser.add_argument("--modes", nargs="+", default=list(MODES), choices=MODES)
     args = parser.parse_args()
     for flags in args.flags:
         with tempfile.TemporaryDirectory() as tmp:

@@ -131,14 +131,27 @@ def on_cluster(dask_cluster, sheets, tmp_path_factory):
     """The stage composed through the cluster, and what compose said."""
     file, _ = sheets
     out = tmp_path_factory.mktemp("on_cluster") / "crowd.usda"
-    said = []
-    compose_stage(file, out, seed=SEED, scheduler=dask_cluster.address, progress=said.append)
-    return out, said
+    said, results = [], []
+    submit = cluster.NamedTasks.submit
+
+    def recording(self, fn, /, *args):  # what each task returns to the client
+        future = submit(self, fn, *args)
+        future.add_done_callback(lambda done: results.append((fn.__name__, done.result())))
+        return future
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(cluster.NamedTasks, "submit", recording)
+        compose_stage(file, out, seed=SEED, scheduler=dask_cluster.address, progress=said.append)
+    return out, said, results
 
 
 def test_a_cluster_compose_equals_one_worker(on_cluster, sheets, dask_cluster):
-    out, said = on_cluster
+    """The same values and bytes as one process, and the client is sent no played points:
+    each chunk task returns the size it wrote. (One template: it is planned here.)"""
+    out, said, results = on_cluster
     assert_same_values(sheets[1], out)
+    assert len(results) == INSTANCES // CHUNK_INSTANCES
+    assert all(name == "write_task" and isinstance(size, int) for name, size in results)
     assert (
         said[0] == f"cluster {dask_cluster.address}: 2 workers see the input and the output folder"
     )
@@ -171,7 +184,7 @@ def test_neighbours_in_different_chunks_play_different_frames(on_cluster, sheets
     """Planning takes all instances of a template in one task, so the global pass sees
     every neighbour pair; chunk tasks only play and write the plans. Pairs that straddle a
     chunk border play no frame together, where planning each chunk alone would."""
-    out, _ = on_cluster
+    out = on_cluster[0]
     shares = straddling_overlaps(out)
     assert len(shares) > 100 and max(shares) == 0.0
 
@@ -248,7 +261,7 @@ def test_a_bad_scheduler_is_one_line(sheets, tmp_path, monkeypatch, capsys):
     with pytest.raises(ParameterError, match="tcp://HOST:PORT"):
         compose_stage(file, out, scheduler="127.0.0.1:8786")
     with pytest.raises(ParameterError, match="not both"):
-        compose_stage(file, out, scheduler="local:2", workers=2)
+        compose_stage(file, out, scheduler="tcp://127.0.0.1:8786", workers=2)
     monkeypatch.setattr(cluster, "CONNECT_SECONDS", 1)
     address = "tcp://127.0.0.1:9"  # the discard port: nothing listens
     assert main(["compose", str(file), "-o", out, "--scheduler", address]) == 1
@@ -261,7 +274,7 @@ def test_a_bad_scheduler_is_one_line(sheets, tmp_path, monkeypatch, capsys):
 def test_without_the_extra_compose_says_what_to_install(sheets, tmp_path, monkeypatch, capsys):
     monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed fails
     file, _ = sheets
-    arguments = ["compose", str(file), "-o", str(tmp_path / "out.usda"), "--scheduler", "local:1"]
+    arguments = ["compose", str(file), "-o", str(tmp_path / "out.usda"), "--scheduler", "tcp://x:1"]
     assert main(arguments) == 1
     error = capsys.readouterr().err.strip()
     assert error.endswith("pip install 'motiongraph[distributed]'") and "\n" not in error
@@ -293,3 +306,21 @@ def test_a_worker_that_does_not_share_the_files_is_named(tmp_path):
     with pytest.raises(ClusterError, match=r"^worker tcp://10\.0\.0\.1:4000: cannot read x$"):
         cluster.check_shared_storage(Client(), str(stage), str(tmp_path / "out.usda"))
     assert sorted(os.listdir(tmp_path)) == [".probe", "scene.usda"]  # its probe is gone
+
+
+def test_a_worker_serving_two_runs_keeps_them_apart():
+    """A worker's cache keys the shared data on the run's token: a task of one run never
+    plays with another run's templates or rigs."""
+    from motiongraph.compose.cache import PlaybackCache
+    from motiongraph.compose.chunks import Playback
+
+    def playback(run: str) -> Playback:
+        return Playback(run, {}, {}, {}, {}, np.zeros(1), "Y", 24.0)
+
+    cache, first = PlaybackCache(), playback("run-a")
+    assert cache.playback(first) is first
+    assert cache.playback(playback("run-a")) is first  # the copy holding its crossfades
+    other = playback("run-b")
+    assert cache.playback(other) is other
+    again = playback("run-a")
+    assert cache.playback(again) is again

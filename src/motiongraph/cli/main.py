@@ -139,10 +139,9 @@ def validate_command(stage: str, as_json: bool) -> None:
 @click.option(
     "--scheduler",
     metavar="ADDRESS",
-    help="Plan, play back and write on a Dask cluster: a scheduler's address "
-    "(tcp://HOST:8786), or local:N for N worker processes on this machine. Its workers "
-    "must see STAGE and OUTPUT's folder at the same paths. Needs "
-    "pip install 'motiongraph[distributed]'.",
+    help="Plan, play back and write on the Dask cluster whose scheduler is at ADDRESS "
+    "(tcp://HOST:8786). Its workers must see STAGE and OUTPUT's folder at the same paths. "
+    "Needs pip install 'motiongraph[distributed]'.",
 )
 @click.option(
     "--fresh",

@@ -1,5 +1,9 @@
 """The chunks of an output: which instances each holds, what it takes from an earlier run,
-and playing back and writing one, here or in a worker."""
+and playing back and writing one, here or in a worker.
+
+A chunk only plays back plans that phases.plan made for all instances of a template at
+once, so the global pass has compared every neighbour pair before any chunk exists: where
+a border falls, and which worker writes either side, changes nothing."""
 
 from __future__ import annotations
 

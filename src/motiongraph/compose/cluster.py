@@ -1,9 +1,10 @@
 """compose on a Dask cluster (`--scheduler`): the executor seam's Workers over a
 distributed Client.
 
-`tcp://host:port` connects to a running `dask scheduler`; `local:N` starts a LocalCluster
-of N one-thread worker processes on this machine. distributed is imported only here, and
-only once a scheduler is asked for (the `distributed` extra).
+The address is a running `dask scheduler`'s (tcp://host:port). distributed is imported
+only here, and only once a scheduler is asked for (the `distributed` extra). There is no
+`local:N`: a LocalCluster runs the same tasks in as many processes as `--workers N`, plus a
+scheduler, and took 1.07x the time of `--workers 2` (benchmarks/bench_scale.py, 400 flags).
 
 The tasks are those of the local pool, plain functions of plain data: a template's
 instances to plan, a chunk's plans to play and write. The run's shared Playback goes to
@@ -22,6 +23,7 @@ import os
 import re
 import secrets
 import time
+import warnings
 from collections.abc import Callable, Iterator
 from concurrent.futures import CancelledError, Executor, Future
 from dataclasses import dataclass
@@ -33,17 +35,16 @@ from motiongraph.core.errors import ClusterError, ParameterError, StageFileError
 
 CONNECT_SECONDS = 10  # to reach the scheduler, and for it to have a worker
 STOP_SECONDS = 120  # how long a stopped run waits for the tasks already running to end
-LOCAL = re.compile(r"^local:(?P<count>[1-9][0-9]*)$")
 ADDRESS = re.compile(r"^[a-z][a-z0-9+]*://\S+$")
 INSTALL = "pip install 'motiongraph[distributed]'"
 
 
 def check_scheduler(address: object) -> None:
-    """A ParameterError unless `address` is a scheduler's address or local:N."""
-    if not (isinstance(address, str) and (LOCAL.match(address) or ADDRESS.match(address))):
+    """A ParameterError unless `address` is a scheduler's address."""
+    if not (isinstance(address, str) and ADDRESS.match(address)):
         raise ParameterError(
-            "The 'scheduler' parameter must be a Dask scheduler's address (tcp://HOST:PORT) "
-            f"or local:N (N >= 1). Got {address!r} instead."
+            "The 'scheduler' parameter must be a Dask scheduler's address (tcp://HOST:PORT). "
+            f"Got {address!r} instead."
         )
 
 
@@ -54,7 +55,7 @@ def cluster_workers(
     """The Workers of a compose on the cluster at `address`, once every worker has shown
     that it sees the input and can write beside the output."""
     distributed = _distributed()
-    with _quiet_logs(), _client(distributed, address) as client:
+    with _quiet(), _client(distributed, address) as client:
         count = check_shared_storage(client, file, output)
         progress(f"cluster {address}: {count} workers see the input and the output folder")
         try:
@@ -79,26 +80,13 @@ def _distributed():
 
 @contextlib.contextmanager
 def _client(distributed, address: str):
-    """A Client of the scheduler at `address` (or of a LocalCluster for local:N) that has at
-    least one worker, or a one-line ClusterError within CONNECT_SECONDS or so."""
-    local = LOCAL.match(address)
-    with contextlib.ExitStack() as stack:
-        try:
-            if local:
-                cluster = distributed.LocalCluster(
-                    n_workers=int(local["count"]),
-                    threads_per_worker=1,
-                    processes=True,
-                    dashboard_address=None,
-                )
-                stack.enter_context(cluster)
-                target = cluster
-            else:
-                target = address
-            client = distributed.Client(target, timeout=CONNECT_SECONDS, set_as_default=False)
-        except (OSError, TimeoutError, ValueError) as error:
-            raise ClusterError(f"cannot reach a Dask scheduler at {address} ({error})") from None
-        stack.enter_context(client)
+    """A Client of the scheduler at `address` that has at least one worker, or a one-line
+    ClusterError within CONNECT_SECONDS or so."""
+    try:
+        client = distributed.Client(address, timeout=CONNECT_SECONDS, set_as_default=False)
+    except (OSError, TimeoutError, ValueError) as error:
+        raise ClusterError(f"cannot reach a Dask scheduler at {address} ({error})") from None
+    with client:
         try:
             client.wait_for_workers(1, timeout=CONNECT_SECONDS)
         except (OSError, TimeoutError):
@@ -213,13 +201,17 @@ def executing(dask_worker) -> list[str]:
 
 
 @contextlib.contextmanager
-def _quiet_logs() -> Iterator[None]:
+def _quiet() -> Iterator[None]:
     """distributed logs to stderr (a lost worker, a closed connection); compose says what
-    matters in one line."""
+    matters in one line. A plan task carries all of a template's instances (megabytes) in
+    the graph on purpose: the scheduler then keeps them to run the task again if its worker
+    is lost, which scattered data would not survive."""
     logger = logging.getLogger("distributed")
     level = logger.level
     logger.setLevel(logging.CRITICAL)
     try:
-        yield
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", "Sending large graph", UserWarning)
+            yield
     finally:
         logger.setLevel(level)

@@ -66,9 +66,9 @@ def compose_stage(
     existing `output` that is not a result of compose is replaced only with overwrite=True.
     Templates are planned and chunks written in `workers` spawned processes, or through
     `executor` when given (any concurrent.futures.Executor; the caller owns it); the result
-    is the same, as it is on the Dask cluster at `scheduler` (tcp://HOST:PORT, or local:N
-    for N processes here; see cluster.py). `cache` keeps rigs and their crossfades between
-    runs in this process."""
+    is the same, as it is on the Dask cluster whose scheduler is at `scheduler`
+    (tcp://HOST:PORT; see cluster.py). `cache` keeps rigs and their crossfades between runs
+    in this process."""
     request = _request(file, output, frames, seed, workers, fresh, command, overwrite)
     if scheduler is not None:
         check_scheduler(scheduler)
