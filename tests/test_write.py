@@ -433,3 +433,21 @@ def test_a_chunk_at_another_rate_is_refused(tmp_path):
     with pytest.raises(ValueError, match="timeCodesPerSecond 24 but the input has 30"):
         write_root(tmp_path / "out.usda", stage, [chunk], data, TIMES, [], SETTINGS, COMMAND, "x")
     assert not (tmp_path / "out.usda").exists()
+
+
+def test_a_lost_writes_temporary_file_is_removed(output):
+    """A chunk write killed mid-way (a lost cluster worker) leaves its temporary file; the
+    run removes it once every task has ended, and keeps the chunks."""
+    stage_file, out, _, _ = output
+    stage = Usd.Stage.Open(str(stage_file))
+    with OutputFiles(out, stage) as files:
+        path = files.chunk_path(0)
+        data = read_stage(stage)
+        instances, motions = make_instances(data.templates[TEMPLATE], count=1)
+        write.write_chunk(
+            path, instances, motions, data.templates, TIMES, "Y", time_codes_per_second=24
+        )
+        lost = os.path.join(files.run_folder, ".chunk_0001.usdc.1a2b3c4d.usdc")
+        open(lost, "wb").close()
+        files.remove_temporaries()
+        assert os.listdir(files.run_folder) == [os.path.basename(path)]
