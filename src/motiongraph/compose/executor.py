@@ -31,6 +31,11 @@ class Workers:
     executor: Executor | None
     owned: bool = False
 
+    def share(self, value: object) -> object:
+        """What tasks are given for `value`, data that every task of a run takes: the value
+        itself, or on a cluster a reference to the one copy sent to each worker."""
+        return value
+
     def stop(self, futures: list[Future]) -> None:
         """After a failed task or a Ctrl-C: no task may still write once the caller removes
         the run's files. An owned pool's workers are ended at once; on a caller's executor,
