@@ -363,17 +363,23 @@ def test_a_failed_first_run_leaves_nothing(tmp_path, monkeypatch):
     assert snapshot(tmp_path) == before and not (tmp_path / "new").exists()
 
 
+def write_one_chunk(files: OutputFiles, stage) -> str:
+    """One instance's chunk, the run's first, written into the run folder."""
+    path = files.chunk_path(0)
+    data = read_stage(stage)
+    instances, motions = make_instances(data.templates[TEMPLATE], count=1)
+    write.write_chunk(
+        path, instances, motions, data.templates, TIMES, "Y", time_codes_per_second=24
+    )
+    return path
+
+
 def test_a_run_that_never_writes_its_root_is_discarded(output):
     stage_file, out, _, _ = output
     before = snapshot(out.parent)
     stage = Usd.Stage.Open(str(stage_file))
     with OutputFiles(out, stage) as files:
-        path = files.chunk_path(0)
-        data = read_stage(stage)
-        instances, motions = make_instances(data.templates[TEMPLATE], count=1)
-        write.write_chunk(
-            path, instances, motions, data.templates, TIMES, "Y", time_codes_per_second=24
-        )
+        write_one_chunk(files, stage)
     assert snapshot(out.parent) == before
 
 
@@ -441,12 +447,7 @@ def test_a_lost_writes_temporary_file_is_removed(output):
     stage_file, out, _, _ = output
     stage = Usd.Stage.Open(str(stage_file))
     with OutputFiles(out, stage) as files:
-        path = files.chunk_path(0)
-        data = read_stage(stage)
-        instances, motions = make_instances(data.templates[TEMPLATE], count=1)
-        write.write_chunk(
-            path, instances, motions, data.templates, TIMES, "Y", time_codes_per_second=24
-        )
+        path = write_one_chunk(files, stage)
         lost = os.path.join(files.run_folder, ".chunk_0001.usdc.1a2b3c4d.usdc")
         open(lost, "wb").close()
         files.remove_temporaries()
