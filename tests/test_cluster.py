@@ -249,9 +249,11 @@ def test_ctrl_c_cancels_and_keeps_the_previous_output(dask_cluster, sheets, tmp_
         if line.startswith("writing chunks 1/"):
             process.send_signal(signal.SIGINT)
             break
-    rest = process.stderr.read()
+    rest = process.stderr.read().splitlines()
     assert process.wait() == 130
-    assert rest.strip() == "motiongraph: aborted", rest
+    # Progress lines already on their way may come first; the one line of its own is last.
+    assert rest[-1:] == ["motiongraph: aborted"], rest
+    assert all(line.startswith("writing chunks ") for line in rest[:-1]), rest
     assert run_files(out) == before and out.read_bytes() == root
 
 
