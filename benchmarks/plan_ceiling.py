@@ -7,8 +7,10 @@ For each template and vertex group of each STAGE (by default every sample stage 
 stages of ../shared/realclips): the gap closed by the walks compose plans, and by the best
 single walk the group's graph allows with the same transition costs and hold but no
 neighbours, no repeats and no border to follow (its ceiling); and the planned walks'
-transitions per minute. (Self-repetition is a figure of the instance as a whole, whose
-first group may replay where the later ones do not: quality_compose reports it.) The gap
+transitions per minute. Transitions are as dear in both: the plans make them dearer than
+the scene's weight to keep to SynthesisParams.max_rate. (Self-repetition is a figure of the
+instance as a whole, whose first group may replay where the later ones do not:
+quality_compose reports it.) The gap
 is quality_compose's: the share of the way from a loop from a random offset (evaluate's
 offsets) to the best frame at every output frame. Where the ceiling itself is under a
 bar, the clip and the hold, not the search, hold the figure back.
@@ -40,8 +42,9 @@ ROOT = Path(__file__).resolve().parent.parent
 REAL = ROOT.parent / "shared" / "realclips"
 
 
-def lone_walks(group, template, members, settings: Settings) -> np.ndarray:
-    """(N, L) each instance's best walk on the group's graph alone."""
+def lone_walks(group, template, members, settings: Settings, dearer: float) -> np.ndarray:
+    """(N, L) each instance's best walk on the group's graph alone, with transitions as dear
+    as the plans had them."""
     constraint = np.stack([inst.constraint for inst in members])
     alpha = settings.constraint_weight / feature_spread(template.features)
     costs = alpha * feature_distance(constraint, template.features)
@@ -49,7 +52,8 @@ def lone_walks(group, template, members, settings: Settings) -> np.ndarray:
     edges = group_edges(group, settings)
     starts = np.zeros((len(members), template.frame_count))
     starts[:, ~edges.playable] = BLOCKED
-    walks, _ = best_walks(costs, edges, starts, edges.costs[None] + settings.transition_weight)
+    jump_costs = (edges.costs[None] + settings.transition_weight) * dearer
+    walks, _ = best_walks(costs, edges, starts, jump_costs)
     return walks
 
 
@@ -90,7 +94,7 @@ def stage_rows(file: Path) -> list[str]:
         planned = plan_template(layers[path], template, members, settings)
         for g, group in enumerate(layers[path].groups):
             walks = np.stack([plans[g].frames for plans in planned])
-            lone = lone_walks(group, template, members, settings)
+            lone = lone_walks(group, template, members, settings, planned[0][g].dearer)
             rows.append(
                 f"| {file.stem} | {path.rsplit('/', 1)[-1]} | {g} "
                 f"| {gap_closed(walks, template.features, members, offsets):.0%} "

@@ -1,14 +1,22 @@
 """Synthesis: exact best walks, plans that follow constraints and differ, smooth playback."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from stages import grid_faces, template, wave_points
 
 from motiongraph.analysis import analyze
 from motiongraph.scene.instance import Instance
+from motiongraph.synthesis.params import SynthesisParams
 from motiongraph.synthesis.playback import play, rig, timelines
 from motiongraph.synthesis.search import BLOCKED, best_walks, make_edges
-from motiongraph.synthesis.synthesize import Settings, feature_spread, plan_template
+from motiongraph.synthesis.synthesize import (
+    Earlier,
+    Settings,
+    feature_spread,
+    plan_template,
+)
 
 
 def brute_force(frame_costs, edges, start):
@@ -132,6 +140,34 @@ def test_plans_do_not_depend_on_the_units_features_are_authored_in():
     assert feature_spread(np.tile([0.3, 0, 0], (5, 1))) == 1.0  # features that never change
 
 
+def _rate(plans, fps, length):
+    """Each group's transitions a minute, averaged over the instances."""
+    minutes = length / fps / 60
+    return [np.mean([p[g].jumps.size for p in plans]) / minutes for g in range(len(plans[0]))]
+
+
+def test_transitions_are_rationed_to_the_rate_where_cheap_ones_would_follow_every_gust():
+    """A constraint that jumps every few frames, with transitions nearly free: they get
+    dearer until each group makes at most max_rate transitions a minute, and the edit of
+    one instance re-solves with the costs the run planned with."""
+    tpl, layer = sheet_layer()
+    length, fps = 240, 24.0
+    rng = np.random.default_rng(5)
+    target = _features(160)[np.repeat(rng.integers(0, 160, length // 6), 6)]
+    insts = instances(4, length, target)
+    free = Settings(1.0, 0.01, 0, fps, SynthesisParams(max_rate=1000.0))
+    assert max(_rate(plan_template(layer, tpl, insts, free), fps, length)) > 50
+    plans = plan_template(layer, tpl, insts, Settings(1.0, 0.01, 0, fps))
+    assert max(_rate(plans, fps, length)) <= SynthesisParams().max_rate
+    assert min(plan.dearer for p in plans for plan in p) > 1
+    changed = np.zeros(length, bool)
+    changed[100:140] = True
+    kept = [[dataclasses.replace(plan, dearer=3.5) for plan in p] for p in plans]
+    earlier = [Earlier(p, changed if n == 0 else ~changed & changed) for n, p in enumerate(kept)]
+    edited = plan_template(layer, tpl, insts, Settings(1.0, 0.01, 0, fps), earlier)
+    assert {plan.dearer for p in edited for plan in p} == {3.5}
+
+
 def test_plans_are_deterministic_and_independent_of_order():
     tpl, layer = sheet_layer()
     insts = instances(5, 120, np.tile([0.5, 0, 0], (120, 1)))
@@ -205,7 +241,8 @@ def test_edge_projection_brings_every_edge_into_its_clip_range():
     mixed[:, moving] *= np.float32(0.85)
     out = project_edges(mixed, shared)
     length = np.linalg.norm(out[:, edges[:, 1]] - out[:, edges[:, 0]], axis=2)
-    low, high = shared.shortest, shared.longest
+    slack = shared.params.projection_slack
+    low, high = shared.clip_shortest * (1 - slack), shared.clip_longest * (1 + slack)
     assert np.all(length >= low * (1 - 2 * tolerance))
     assert np.all(length <= high * (1 + 2 * tolerance))
     pinned = shared.movable == 0

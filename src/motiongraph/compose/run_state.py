@@ -24,7 +24,7 @@ from motiongraph.scene.instance import Instance
 from motiongraph.synthesis.synthesize import GroupPlan
 
 STATE_NAME = "state.npz"
-STATE_VERSION = 3
+STATE_VERSION = 4
 
 
 @dataclass(frozen=True)
@@ -92,7 +92,7 @@ def save_state(path: str, state: RunState) -> None:
             "template": record.template,
             "chunk": record.chunk,
             "scale": record.scale,
-            "groups": len(record.plans),
+            "plans": [_scalars(plan) for plan in record.plans],
         }
         arrays[f"{key}.translations"] = record.translations
         arrays[f"{key}.yaws"] = record.yaws
@@ -161,7 +161,8 @@ def _state(header: dict, arrays: dict[str, np.ndarray]) -> RunState:
             yaws=arrays[f"{key}.yaws"],
             constraint=arrays[f"{key}.constraint"],
             plans=[
-                GroupPlan(**_read(arrays, f"{key}.{g}", GroupPlan)) for g in range(entry["groups"])
+                GroupPlan(**_read(arrays, f"{key}.{g}", GroupPlan), **scalars)
+                for g, scalars in enumerate(entry["plans"])
             ],
         )
     return RunState(

@@ -24,8 +24,10 @@ class SynthesisParams:
     lead_repeat: float = 0.0  # the share of repeat_penalty the first of several groups pays
     repeat_breaking: float = 3.0  # how much dearer a repeat is in the pass that breaks them up
     repeat_seconds: float = 2.0  # a replayed stretch this long is visible
-    horizon_seconds: float = 6.0  # the first pass solves this far ahead, and keeps half
-    play_seconds: float = 1.25  # a walk plays on this long after each transition
+    horizon_seconds: float = 20.0  # the first pass solves this far ahead, and keeps half
+    play_seconds: float = 0.75  # a walk plays on this long after each transition
+    max_rate: float = 40.0  # a group's transitions a minute, at most: the weight of a
+    rate_headroom: float = 2.0  # jump rises until single walks make max_rate less this
     window_seconds: float = 4.0  # the length of a replaced subsequence
     overlap_seconds: float = 0.5  # playing a neighbour's frames this long is visible
     coupling_weight: float = 0.1  # per output frame, per squared edge length of border mismatch
@@ -43,13 +45,14 @@ class PlaybackParams:
 
     border_rings: int = 3  # rings of mesh neighbours over which adjacent groups mix
     projection_passes: int = 200  # edge projection passes per frame, at most
-    projection_slack: float = 0.03  # edges kept within 3% of their range in the clip
+    projection_slack: float = 0.03  # edges kept within 3% of their range in the clip...
+    crack_slack: float = 0.045  # ...or 4.5% where that would leave a pop
     projection_tolerance: float = 0.005  # an edge this close to its range counts as inside
     pop_guard: float = 1.4  # smooth where a vertex accelerates past 1.4x the clip's largest
     pop_passes: int = 1  # smoothing passes per guard round...
     correction_passes: int = 5  # temporal smoothing of edge projection's corrections...
     correction_rounds: int = 4  # ...in this many rounds
-    guard_rounds: int = 12  # ...in rounds of projection and pop smoothing, each on what still pops
+    guard_rounds: int = 14  # ...in rounds of projection and pop smoothing, each on what still pops
 
     def __post_init__(self) -> None:
         check_non_negative(self)

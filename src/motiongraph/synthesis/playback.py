@@ -36,8 +36,8 @@ class Rig:
 
     weights: np.ndarray  # (V, G) how much each group's pose moves each vertex
     edges: np.ndarray  # (E, 2) mesh edges
-    shortest: np.ndarray  # (E,) the shortest length projection allows each edge
-    longest: np.ndarray  # (E,) and the longest
+    clip_shortest: np.ndarray  # (E,) each edge's shortest length in the clip
+    clip_longest: np.ndarray  # (E,) and its longest
     movable: np.ndarray  # (V,) 1 for vertices that move in the clip, 0 for pinned ones
     largest_acceleration: float  # the clip's largest per-vertex acceleration
     colours: tuple[np.ndarray, ...]  # the edges in classes that share no vertex
@@ -50,13 +50,22 @@ class Rig:
     @cached_property
     def projection(self) -> tuple[np.ndarray, ...]:
         """The edges in colour-class order, as the projection kernel reads them: their two
-        ends, range and share of a correction (gathered once per rig)."""
+        ends, range (projection_slack past the clip's) and share of a correction (gathered
+        once per rig)."""
+        return self._projection(self.params.projection_slack)
+
+    @cached_property
+    def loose_projection(self) -> tuple[np.ndarray, ...]:
+        """projection, with each range crack_slack past the clip's."""
+        return self._projection(self.params.crack_slack)
+
+    def _projection(self, slack: float) -> tuple[np.ndarray, ...]:
         order = np.concatenate([*self.colours, np.zeros(0, np.int64)]).astype(np.int64)
         return (
             np.ascontiguousarray(self.edges[order, 0], dtype=np.int64),
             np.ascontiguousarray(self.edges[order, 1], dtype=np.int64),
-            np.ascontiguousarray(self.shortest[order], dtype=np.float32),
-            np.ascontiguousarray(self.longest[order], dtype=np.float32),
+            np.ascontiguousarray(self.clip_shortest[order] * (1 - slack), dtype=np.float32),
+            np.ascontiguousarray(self.clip_longest[order] * (1 + slack), dtype=np.float32),
             np.ascontiguousarray(self.share[order], dtype=np.float32),
         )
 
@@ -72,8 +81,8 @@ def rig(template: Template, layer: MotionGraphLayer, params: PlaybackParams | No
     return Rig(
         weights=group_weights(template, layer, params.border_rings),
         edges=edges,
-        shortest=(clip.min(axis=0) if a.size else np.zeros(0)) * (1 - params.projection_slack),
-        longest=(clip.max(axis=0) if a.size else np.zeros(0)) * (1 + params.projection_slack),
+        clip_shortest=clip.min(axis=0) if a.size else np.zeros(0),
+        clip_longest=clip.max(axis=0) if a.size else np.zeros(0),
         movable=movable,
         largest_acceleration=largest_acceleration(points),
         colours=edge_colours(edges, template.vertex_count),
@@ -215,24 +224,7 @@ def _play(name, template, layer, walks, lines, rig: Rig) -> Motion:
             before[mixed] = points[mixed]
             points[mixed] = project_edges(points[mixed], rig)
     if mixed.any():
-        # Smoothing may bend an edge out of range again, and pulling it back may pop again:
-        # a few rounds, each on the frames around what the last one changed, ending with
-        # every edge in range.
-        # Three frames in a row that play on from one source frame move as the clip does:
-        # a pop can only be next to a mixed frame.
-        near = np.flatnonzero(np.convolve(mixed, np.ones(3), mode="same") > 0)
-        smoothed = smooth_pops(points, rig, near)
-        for done in range(params.guard_rounds + 1):
-            if smoothed.size == 0 or rig.edges.size == 0:
-                break
-            points[smoothed] = project_edges(points[smoothed], rig)
-            if done == params.guard_rounds:
-                break
-            # Projection moved only those frames: only accelerations next to them changed.
-            # (Over the whole array, not a slice of it, whose ends would be clamped: a
-            # span plays what the whole output plays.)
-            moved = np.unique(smoothed[:, None] + np.arange(-1, 2))
-            smoothed = smooth_pops(points, rig, moved)
+        _guard_pops(points, mixed, rig)
     # Per axis: numpy reduces the middle axis of (L, V, 3) several times slower.
     extents = np.stack(
         [
@@ -242,6 +234,30 @@ def _play(name, template, layer, walks, lines, rig: Rig) -> Motion:
         axis=1,
     )
     return Motion(name, points, extents, extra, source_frames)
+
+
+def _guard_pops(points: np.ndarray, mixed: np.ndarray, rig: Rig) -> None:
+    """Smooth what still pops next to the mixed frames, in place. Smoothing may bend an
+    edge out of range again, and pulling it back may pop again: a few rounds, each on the
+    frames around what the last one changed, ending with every edge within crack_slack
+    of its range."""
+    # Three frames in a row that play on from one source frame move as the clip does:
+    # a pop can only be next to a mixed frame.
+    near = np.flatnonzero(np.convolve(mixed, np.ones(3), mode="same") > 0)
+    smoothed = smooth_pops(points, rig, near)
+    for done in range(rig.params.guard_rounds + 1):
+        if smoothed.size == 0 or rig.edges.size == 0:
+            break
+        # Pulled back only as far as crack_slack: a pop shows, an edge a little past
+        # its range does not.
+        points[smoothed] = project_edges(points[smoothed], rig, loose=True)
+        if done == rig.params.guard_rounds:
+            break
+        # Projection moved only those frames: only accelerations next to them changed.
+        # (Over the whole array, not a slice of it, whose ends would be clamped: a span
+        # plays what the whole output plays.)
+        moved = np.unique(smoothed[:, None] + np.arange(-1, 2))
+        smoothed = smooth_pops(points, rig, moved)
 
 
 def _mix_into(out, values, element_weights, source, toward, w) -> None:
@@ -305,13 +321,13 @@ def _project_crossfades(points, frames, lines, rig: Rig) -> None:
     points[frames] = np.stack([rig.crossfades[key] for key in keys])
 
 
-def project_edges(points: np.ndarray, rig: Rig) -> np.ndarray:
+def project_edges(points: np.ndarray, rig: Rig, loose: bool = False) -> np.ndarray:
     """Move vertices so that every edge's length lies within its range in the source clip
     (projection_slack inside the crack limit): passes over each frame until it no longer
     breaks it, each correcting one colour class of edges after another, each edge both its
     ends (pinned vertices stay). points: (K, V, 3); returns a corrected copy."""
     out = np.array(points, dtype=np.float32, order="C")  # (a copy: points stay apart)
-    starts, stops, shortest, longest, share = rig.projection
+    starts, stops, shortest, longest, share = rig.loose_projection if loose else rig.projection
     project_frames(
         out,
         starts,

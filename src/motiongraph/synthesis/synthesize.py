@@ -30,6 +30,8 @@ depend on order or on the number of workers.
 
 from __future__ import annotations
 
+import copy
+import functools
 import hashlib
 from dataclasses import dataclass, field
 
@@ -47,6 +49,10 @@ from motiongraph.synthesis.search import BLOCKED, Edges, best_walks, make_edges
 
 UNSOLVED = -1_000_000  # the frame of a walk not solved yet: no frame is near it
 MEMORY_ELEMENTS = 3_000_000  # instances solved per batch: about this many cost entries
+RATE_SAMPLE = 8  # instances whose best walks set how dear a group's transitions are
+STEPS_PER_OCTAVE = 8  # a group's transitions cost 2^(k/8) times what they would
+MAX_RATE_STEPS = 80  # at most 2^10 times
+RATE_REPLANS = 3  # plans again at most this often where they run over the rate
 
 
 @dataclass(frozen=True)
@@ -65,6 +71,7 @@ class GroupPlan:
     frames: np.ndarray  # (L,) template frame index played at each output frame
     jumps: np.ndarray  # (K,) output frames at which a transition's target is played
     blends: np.ndarray  # (K,) frames crossfaded from each jump on (odd)
+    dearer: float = 1.0  # how much dearer its group's transitions were made (max_rate)
 
 
 def instance_rng(seed: int, name: str) -> np.random.Generator:
@@ -230,12 +237,51 @@ def _plan_group(
     """One group's plans for every instance: a first pass for the new walks, re-solving
     the edited ones, the global pass against neighbours and replays, and a last pass that
     breaks up what replays remain."""
-    count, length = costs.constraint.shape[:2]
     edges = group_edges(group, settings)
+    solve = functools.partial(
+        _solve_group, edges, costs, neighbours, settings, earlier, changed, active, repeat
+    )
+    dearer = {plan.dearer for plan in earlier if plan is not None}
+    if dearer:  # an edit re-solves with the transition costs the earlier run planned with
+        return solve(rngs, dearer.pop())
+    # Repeats and neighbours broken up in the global pass add transitions the single walks
+    # that set the costs do not make: where the plans still run over the rate, plan again
+    # with transitions dearer by a secant step on log rate against log cost (the rate
+    # falls about as cost^-slope; the first step guesses the slope).
+    params = settings.params
+    step = rate_step(costs, edges, settings, params.max_rate - params.rate_headroom)
+    aim, slope, last = params.max_rate - params.rate_headroom / 2, 0.5, None
+    for _ in range(RATE_REPLANS + 1):
+        plans = solve(copy.deepcopy(rngs), 2.0 ** (step / STEPS_PER_OCTAVE))
+        rate = np.mean([plan.jumps.size for plan in plans]) / _minutes(costs, settings)
+        if rate <= params.max_rate:
+            break
+        if last is not None:
+            fall = np.log2(last[1] / rate) / ((step - last[0]) / STEPS_PER_OCTAVE)
+            slope = float(np.clip(fall, 0.2, 1.0))
+        last = step, rate
+        step += max(1, int(np.ceil(STEPS_PER_OCTAVE * np.log2(rate / aim) / slope)))
+    return plans
+
+
+def _solve_group(
+    edges: Edges,
+    costs: FrameCosts,
+    neighbours: np.ndarray,
+    settings: Settings,
+    earlier: list[GroupPlan | None],
+    changed: np.ndarray,
+    active: np.ndarray,
+    repeat: float,
+    rngs: list[np.random.Generator],
+    dearer: float,
+) -> list[GroupPlan]:
+    """_plan_group with every transition `dearer` times its cost."""
+    count, length = costs.constraint.shape[:2]
     spread = np.stack(
         [np.exp(settings.params.cost_spread * r.standard_normal(edges.sources.size)) for r in rngs]
     )
-    jump_costs = edges.costs[None] * spread + settings.transition_weight
+    jump_costs = (edges.costs[None] * spread + settings.transition_weight) * dearer
     starts, open_starts = _starts(costs, edges, rngs, settings.params.start_tolerance)
     unsolved = np.array([plan is None for plan in earlier])
     edited = ~unsolved & changed.any(axis=1)
@@ -253,7 +299,42 @@ def _plan_group(
         _first_pass(walks, jumps, members, problem, starts)
     _resolve_edits(walks, jumps, problem, edited, changed, active)
     _global_pass(walks, jumps, problem)
-    return _plans(walks, jumps, edges, earlier, free)
+    return _plans(walks, jumps, edges, earlier, free, dearer)
+
+
+def _minutes(costs: FrameCosts, settings: Settings) -> float:
+    return costs.constraint.shape[1] / settings.fps / 60.0
+
+
+def rate_step(costs: FrameCosts, edges: Edges, settings: Settings, target: float) -> int:
+    """The least step k at which the best single walks of a few of the group's instances
+    (evenly spaced in name order), with every transition 2^(k/STEPS_PER_OCTAVE) times its
+    cost, make at most `target` transitions a minute. Dearer transitions are how a walk
+    spends them where the constraint needs them, which a longer hold is not: at one rate,
+    a short hold with the costs the rate asks for follows the constraint better than a
+    long hold with cheap transitions."""
+    count, length = costs.constraint.shape[:2]
+    chunk = np.unique(np.linspace(0, count - 1, min(count, RATE_SAMPLE)).round().astype(int))
+    frame_costs = costs(chunk, 0, length)
+    starts = np.zeros((chunk.size, frame_costs.shape[2]))
+    starts[:, ~edges.playable] = BLOCKED
+    cap = target * _minutes(costs, settings) * chunk.size
+    jump_costs = edges.costs[None] + settings.transition_weight
+
+    def fits(step: int) -> bool:
+        dearer = 2.0 ** (step / STEPS_PER_OCTAVE)
+        _, jumps = best_walks(frame_costs, edges, starts, jump_costs * dearer)
+        return sum(j.size for j in jumps) <= cap
+
+    if fits(0):
+        return 0
+    low, high = 0, STEPS_PER_OCTAVE  # fits(low) is False: find a high that fits, bisect
+    while high < MAX_RATE_STEPS and not fits(high):
+        low, high = high, high + STEPS_PER_OCTAVE
+    while high - low > 1:
+        middle = (low + high) // 2
+        low, high = (low, middle) if fits(middle) else (middle, high)
+    return high
 
 
 def group_edges(group: GroupGraph, settings: Settings) -> Edges:
@@ -343,7 +424,7 @@ def _global_pass(walks, jumps, problem: _Problem) -> None:
             _replace(walks, jumps, part, lo, hi, problem, params.repeat_breaking, far=0)
 
 
-def _plans(walks, jumps, edges: Edges, earlier, free) -> list[GroupPlan]:
+def _plans(walks, jumps, edges: Edges, earlier, free, dearer: float) -> list[GroupPlan]:
     """The walks as plans (an earlier plan none of whose frames was free, as it was)."""
     blend_of = {
         (int(a), int(b)): int(c)
@@ -359,6 +440,7 @@ def _plans(walks, jumps, edges: Edges, earlier, free) -> list[GroupPlan]:
                 [blend_of[int(walks[n, u - 1]), int(walks[n, u])] for u in jumps[n]],
                 dtype=np.int64,
             ),
+            dearer,
         )
         for n, plan in enumerate(earlier)
     ]
