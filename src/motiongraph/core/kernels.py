@@ -111,6 +111,7 @@ def walk_values(
     frame_costs: np.ndarray,  # (N, L, F) cost of playing frame f at output frame u
     value: np.ndarray,  # (N, L, F) float64 least cost of a walk playing f at u; row 0 given
     diagonal: np.ndarray,  # (N, L, F + 1) float64 running sums along play-on; row 0 given
+    reached: np.ndarray,  # (N, L, F) int32 out: the transition into f at u, or -1: played on
     natural: np.ndarray,  # (F,) cost of reaching f by playing on
     sources: np.ndarray,  # (J,) int64 transitions, in the order of the frame their hold ends on
     targets: np.ndarray,  # (J,) int64
@@ -119,13 +120,14 @@ def walk_values(
     blocked: float,  # the cost of frame 0 being reached by playing on
 ) -> None:
     """The search's forward pass (see synthesis/search.py), instance by instance on all
-    cores. Each sum is taken in the order the search's trace takes it, so the trace can
-    match a value exactly."""
+    cores. A value is reached by playing on unless a transition is strictly cheaper, and
+    then by the first cheapest one."""
     count, length, frames = frame_costs.shape
     for n in prange(count):
         for u in range(1, length):
             for f in range(frames):
                 diagonal[n, u, f + 1] = frame_costs[n, u, f] + diagonal[n, u - 1, f]
+                reached[n, u, f] = -1
             value[n, u, 0] = blocked + frame_costs[n, u, 0]
             for f in range(1, frames):
                 value[n, u, f] = (value[n, u - 1, f - 1] + natural[f]) + frame_costs[n, u, f]
@@ -139,3 +141,33 @@ def walk_values(
                 arrive -= diagonal[n, depart, targets[j]]
                 if arrive < value[n, u, end]:
                     value[n, u, end] = arrive
+                    reached[n, u, end] = j
+
+
+@njit(cache=True, nogil=True)
+def trace_walks(
+    reached: np.ndarray,  # (N, L, F) int32 walk_values' way into each frame
+    last: np.ndarray,  # (N,) int64 the frame each walk ends on
+    sources: np.ndarray,  # (J,) int64, as walk_values had them
+    targets: np.ndarray,  # (J,) int64
+    holds: np.ndarray,  # (J,) int64
+    walks: np.ndarray,  # (N, L) int64 out: the frame each walk plays
+    jumped: np.ndarray,  # (N, L) bool out: where a transition's target is played
+) -> None:
+    """Walk back from each last frame along the ways walk_values recorded."""
+    count, length = walks.shape
+    for n in range(count):
+        u, f = length - 1, last[n]
+        while u >= 0:
+            j = reached[n, u, f] if u > 0 else -1
+            if j < 0:  # played on (frame 0 only ever holds, a walk that cannot get there)
+                walks[n, u] = f
+                u -= 1
+                f = max(f - 1, 0)
+                continue
+            first = u - holds[j] + 1
+            for k in range(first, u + 1):
+                walks[n, k] = targets[j] + k - first
+            jumped[n, first] = True
+            u = first - 1
+            f = sources[j]

@@ -7,7 +7,8 @@ plays on (its hold), so that no two crossfades overlap. A walk's cost is the sum
 per-frame costs (constraint error and penalties, given per instance, output frame and
 template frame) plus each transition's cost; the search finds the cheapest walk exactly, by
 a Viterbi pass over (output frame, template frame), compiled (core/kernels.walk_values)
-and run instance by instance on all cores; the trace back is numpy.
+and run instance by instance on all cores, which records how it reached each value for
+the trace back.
 
 Repeated subsequence replacement uses the same search: frames outside the window being
 replaced are pinned to the current walk by per-frame costs, so the walk re-enters it.
@@ -15,15 +16,13 @@ replaced are pinned to the current walk by per-frame costs, so the walk re-enter
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass
 
 import numpy as np
 
-from motiongraph.core.kernels import walk_values
+from motiongraph.core.kernels import trace_walks, walk_values
 
 BLOCKED = 1e7  # the cost of a frame a walk may not play (finite, so differences stay exact)
-TRACE_REACH = 32  # output frames the trace checks for playing on at once
 
 
 @dataclass(frozen=True)
@@ -132,104 +131,35 @@ def best_walks(
     """
     count, length, frames = frame_costs.shape
     jumps = edges.costs[None, :] if jump_costs is None else jump_costs
-    # Transitions sorted by the frame their hold ends on: one segment per arrival frame.
+    # Transitions sorted by the frame their hold ends on.
     order = np.argsort(edges.ends, kind="stable")
-    sources, targets, ends = edges.sources[order], edges.targets[order], edges.ends[order]
+    sources, targets = edges.sources[order], edges.targets[order]
     holds = edges.holds[order]
     costs = np.broadcast_to(jumps, (count, edges.sources.size))[:, order]  # (a copy)
-    starts = np.flatnonzero(np.diff(np.r_[-1, ends]))
 
     # value: the least cost of a walk that plays f at u; diagonal: running sums of frame
-    # costs along play-on diagonals (a hold's cost is one difference of two). Both are kept
-    # whole, so the trace can tell how each value was reached without back pointers.
+    # costs along play-on diagonals (a hold's cost is one difference of two); reached: the
+    # way each value was reached, which the trace follows back.
     value = np.empty((count, length, frames))
     diagonal = np.zeros((count, length, frames + 1))
+    reached = np.empty((count, length, frames), dtype=np.int32)
     value[:, 0] = frame_costs[:, 0] + start_costs
     diagonal[:, 0, 1:] = frame_costs[:, 0]
-    search = _Search(frame_costs, value, diagonal, edges.natural, sources, targets, holds, costs)
     walk_values(
-        frame_costs, value, diagonal, edges.natural, sources, targets, holds, costs, 2 * BLOCKED
+        frame_costs,
+        value,
+        diagonal,
+        reached,
+        edges.natural,
+        sources,
+        targets,
+        holds,
+        costs,
+        2 * BLOCKED,
     )
     if feasible is not None:
         feasible.append(value[:, -1].min(axis=1) < BLOCKED)
-    return search.trace(starts, ends)
-
-
-@dataclass(frozen=True)
-class _Search:
-    """The arrays of one search, and the two ways a value is reached (the forward pass and
-    the trace compute them alike, so a value can be matched exactly)."""
-
-    frame_costs: np.ndarray  # (N, L, F)
-    value: np.ndarray  # (N, L, F)
-    diagonal: np.ndarray  # (N, L, F + 1)
-    natural: np.ndarray  # (F,)
-    sources: np.ndarray  # (J,) in arrival order
-    targets: np.ndarray
-    holds: np.ndarray
-    costs: np.ndarray  # (N, J)
-
-    def arrivals(self, u: int, js: np.ndarray | None = None, row: int | None = None):
-        """The cost of arriving at u through each transition (or these ones, for one row):
-        the value at its source when it departs, its cost and its hold's frame costs.
-        (Flat indices: one take per array is faster than indexing two axes.)"""
-        count, length, frames = self.value.shape
-        every = slice(None) if js is None else js
-        holds, sources, targets = self.holds[every], self.sources[every], self.targets[every]
-        early = u < holds.max(initial=0)  # some cannot have departed yet
-        depart = np.maximum(u - holds, 0) if early else u - holds
-        values, sums = self.value.reshape(count, -1), self.diagonal.reshape(count, -1)
-        if row is not None:
-            values, sums = values[row : row + 1], sums[row : row + 1]
-        costs = self.costs[slice(None) if row is None else slice(row, row + 1), every]
-        arrive = values.take(depart * frames + sources, axis=1)
-        arrive += costs
-        arrive += sums.take((u * (frames + 1)) + targets + holds, axis=1)
-        arrive -= sums.take(depart * (frames + 1) + targets, axis=1)
-        if early:
-            arrive[:, holds > u] = np.inf
-        return arrive if row is None else arrive[0]
-
-    def trace(self, starts: np.ndarray, ends: np.ndarray) -> tuple[np.ndarray, list]:
-        """Walk back from each instance's cheapest last frame: where the value is what
-        playing on gives, the walk played on (checked TRACE_REACH frames at a time);
-        elsewhere it is the first transition into that frame whose arrival gives it."""
-        count, length, _ = self.value.shape
-        bounds = np.r_[starts, ends.size]
-        segment = {int(ends[i]): np.arange(i, j) for i, j in itertools.pairwise(bounds)}
-        walks = np.zeros((count, length), dtype=np.int64)
-        jump_times: list[list[int]] = [[] for _ in range(count)]
-        times = np.full(count, length - 1)  # the output frame each trace is at...
-        frame = self.value[:, -1].argmin(axis=1)  # ...and the template frame played there
-        back = np.arange(TRACE_REACH)
-        while (times >= 0).any():
-            live = np.flatnonzero(times >= 0)
-            u, f = times[live, None] - back, frame[live, None] - back  # (n, reach)
-            us, fs, rows = np.maximum(u, 1), np.maximum(f, 1), live[:, None]
-            played = (self.value[rows, us - 1, fs - 1] + self.natural[fs]) + self.frame_costs[
-                rows, us, fs
-            ]
-            plain = (u > 0) & (f > 0) & (played == self.value[rows, us, fs])
-            run = np.where(plain.all(axis=1), TRACE_REACH, plain.argmin(axis=1))
-            took = back[None] < run[:, None]
-            walks[np.broadcast_to(rows, u.shape)[took], u[took]] = f[took]
-            times[live] -= run
-            frame[live] -= run
-            for n in live[run == 0]:  # not reached by playing on: a start or a transition
-                time, end = int(times[n]), int(frame[n])
-                walks[n, time] = end
-                times[n] = time - 1
-                if time == 0:
-                    continue
-                js = segment.get(end, np.zeros(0, dtype=np.int64))
-                match = np.flatnonzero(self.arrivals(time, js, int(n)) == self.value[n, time, end])
-                if match.size == 0:  # no walk gets here (a window that cannot rejoin its
-                    frame[n] = max(end - 1, 0)  # pinned frames): any frames do; it is dropped
-                    continue
-                j = js[match[0]]
-                first = time - int(self.holds[j]) + 1
-                walks[n, first : time + 1] = np.arange(self.targets[j], end + 1)
-                jump_times[n].append(first)
-                times[n] = first - 1
-                frame[n] = self.sources[j]
-        return walks, [np.array(sorted(t), dtype=np.int64) for t in jump_times]
+    walks = np.zeros((count, length), dtype=np.int64)
+    jumped = np.zeros((count, length), dtype=bool)
+    trace_walks(reached, value[:, -1].argmin(axis=1), sources, targets, holds, walks, jumped)
+    return walks, [np.flatnonzero(row) for row in jumped]
