@@ -15,7 +15,8 @@ seconds per phase and what the edit reused.
 composed, then `motiongraph arrow set` keys SeaBreeze's force at 400 to its value there and
 at 480 to (0.3, -0.4, 0), in a layer over the stage (the curve changes after frame 400
 only), and that layer is composed incrementally into the same output and afresh into
-another.
+another; then the first time code whose points the edit changed is found per instance,
+against a fresh compose of the unedited stage.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
 from bench_compose import make_field
 from pxr import Gf, Usd
 
@@ -78,6 +80,31 @@ def real_case(rounds: int) -> None:
             ratios.append(incremental / whole)
             print(f"incremental {incremental:.2f} s, fresh {whole:.2f} s: {result.redone}")
         print(f"incremental / fresh: {statistics.median(ratios):.2f} (median of {rounds})")
+        base = folder / "base" / "flags.usda"
+        compose_stage(file=DEV_FLAGS, output=base, fresh=True)
+        first = changed_from(base, out)
+        print(
+            f"first changed output frame per instance: earliest {min(first.values())}; "
+            f"{sum(f <= 480 for f in first.values())} of {len(first)} instances change"
+        )
+
+
+def changed_from(before: Path, after: Path) -> dict[str, float]:
+    """Per instance, the first time code whose points differ between two outputs (inf where
+    none does)."""
+    old, new = Usd.Stage.Open(str(before)), Usd.Stage.Open(str(after))
+    first = {}
+    for prim in new.Traverse():
+        a = prim.GetAttribute("points")
+        times = a.GetTimeSamples() if prim.GetTypeName() == "Mesh" else []
+        if len(times) < 2:  # not an instance: a template's rest pose, the ground
+            continue
+        b = old.GetPrimAtPath(prim.GetPath()).GetAttribute("points")
+        first[str(prim.GetPath())] = next(
+            (t for t in times if np.asarray(a.Get(t)).tobytes() != np.asarray(b.Get(t)).tobytes()),
+            float("inf"),
+        )
+    return first
 
 
 def main() -> None:

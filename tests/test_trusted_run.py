@@ -81,6 +81,15 @@ def chunk_outside(path):
     np.savez(path, header=np.array(json.dumps(header)), **arrays)
 
 
+def costless_plans(path):
+    with np.load(path) as data:
+        arrays = {key: data[key] for key in data.files}
+    header = json.loads(str(arrays.pop("header")))
+    for record in header["records"].values():
+        record["plans"][0]["dearer"] = -1.0
+    np.savez(path, header=np.array(json.dumps(header)), **arrays)
+
+
 @pytest.mark.parametrize(
     ("spoil", "why"),
     [
@@ -89,9 +98,10 @@ def chunk_outside(path):
         (foreign_npz, "state.npz is not a motiongraph run state (no header)"),
         (old_version, "state.npz is of state version 1; this motiongraph reads"),
         (chunk_outside, "state.npz names chunk files compose does not write"),
+        (costless_plans, "has plans of no transition cost"),
         (lambda p: p.unlink(), "state.npz is missing"),
     ],
-    ids=["garbage", "truncated", "foreign", "old-version", "chunk-outside", "missing"],
+    ids=["garbage", "truncated", "foreign", "old-version", "chunk-outside", "costless", "missing"],
 )
 def test_an_untrusted_state_composes_afresh_and_says_why(composed, tmp_path, capfd, spoil, why):
     file, out, before = composed

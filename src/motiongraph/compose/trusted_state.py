@@ -7,6 +7,7 @@ why (one line, in its summary).
 from __future__ import annotations
 
 import json
+import math
 import os
 import zipfile
 
@@ -93,6 +94,12 @@ def check_state(state: RunState) -> None:
             for plan in record.plans
         ):
             raise Untrusted(f"{STATE_NAME}: instance {name} has plans of the wrong shapes")
+        if not all(_positive(plan.dearer) for plan in record.plans):
+            raise Untrusted(f"{STATE_NAME}: instance {name} has plans of no transition cost")
+
+
+def _positive(value: object) -> bool:
+    return isinstance(value, int | float) and math.isfinite(value) and value > 0
 
 
 def check_chunks(folder: str, state: RunState) -> None:

@@ -234,9 +234,8 @@ def _plan_group(
     active: np.ndarray,
     repeat: float,
 ) -> list[GroupPlan]:
-    """One group's plans for every instance: a first pass for the new walks, re-solving
-    the edited ones, the global pass against neighbours and replays, and a last pass that
-    breaks up what replays remain."""
+    """One group's plans for every instance, with its transitions as much dearer than the
+    scene's as keeping to max_rate transitions a minute asks."""
     edges = group_edges(group, settings)
     solve = functools.partial(
         _solve_group, edges, costs, neighbours, settings, earlier, changed, active, repeat
@@ -276,7 +275,9 @@ def _solve_group(
     rngs: list[np.random.Generator],
     dearer: float,
 ) -> list[GroupPlan]:
-    """_plan_group with every transition `dearer` times its cost."""
+    """The plans with every transition `dearer` times its cost: a first pass for the new
+    walks, re-solving the edited ones, the global pass against neighbours and replays, and
+    a last pass that breaks up what replays remain."""
     count, length = costs.constraint.shape[:2]
     spread = np.stack(
         [np.exp(settings.params.cost_spread * r.standard_normal(edges.sources.size)) for r in rngs]
