@@ -160,7 +160,7 @@ def trace_walks(
         u, f = length - 1, last[n]
         while u >= 0:
             j = reached[n, u, f] if u > 0 else -1
-            if j < 0:  # played on (frame 0 only ever holds, a walk that cannot get there)
+            if j < 0:  # played on (onto frame 0 only where nothing reaches it: it holds)
                 walks[n, u] = f
                 u -= 1
                 f = max(f - 1, 0)

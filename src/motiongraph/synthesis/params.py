@@ -26,8 +26,8 @@ class SynthesisParams:
     repeat_seconds: float = 2.0  # a replayed stretch this long is visible
     horizon_seconds: float = 20.0  # the first pass solves this far ahead, and keeps half
     play_seconds: float = 0.75  # a walk plays on this long after each transition
-    max_rate: float = 40.0  # a group's transitions a minute, at most: the weight of a
-    rate_headroom: float = 2.0  # jump rises until single walks make max_rate less this
+    max_rate: float = 40.0  # transitions a minute a group makes at most: they get dearer...
+    rate_headroom: float = 2.0  # ...until single walks make this many fewer
     window_seconds: float = 4.0  # the length of a replaced subsequence
     overlap_seconds: float = 0.5  # playing a neighbour's frames this long is visible
     coupling_weight: float = 0.1  # per output frame, per squared edge length of border mismatch
