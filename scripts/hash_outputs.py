@@ -1,6 +1,7 @@
 """Compose every sample stage and print one SHA-256 per stage over what it composed.
 
     python scripts/hash_outputs.py [--frames N] [--workers N] [--stages flag_field,meadow]
+    python scripts/hash_outputs.py --file ../shared/realclips/dev_flags.usda
 
 Each stage under sample_stages/ is composed by the `motiongraph compose` command (the
 console script beside this Python) into a temporary folder; the output is opened again
@@ -80,13 +81,16 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=None)
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--stages", default="", help="comma-separated folder names")
+    parser.add_argument("--file", action="append", default=[], help="any stage (repeatable)")
     args = parser.parse_args()
-    names = [n for n in args.stages.split(",") if n] or sorted(
-        p.name for p in (ROOT / "sample_stages").iterdir() if p.is_dir()
-    )
+    names = [n for n in args.stages.split(",") if n]
+    if not names and not args.file:
+        names = sorted(p.name for p in (ROOT / "sample_stages").iterdir() if p.is_dir())
+    files = [ROOT / "sample_stages" / name / f"{name}.usda" for name in names]
+    files += [Path(file).resolve() for file in args.file]
     with tempfile.TemporaryDirectory() as folder:
-        for name in names:
-            stage_file = ROOT / "sample_stages" / name / f"{name}.usda"
+        for stage_file in files:
+            name = stage_file.stem
             output = Path(folder) / name / f"{name}.usda"
             compose(stage_file, output, args.frames, args.workers)
             main_hash, every_hash, prims, times = hash_output(output)

@@ -96,8 +96,8 @@ def _end(pool: ProcessPoolExecutor) -> None:
     """End an owned pool at once: cancel what has not started, kill the workers (a task may
     run for seconds, and Ctrl-C must be prompt) and reap them, with Ctrl-C held so a second
     one cannot leave a worker running. The pool's manager thread then finds them gone and
-    ends, so nothing waits at exit; closing this process's end of the result pipe ends its
-    read of a result a killed worker sent only in part. Ending it again does nothing."""
+    ends (closing this process's end of the result pipe ends its read of a result a killed
+    worker sent only in part), and is waited for. Ending it again does nothing."""
     with _sigint_held():
         processes = list((pool._processes or {}).values())
         results = pool._result_queue
@@ -108,6 +108,11 @@ def _end(pool: ProcessPoolExecutor) -> None:
             process.join()
         if results is not None:
             results._writer.close()
+        # Its manager thread closes its wake-up pipe as it ends; Python 3.11's exit hook can
+        # write to that pipe meanwhile (EBADF, a traceback at exit): wait for it here.
+        manager = getattr(pool, "_executor_manager_thread", None)
+        if manager is not None:
+            manager.join(10)
 
 
 # A worker process's cache: made by the pool's initializer (or by the first task, on an

@@ -23,6 +23,10 @@ def project_frames(
     `tolerance` (relative) outside its range or `passes` run out. Edges of one colour class
     share no vertex, so taking them one by one in class order is the same as taking each
     class at once. Frames run on all cores."""
+    # Squared lengths surely inside each range, past float rounding of the square and sqrt:
+    # an edge there would be corrected by exactly nothing.
+    inside_low = shortest.astype(np.float64) ** 2 * (1 + 1e-5)
+    inside_high = longest.astype(np.float64) ** 2 * (1 - 1e-5)
     for k in prange(points.shape[0]):  # frames are independent
         frame = points[k]
         for _ in range(passes):
@@ -32,7 +36,10 @@ def project_frames(
                 dx = frame[j, 0] - frame[i, 0]
                 dy = frame[j, 1] - frame[i, 1]
                 dz = frame[j, 2] - frame[i, 2]
-                length = np.sqrt(dx * dx + dy * dy + dz * dz)
+                square = dx * dx + dy * dy + dz * dz
+                if inside_low[e] < square < inside_high[e]:
+                    continue  # well inside its range: no correction (most edges, most passes)
+                length = np.sqrt(square)
                 clipped = min(max(length, shortest[e]), longest[e])
                 excess = (length - clipped) / max(length, np.float32(1e-12))
                 worst = max(worst, abs(excess))
@@ -46,6 +53,50 @@ def project_frames(
                 frame[j, 2] -= move_j * dz
             if worst <= tolerance:
                 break
+
+
+@njit(cache=True, nogil=True)  # at memory speed on one thread: threads do not help
+def smooth_rows(values: np.ndarray, passes: int) -> np.ndarray:
+    """values (L, N) float32 filtered along L by the binomial kernel (1 4 6 4 1)/16 `passes`
+    times, zero beyond the ends; a new array. Each pass sums in float64 and rounds to
+    float32, in scipy.ndimage.convolve1d's order, so the result is the same to the bit."""
+    length, n = values.shape
+    now = np.zeros((length + 4, n), dtype=np.float32)  # two rows of zeros either end
+    now[2:-2] = values
+    out = now.copy()
+    for _ in range(passes):
+        for t in range(2, length + 2):
+            for j in range(n):
+                centre = np.float64(now[t, j]) * 0.375
+                outer = np.float64(now[t - 2, j]) + np.float64(now[t + 2, j])
+                inner = np.float64(now[t - 1, j]) + np.float64(now[t + 1, j])
+                out[t, j] = np.float32(centre + outer * 0.0625 + inner * 0.25)
+        now, out = out, now
+    return now[2:-2].copy()
+
+
+@njit(cache=True, nogil=True)
+def mix_into(
+    out: np.ndarray,  # (L, N, C) float32, added to in place
+    values: np.ndarray,  # (F, N, C) float32 the clip's values
+    support: np.ndarray,  # (S,) int64 the elements the group moves...
+    weights: np.ndarray,  # (S,) float32 ...and how much
+    source: np.ndarray,  # (L,) int64 the frame blended from...
+    toward: np.ndarray,  # (L,) int64 ...the frame blended toward...
+    fade: np.ndarray,  # (L,) float32 ...and the part of the former (0 outside blends)
+) -> None:
+    """out[t, support] += weights * values[toward[t], support], plus fade[t] * weights *
+    (values[source[t], support] - values[toward[t], support]) inside a blend: one pass,
+    no gathered copies."""
+    for t in range(out.shape[0]):
+        to, frm, f = toward[t], source[t], fade[t]
+        for s in range(support.size):
+            n, w = support[s], weights[s]
+            for c in range(out.shape[2]):
+                played = w * values[to, n, c]
+                if f > 0:
+                    played += f * (w * (values[frm, n, c] - values[to, n, c]))
+                out[t, n, c] += played
 
 
 @njit(cache=True, nogil=True, parallel=True)

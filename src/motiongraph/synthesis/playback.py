@@ -19,7 +19,7 @@ import numpy as np
 from scipy import ndimage, sparse
 
 from motiongraph.analysis import MotionGraphLayer
-from motiongraph.core.kernels import project_frames
+from motiongraph.core.kernels import mix_into, project_frames, smooth_rows
 from motiongraph.core.mesh_edges import mesh_edges, vertex_adjacency
 from motiongraph.core.metrics import largest_acceleration, lengths
 from motiongraph.core.stage_data import Template
@@ -262,24 +262,21 @@ def _guard_pops(points: np.ndarray, mixed: np.ndarray, rig: Rig) -> None:
 
 def _mix_into(out, values, element_weights, source, toward, w) -> None:
     """out += element_weights * ((1 - w) values[source] + w values[toward]), on the elements
-    this group moves; only frames inside a blend pay for the second timeline."""
+    this group moves (values: the clip's (F, elements, ...); out: C-contiguous, as made
+    here, so that its reshape is a view)."""
     support = np.flatnonzero(element_weights > 0)
     if support.size == 0:
         return
-    trailing = (1,) * (values.ndim - 2)
-    ew = element_weights[support].astype(np.float32).reshape((1, -1) + trailing)
-    every = support.size == out.shape[1]
-    local = values if every else values[:, support]  # (F, S, ...): the group's elements
-    whole = every and np.all(ew == 1)
-    played = local[toward] if whole else ew * local[toward]
-    blending = np.flatnonzero(w < 1)
-    if blending.size:
-        fade = (1 - w[blending]).astype(np.float32).reshape((-1, 1) + trailing)
-        played[blending] += fade * (ew * (local[source[blending]] - local[toward[blending]]))
-    if whole:
-        out += played
-    else:
-        out[:, support] += played
+    frames, elements = values.shape[:2]
+    mix_into(
+        out.reshape(out.shape[0], elements, -1),
+        np.ascontiguousarray(values, dtype=np.float32).reshape(frames, elements, -1),
+        support.astype(np.int64),
+        element_weights[support].astype(np.float32),
+        np.asarray(source, dtype=np.int64),
+        np.asarray(toward, dtype=np.int64),
+        np.where(w < 1, 1 - w, 0).astype(np.float32),
+    )
 
 
 def prepare_crossfades(
@@ -343,11 +340,10 @@ def project_edges(points: np.ndarray, rig: Rig, loose: bool = False) -> np.ndarr
 
 
 def smooth_in_time(values: np.ndarray, passes: int) -> np.ndarray:
-    """values (L, ...) filtered along time by the binomial KERNEL `passes` times (zero
-    beyond the ends: a correction fades in and out)."""
-    for _ in range(passes):
-        values = ndimage.convolve1d(values, KERNEL, axis=0, mode="constant")
-    return values
+    """values (L, ...) float32 filtered along time by the binomial KERNEL `passes` times
+    (zero beyond the ends: a correction fades in and out)."""
+    flat = np.ascontiguousarray(values, dtype=np.float32).reshape(len(values), -1)
+    return smooth_rows(flat, passes).reshape(values.shape)
 
 
 def smooth_pops(points: np.ndarray, rig: Rig, frames: np.ndarray | None = None):

@@ -1,0 +1,83 @@
+"""The compiled kernels give, to the bit, what their plain definitions give."""
+
+import numpy as np
+import pytest
+from scipy import ndimage
+
+from motiongraph.core.kernels import mix_into, project_frames, smooth_rows
+
+KERNEL = np.array([1, 4, 6, 4, 1], dtype=np.float32) / 16
+
+
+@pytest.mark.parametrize("length", [1, 2, 3, 4, 5, 6, 40])
+def test_smoothing_equals_scipy_convolution(length):
+    rng = np.random.default_rng(length)
+    scale = 10.0 ** rng.uniform(-6, 3, (length, 30))
+    values = (rng.standard_normal((length, 30)) * scale).astype(np.float32)
+    expected = values
+    for _ in range(5):
+        expected = ndimage.convolve1d(expected, KERNEL, axis=0, mode="constant")
+    assert smooth_rows(values, 5).tobytes() == expected.tobytes()
+    assert smooth_rows(values, 0).tobytes() == values.tobytes()
+
+
+def test_mix_equals_the_blend_formula():
+    rng = np.random.default_rng(3)
+    values = rng.standard_normal((12, 9, 3)).astype(np.float32)
+    support = np.array([0, 2, 3, 8])
+    weights = rng.uniform(0.1, 1, support.size).astype(np.float32)
+    toward, source = rng.integers(0, 12, 50), rng.integers(0, 12, 50)
+    w = np.where(rng.random(50) < 0.5, 1.0, rng.random(50))
+    out = rng.standard_normal((50, 9, 3)).astype(np.float32)
+    expected = out.copy()
+    fade = np.where(w < 1, 1 - w, 0).astype(np.float32)
+    mix_into(out, values, support, weights, source, toward, fade)
+    ew = weights[None, :, None]
+    played = ew * values[toward][:, support]
+    blend = w < 1
+    played[blend] += fade[blend, None, None] * (
+        ew * (values[source[blend]][:, support] - values[toward[blend]][:, support])
+    )
+    expected[:, support] += played
+    assert out.tobytes() == expected.tobytes()
+
+
+def reference_projection(frame, starts, stops, shortest, longest, share, movable, passes, tol):
+    """Gauss-Seidel projection of one frame in float32 scalars, every edge every pass."""
+    for _ in range(passes):
+        worst = 0.0
+        for e in range(starts.size):
+            i, j = starts[e], stops[e]
+            d = frame[j] - frame[i]
+            length = np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+            clipped = min(max(length, shortest[e]), longest[e])
+            excess = (length - clipped) / max(length, np.float32(1e-12))
+            worst = max(worst, abs(excess))
+            fix = excess * share[e]
+            frame[i] += fix * movable[i] * d
+            frame[j] -= fix * movable[j] * d
+        if worst <= tol:
+            break
+
+
+def test_projection_equals_its_plain_definition():
+    """The kernel skips edges well inside their range; that must change nothing."""
+    rng = np.random.default_rng(5)
+    vertices, edges = 12, 30
+    pairs = np.array([rng.choice(vertices, 2, replace=False) for _ in range(edges)])
+    base = rng.standard_normal((vertices, 3)).astype(np.float32)
+    rest = np.linalg.norm(base[pairs[:, 1]] - base[pairs[:, 0]], axis=1).astype(np.float32)
+    shortest, longest = rest * np.float32(0.95), rest * np.float32(1.05)
+    share = np.full(edges, 0.5, dtype=np.float32)
+    movable = np.ones(vertices, dtype=np.float32)
+    movable[0] = 0
+    frames = (base + rng.normal(0, 0.05, (6, vertices, 3))).astype(np.float32)
+    frames[0] = base  # every edge inside its range: nothing moves
+    args = (pairs[:, 0].copy(), pairs[:, 1].copy(), shortest, longest, share, movable, 50, 0.005)
+    out = frames.copy()
+    project_frames(out, *args)
+    for k, frame in enumerate(frames.copy()):
+        reference_projection(frame, *args)
+        assert out[k].tobytes() == frame.tobytes()
+    assert out[0].tobytes() == base.tobytes()
+    assert not np.array_equal(out[1:], frames[1:])
