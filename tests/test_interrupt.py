@@ -115,7 +115,12 @@ def test_ctrl_c_at_random_moments_leaves_the_output_and_no_process(tmp_path):
         if run.returncode == 0:  # done before the signal came
             assert stderr == "" and stdout.startswith(f"wrote {out}")
         else:
-            assert (run.returncode, stdout, stderr) == (130, "", "motiongraph: aborted\n")
+            # Under `python -m`, CPython dies by SIGINT instead once a KeyboardInterrupt has
+            # passed through code that exec() runs from a string (as dataclasses make methods),
+            # caught or not: pymain_run_module's flag. A shell shows 130 either way.
+            codes_ok = (130, -signal.SIGINT) if index % 2 else (130,)
+            assert run.returncode in codes_ok, (run.returncode, stderr)
+            assert (stdout, stderr) == ("", "motiongraph: aborted\n")
         assert snapshot(out.parent) == before, f"the output changed after a Ctrl-C at {delay:.2f} s"
     assert 130 in codes
     for delay, pgid in zip(delays, groups, strict=True):

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from motiongraph.analysis import MotionGraphLayer
-from motiongraph.compose.executor import Workers, worker_cache
+from motiongraph.compose.executor import Workers, task_threads, worker_cache
 from motiongraph.core.stage_data import Template
 from motiongraph.scene import Instance
 from motiongraph.synthesis.playback import Rig, play, prepare_crossfades
@@ -109,6 +109,7 @@ def play_and_write(jobs: list[ChunkJob], shared: Playback, workers: Workers) -> 
 
 def write_task(job: ChunkJob, shared: Playback) -> int:
     """write_job in a worker, on the shared data its cache keeps for the run."""
+    task_threads()
     return write_job(job, worker_cache().playback(shared))
 
 

@@ -206,12 +206,20 @@ def _quiet() -> Iterator[None]:
     matters in one line. A plan task carries all of a template's instances (megabytes) in
     the graph on purpose: the scheduler then keeps them to run the task again if its worker
     is lost, which scattered data would not survive."""
-    logger = logging.getLogger("distributed")
-    level = logger.level
-    logger.setLevel(logging.CRITICAL)
+    # Every logger of theirs, children too: dask's config gives some their own level (a
+    # warning of distributed.client's would pass a level set on distributed alone).
+    names = [
+        name
+        for name in ["distributed", "tornado", *logging.Logger.manager.loggerDict]
+        if name.split(".")[0] in ("distributed", "tornado")
+    ]
+    levels = {name: logging.getLogger(name).level for name in names}
+    for name in names:
+        logging.getLogger(name).setLevel(logging.CRITICAL)
     try:
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", "Sending large graph", UserWarning)
             yield
     finally:
-        logger.setLevel(level)
+        for name, level in levels.items():
+            logging.getLogger(name).setLevel(level)

@@ -13,6 +13,7 @@ _sigint_held), and on Ctrl-C, or any failure, this process kills and reaps them 
 from __future__ import annotations
 
 import contextlib
+import os
 import signal
 import threading
 from collections.abc import Iterator
@@ -21,6 +22,7 @@ from dataclasses import dataclass
 from multiprocessing import get_context
 
 from motiongraph.compose.cache import PlaybackCache
+from motiongraph.core.kernels import use_threads
 
 
 @dataclass
@@ -59,7 +61,9 @@ def workers(count: int, executor: Executor | None = None) -> Iterator[Workers]:
     if count == 1:
         yield Workers(None)
         return
-    pool = ProcessPoolExecutor(count, mp_context=get_context("spawn"), initializer=install_cache)
+    pool = ProcessPoolExecutor(
+        count, mp_context=get_context("spawn"), initializer=install_cache, initargs=(count,)
+    )
     try:
         # A spawn pool starts one process in each submit while it has fewer than `count`
         # and none idle, and none later: each of these starts one, with SIGINT ignored.
@@ -120,10 +124,25 @@ def _end(pool: ProcessPoolExecutor) -> None:
 _worker_cache: PlaybackCache | None = None
 
 
-def install_cache() -> None:
-    """Pool initializer: a fresh cache for this worker process."""
-    global _worker_cache
+# The threads a task's kernels run on in a pool's worker: the pool's share of the cores.
+_pool_threads: int | None = None
+
+
+def install_cache(processes: int | None = None) -> None:
+    """Pool initializer: a fresh cache for this worker process, one of `processes`."""
+    global _worker_cache, _pool_threads
     _worker_cache = PlaybackCache()
+    if processes:
+        _pool_threads = (os.cpu_count() or 1) // processes
+
+
+def task_threads() -> None:
+    """What every task run in a worker does first: set the threads its kernels run on, to
+    the pool's share of the cores or, on a Dask worker, OMP_NUM_THREADS (which its nanny
+    sets to 1 per task thread). Numba keeps the count per thread, so it is set per task."""
+    threads = _pool_threads or os.environ.get("OMP_NUM_THREADS", "")
+    if str(threads).isdigit():
+        use_threads(int(threads))
 
 
 def worker_cache() -> PlaybackCache:

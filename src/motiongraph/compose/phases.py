@@ -20,6 +20,7 @@ from motiongraph.compose.analyze_stage import analyze_templates
 from motiongraph.compose.chunks import ChunkJob, Playback, chunk_jobs, play_and_write
 from motiongraph.compose.context import EarlierRun, Placed, RunContext, Settled
 from motiongraph.compose.edits import find_edit, fresh_reason, template_hash
+from motiongraph.compose.executor import task_threads
 from motiongraph.compose.run_state import STATE_NAME, Record, RunState, save_state
 from motiongraph.compose.trusted_state import trusted_state
 from motiongraph.compose.validate import check_output_length, output_length
@@ -141,6 +142,7 @@ def _plan_tasks(ctx: RunContext, tasks: list[tuple]):
 
 def plan_task(task: tuple) -> list[list[GroupPlan]]:
     """plan_template in a worker."""
+    task_threads()
     return plan_template(*task)
 
 

@@ -4,7 +4,14 @@ plain arrays out, compiled once per machine (cache=True)."""
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
+from numba import config, njit, prange, set_num_threads
+
+
+def use_threads(count: int) -> None:
+    """Run the parallel kernels that this thread calls on `count` threads (at least one, at
+    most numba's): processes computing side by side should share the cores, since more
+    threads than cores, and OpenMP's idle threads spinning, slow every one of them down."""
+    set_num_threads(min(max(1, count), config.NUMBA_NUM_THREADS))
 
 
 @njit(cache=True, nogil=True, parallel=True)
