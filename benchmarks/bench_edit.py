@@ -94,10 +94,10 @@ def changed_from(before: Path, after: Path) -> dict[str, float]:
     none does)."""
     old, new = Usd.Stage.Open(str(before)), Usd.Stage.Open(str(after))
     first = {}
-    for prim in new.Traverse():
+    for prim in Usd.PrimRange(new.GetPrimAtPath("/MotionGraph/Instances")):
         a = prim.GetAttribute("points")
         times = a.GetTimeSamples() if prim.GetTypeName() == "Mesh" else []
-        if len(times) < 2:  # not an instance: a template's rest pose, the ground
+        if len(times) < 2:  # not an instance's mesh
             continue
         b = old.GetPrimAtPath(prim.GetPath()).GetAttribute("points")
         first[str(prim.GetPath())] = next(

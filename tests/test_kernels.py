@@ -1,9 +1,14 @@
-"""The compiled kernels give, to the bit, what their plain definitions give."""
+"""The compiled kernels give, to the bit, what their plain definitions give, on their share
+of the cores."""
+
+import os
 
 import numpy as np
 import pytest
+from numba import get_num_threads, set_num_threads
 from scipy import ndimage
 
+from motiongraph.compose.executor import task_threads, workers
 from motiongraph.core.kernels import mix_into, project_frames, smooth_rows
 
 KERNEL = np.array([1, 4, 6, 4, 1], dtype=np.float32) / 16
@@ -81,3 +86,22 @@ def test_projection_equals_its_plain_definition():
         assert out[k].tobytes() == frame.tobytes()
     assert out[0].tobytes() == base.tobytes()
     assert not np.array_equal(out[1:], frames[1:])
+
+
+def threads_in_a_task() -> int:
+    """What a compose task in a worker runs its kernels on."""
+    task_threads()
+    return get_num_threads()
+
+
+def test_workers_share_the_cores(monkeypatch):
+    """Processes that compute side by side split the cores between their kernels: a pool's
+    workers by the pool's size, a Dask worker's tasks by OMP_NUM_THREADS."""
+    with workers(2) as pool:
+        assert pool.executor.submit(threads_in_a_task).result() == max(1, os.cpu_count() // 2)
+    monkeypatch.setenv("OMP_NUM_THREADS", "1")
+    before = get_num_threads()
+    try:
+        assert threads_in_a_task() == 1
+    finally:
+        set_num_threads(before)

@@ -133,7 +133,7 @@ def install_cache(processes: int | None = None) -> None:
     global _worker_cache, _pool_threads
     _worker_cache = PlaybackCache()
     if processes:
-        _pool_threads = (os.cpu_count() or 1) // processes
+        _pool_threads = max(1, (os.cpu_count() or 1) // processes)
 
 
 def task_threads() -> None:
