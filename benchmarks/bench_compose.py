@@ -5,7 +5,8 @@ samples written with the bare Sdf API into .usdc chunks, in the same run.
 
 It copies sample_stages/flag_field into a temporary folder, enlarges the ground and asks for
 --flags flags (half of each template), composes it, and prints seconds per phase, bytes
-written and throughput, then the ceiling and the ratio.
+written and throughput, then the ceiling (its chunks written by --workers processes, as
+compose's) and the ratio.
 """
 
 from __future__ import annotations
@@ -14,6 +15,8 @@ import argparse
 import shutil
 import tempfile
 import time
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
@@ -40,24 +43,48 @@ def make_field(folder: Path, flags: int, frames: int) -> Path:
     return file
 
 
-def ceiling(folder: Path, vertex_counts: list[int], frames: int) -> tuple[float, int]:
-    """Seconds and bytes to write these instances' points, one .usdc per chunk."""
-    rng = np.random.default_rng(0)
-    start = time.perf_counter()
-    size = 0
-    for index in range(0, len(vertex_counts), CHUNK_INSTANCES):
-        layer = Sdf.Layer.CreateNew(str(folder / f"ceiling_{index:05d}.usdc"))
-        with Sdf.ChangeBlock():
-            for n, count in enumerate(vertex_counts[index : index + CHUNK_INSTANCES]):
-                prim = Sdf.CreatePrimInLayer(layer, f"/Flag_{index + n:05d}")
-                prim.specifier = Sdf.SpecifierDef
-                attr = Sdf.AttributeSpec(prim, "points", Sdf.ValueTypeNames.Point3fArray)
-                base = rng.standard_normal((count, 3)).astype(np.float32)
-                for t in range(frames):  # unique data per frame, as synthesis makes
-                    layer.SetTimeSample(attr.path, t + 1, Vt.Vec3fArray.FromNumpy(base + t))
-        layer.Save()
-        size += (folder / f"ceiling_{index:05d}.usdc").stat().st_size
-    return time.perf_counter() - start, size
+def ceiling(
+    folder: Path, vertex_counts: list[int], frames: int, workers: int = 1
+) -> tuple[float, int]:
+    """Seconds and bytes to write these instances' points, one .usdc per chunk, the chunks
+    shared among `workers` processes (started before the clock, as compose's pool)."""
+    jobs = [
+        (
+            str(folder / f"ceiling_{index:05d}.usdc"),
+            index,
+            vertex_counts[index : index + CHUNK_INSTANCES],
+            frames,
+        )
+        for index in range(0, len(vertex_counts), CHUNK_INSTANCES)
+    ]
+    if workers == 1:
+        start = time.perf_counter()
+        sizes = [write_ceiling_chunk(*job) for job in jobs]
+        return time.perf_counter() - start, sum(sizes)
+    with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
+        list(pool.map(_warm, range(workers)))  # every process up and pxr imported
+        start = time.perf_counter()
+        sizes = list(pool.map(write_ceiling_chunk, *zip(*jobs, strict=True)))
+        return time.perf_counter() - start, sum(sizes)
+
+
+def _warm(_: int) -> None:
+    time.sleep(0.5)  # long enough that the pool hands one to each process
+
+
+def write_ceiling_chunk(path: str, index: int, counts: list[int], frames: int) -> int:
+    rng = np.random.default_rng(index)
+    layer = Sdf.Layer.CreateNew(path)
+    with Sdf.ChangeBlock():
+        for n, count in enumerate(counts):
+            prim = Sdf.CreatePrimInLayer(layer, f"/Flag_{index + n:05d}")
+            prim.specifier = Sdf.SpecifierDef
+            attr = Sdf.AttributeSpec(prim, "points", Sdf.ValueTypeNames.Point3fArray)
+            base = rng.standard_normal((count, 3)).astype(np.float32)
+            for t in range(frames):  # unique data per frame, as synthesis makes
+                layer.SetTimeSample(attr.path, t + 1, Vt.Vec3fArray.FromNumpy(base + t))
+    layer.Save()
+    return Path(path).stat().st_size
 
 
 def main() -> None:
@@ -86,7 +113,7 @@ def main() -> None:
         for scatter in data.scatters:
             for template, count in zip(scatter.templates, scatter.counts, strict=True):
                 counts += [data.templates[template].vertex_count] * count
-        seconds, size = ceiling(folder, counts, result.frames)
+        seconds, size = ceiling(folder, counts, result.frames, args.workers)
         print(
             f"ceiling (bare Sdf points): {seconds:.2f} s, {size / 1e6:.1f} MB, "
             f"{size / 1e6 / seconds:.1f} MB/s"
