@@ -169,20 +169,34 @@ def test_point_clouds_without_faces_are_analysed():
     assert layer.group_count >= 1 and layer.labels.shape == left.shape
 
 
-def test_reaching_candidates_jump_from_every_frame_into_every_stretch_of_the_clip():
+def test_reaching_candidates_jump_from_every_few_frames_into_every_stretch_of_the_clip():
     from motiongraph.analysis import AnalysisParams
     from motiongraph.analysis.transitions import reaching_candidates
 
-    span = AnalysisParams().reach_span
+    rows, span = AnalysisParams().reach_rows, AnalysisParams().reach_span
 
     t = np.arange(120)[:, None]
     points = np.stack([np.sin(t / 7.0), np.cos(t / 11.0), 0 * t], axis=2) * np.ones((1, 4, 1))
     found = reaching_candidates(points, window=1, min_jump=6)
     assert (np.abs(found.targets - found.sources - 1) >= 6).all()
+    # D index a is frame a + 1 (the window), replaced: the jump leaves a + 1 - 1 = a.
+    block, stretch = found.sources // rows, (found.targets - 1) // span
+    assert np.unique(block * 1000 + stretch).size == found.sources.size  # one per tile
     stretches = -(-(120 - 2) // span)
     for source in (10, 60, 110):
-        mine = found.targets[found.sources == source]
-        assert np.unique((mine - 1) // span).size >= stretches - 1  # (one is too near)
+        mine = stretch[block == source // rows]
+        assert np.unique(mine).size >= stretches - 2  # (one or two are too near)
+    # Each is the cheapest of its tile.
+    cost, _ = cost_matrix(points, 1)
+    b = found.targets - 1
+    for a, target, value in zip(found.sources[:20], b[:20], found.costs[:20], strict=True):
+        lo, hi = (a // rows) * rows, (target // span) * span
+        tile = cost[lo : lo + rows, hi : hi + span].copy()
+        near = np.abs(
+            np.arange(hi, hi + tile.shape[1])[None] - np.arange(lo, lo + tile.shape[0])[:, None]
+        )
+        tile[near < 6] = np.inf
+        assert value == tile.min()
 
 
 def test_analysis_parameters_are_checked_used_and_keyed():

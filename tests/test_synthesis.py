@@ -404,3 +404,54 @@ def test_method_parameters_are_checked_and_used():
     # A walk plays on at least play_seconds after each jump (a quarter of the clip at most).
     assert shortest_run(2.0) >= min(round(2.0 * fps), 160 // 4)
     assert shortest_run(0.25) < min(round(2.0 * fps), 160 // 4)
+
+
+def test_replays_a_border_keeps_are_repaired_within_the_rate(sample_stage, monkeypatch):
+    """On the bird, whose wings' border holds them to the body, the first pass leaves
+    instances that replay 2 s stretches as a whole; the repair re-solves those frames of
+    every group, and no group runs over max_rate."""
+    from motiongraph.compose.analyze_stage import analyze_templates
+    from motiongraph.compose.validate import output_length
+    from motiongraph.core.metrics import repeated_mask
+    from motiongraph.scene import design_scene
+    from motiongraph.synthesis import synthesize
+    from motiongraph.usd.read import open_stage, read_stage
+
+    stage = open_stage(str(sample_stage("bird")))
+    data = read_stage(stage)
+    layers, _ = analyze_templates(stage, data, lambda message: None, None)
+    insts, _ = design_scene(data, output_length(data), data.start_time_code)
+    (path, tpl), fps = next(iter(data.templates.items())), data.time_codes_per_second
+    settings = Settings(1.0, data.settings.transition_weight, data.settings.seed, fps)
+    stretch = int(SynthesisParams().repeat_seconds * fps)
+
+    def replayed(planned):
+        return [
+            repeated_mask(np.stack([p.frames for p in plans], axis=1), stretch).mean()
+            for plans in planned
+        ]
+
+    repaired = plan_template(layers[path], tpl, insts, settings)
+    assert max(replayed(repaired)) == 0
+    assert max(_rate(repaired, fps, insts[0].constraint.shape[0])) <= 40.0
+    with monkeypatch.context() as patch:
+        patch.setattr(synthesize, "_repair_replays", lambda *args: args[-1])
+        assert max(replayed(plan_template(layers[path], tpl, insts, settings))) > 0.05
+
+
+def test_repairs_are_taken_while_every_group_keeps_to_the_rate():
+    from motiongraph.synthesis.synthesize import GroupPlan, _within_rate
+
+    def plans(*counts):
+        return [
+            GroupPlan(np.zeros(60, np.int64), np.arange(k), np.ones(k, np.int64)) for k in counts
+        ]
+
+    # 60 frames at 1 fps is a minute: 3 instances may make 3 x 40 = 120 transitions a group.
+    before = [plans(40, 30), plans(40, 30), plans(38, 30)]
+    after = [plans(43, 30), plans(41, 31), plans(38, 38)]
+    taken = _within_rate(before, after, Settings(1.0, 0.1, 0, 1.0))
+    # Fewest added first: instance 1 (+2: group 0 at 119), then 0 (+3: 122 > 120, refused),
+    # then 2 (+8, all in group 1: 99).
+    assert [p[0].jumps.size for p in taken] == [40, 41, 38]
+    assert [p[1].jumps.size for p in taken] == [30, 31, 38]

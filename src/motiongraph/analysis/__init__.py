@@ -21,7 +21,7 @@ from motiongraph.core.mesh_edges import vertex_adjacency
 from motiongraph.core.stage_data import Template
 
 # Bump when a change to the analysis makes earlier cached results wrong.
-ANALYSIS_VERSION = 10
+ANALYSIS_VERSION = 11
 PROBE_VERTICES = 1500  # vertices on which blends and strain are judged
 ANALYSIS_SEED = 0  # analysis is a property of the template, not of a scene's seed
 
@@ -113,7 +113,9 @@ def analyze(
         )
         # (Edges a crossfade stretches are pulled back by playback's edge projection, and
         # what a too-short crossfade leaves of a pop is smoothed by its pop guard.)
-        reach = reaching_candidates(group_points, template.window, jump, costs, params.reach_span)
+        reach = reaching_candidates(
+            group_points, template.window, jump, costs, params.reach_span, params.reach_rows
+        )
         reach_blends, smooth = blend_lengths(
             probe, reach.sources, reach.targets, params.max_half_reach, params.reach_budget
         )

@@ -111,25 +111,34 @@ def reaching_candidates(
     min_jump: int,
     costs: tuple | None = None,
     span: int = DEFAULTS.reach_span,
+    rows: int = DEFAULTS.reach_rows,
 ) -> Candidates:
-    """From every frame, the cheapest jump into each `span`-frame stretch of the clip.
+    """The cheapest jump from each `rows` consecutive frames into each `span`-frame
+    stretch of the clip.
 
     The local minima of D join frames of like pose, and in a clip driven by a changing
     force those are frames of like force: a walk on them alone cannot get from a calm
     stretch to a gusty one in time. These reach every part of the clip; the ones a blend of
-    up to 2 * max_half_reach + 1 frames keeps smooth are worth having."""
+    up to 2 * max_half_reach + 1 frames keeps smooth are worth having. D changes slowly
+    along its diagonals, so neighbouring sources would find neighbouring targets: one
+    candidate per tile of rows x span frames reaches more finely into the clip than one per
+    source for as many candidates."""
     cost, natural_cost = costs or cost_matrix(points, window)
     size = cost.shape[0]
     offsets = np.arange(size)
     reachable = np.abs(offsets[None] - offsets[:, None]) >= min_jump
-    bins = -(-size // span)
-    padded = np.full((size, bins * span), np.inf)
-    padded[:, :size] = np.where(reachable, cost, np.inf)
-    padded = padded.reshape(size, bins, span)
-    best = padded.argmin(axis=2)  # (size, bins)
-    found = np.isfinite(np.take_along_axis(padded, best[..., None], axis=2)[..., 0])
-    a, b = np.nonzero(found)
-    return _candidates(cost, natural_cost, a, b * span + best[a, b], window, points.shape[0])
+    blocks, bins = -(-size // rows), -(-size // span)
+    tiles = np.full((blocks * rows, bins * span), np.inf)
+    tiles[:size, :size] = np.where(reachable, cost, np.inf)
+    tiles = tiles.reshape(blocks, rows, bins, span).transpose(0, 2, 1, 3)
+    tiles = tiles.reshape(blocks, bins, rows * span)
+    best = tiles.argmin(axis=2)  # (blocks, bins): row-major within the tile
+    found = np.isfinite(np.take_along_axis(tiles, best[..., None], axis=2)[..., 0])
+    block, stretch = np.nonzero(found)
+    within = best[block, stretch]
+    a = block * rows + within // span
+    b = stretch * span + within % span
+    return _candidates(cost, natural_cost, a, b, window, points.shape[0])
 
 
 def _candidates(cost, natural_cost, a, b, window: int, frames: int) -> Candidates:

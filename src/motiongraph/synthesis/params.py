@@ -23,6 +23,8 @@ class SynthesisParams:
     repeat_penalty: float = 0.2  # per output frame replaying a frame played before
     lead_repeat: float = 0.0  # the share of repeat_penalty the first of several groups pays
     repeat_breaking: float = 3.0  # how much dearer a repeat is in the pass that breaks them up
+    repair_dearer: float = 4.0  # an instance's replays its groups' borders keep are re-solved
+    # with transitions this much dearer (the rate has little room for the ones they take)
     repeat_seconds: float = 2.0  # a replayed stretch this long is visible
     horizon_seconds: float = 20.0  # the first pass solves this far ahead, and keeps half
     play_seconds: float = 0.75  # a walk plays on this long after each transition

@@ -31,6 +31,7 @@ depend on order or on the number of workers.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import functools
 import hashlib
 from dataclasses import dataclass, field
@@ -50,9 +51,9 @@ from motiongraph.synthesis.search import BLOCKED, Edges, best_walks, make_edges
 UNSOLVED = -1_000_000  # the frame of a walk not solved yet: no frame is near it
 MEMORY_ELEMENTS = 3_000_000  # instances solved per batch: about this many cost entries
 RATE_SAMPLE = 8  # instances whose best walks set how dear a group's transitions are
-STEPS_PER_OCTAVE = 8  # a group's transitions cost 2^(k/8) times what they would
-MAX_RATE_STEPS = 80  # at most 2^10 times
-RATE_REPLANS = 3  # plans again at most this often where they run over the rate
+STEPS_PER_OCTAVE = 16  # a group's transitions cost 2^(k/16) times what they would
+MAX_RATE_STEPS = 160  # at most 2^10 times
+RATE_REPLANS = 3  # plans again at most this often to keep to the rate
 
 
 @dataclass(frozen=True)
@@ -122,8 +123,76 @@ def _plan_by_name(layer, template, instances, settings, earlier) -> list[list[Gr
     """plan_template, for instances in name order."""
     rngs = [instance_rng(settings.seed, inst.name) for inst in instances]
     draws = [[rng.spawn(1)[0] for _ in layer.groups] for rng in rngs]
+    plans = _plan_groups(layer, template, instances, settings, earlier, draws, lead_pays=False)
+    if layer.group_count < 2:
+        return plans
+    return _repair_replays(layer, template, instances, settings, earlier, draws, plans)
+
+
+def _repair_replays(layer, template, instances, settings, earlier, draws, plans):
+    """The first of several groups may replay: the later ones pay for replaying only where
+    it does. Where a later group's border holds it to the first too tightly to break what
+    the instance as a whole replays, those frames are re-solved as an edit of every group,
+    with the first paying for replays too and transitions repair_dearer times dearer, since
+    the rate has little room for the ones breaking a replay takes."""
+    stretch = int(settings.params.repeat_seconds * settings.fps)
+    replayed = [
+        repeated_mask(np.stack([plan.frames for plan in groups], axis=1), stretch)
+        & _replanned(groups, before, stretch)
+        for groups, before in zip(plans, earlier or [None] * len(plans), strict=True)
+    ]
+    if not any(mask.any() for mask in replayed):
+        return plans
+    factor = settings.params.repair_dearer
+    repair = [
+        Earlier([dataclasses.replace(p, dearer=p.dearer * factor) for p in groups], mask)
+        for groups, mask in zip(plans, replayed, strict=True)
+    ]
+    repaired = _plan_groups(layer, template, instances, settings, repair, draws, lead_pays=True)
+    repaired = [  # an edit later re-solves with the costs the rate asked for
+        [dataclasses.replace(p, dearer=old.dearer) for p, old in zip(new, groups, strict=True)]
+        for new, groups in zip(repaired, plans, strict=True)
+    ]
+    return _within_rate(plans, repaired, settings)
+
+
+def _within_rate(plans, repaired, settings: Settings) -> list[list[GroupPlan]]:
+    """The repaired plans of as many instances as keep every group within max_rate
+    transitions a minute on average (or within its rate before, if that was over), those
+    that add the fewest transitions first: breaking a replay takes transitions."""
+    minutes = plans[0][0].frames.size / settings.fps / 60.0
+    counts = np.array([[plan.jumps.size for plan in groups] for groups in plans], float)
+    added = np.array([[plan.jumps.size for plan in groups] for groups in repaired]) - counts
+    cap = np.maximum(settings.params.max_rate * minutes * len(plans), counts.sum(axis=0))
+    total, result = counts.sum(axis=0), list(plans)
+    for n in np.argsort(added.sum(axis=1), kind="stable"):
+        if (total + added[n] <= cap + 1e-9).all():
+            total += added[n]
+            result[n] = repaired[n]
+    return result
+
+
+def _replanned(plans: list[GroupPlan], earlier: Earlier | None, stretch: int) -> np.ndarray:
+    """(L,) the output frames this run planned anew, and a stretch around them: an edit
+    repairs only the replays it made, and keeps the rest of an earlier walk."""
+    if earlier is None:
+        return np.ones(plans[0].frames.size, dtype=bool)
+    moved = np.any(
+        [plan.frames != old.frames for plan, old in zip(plans, earlier.plans, strict=True)],
+        axis=0,
+    )
+    return _dilate(moved[None], stretch)[0]
+
+
+def _plan_groups(
+    layer, template, instances, settings, earlier, draws, lead_pays: bool
+) -> list[list[GroupPlan]]:
+    """Every group's plans, in group order (each later group follows its borders with the
+    ones before it); the first of several pays lead_repeat of the repeat penalty unless
+    lead_pays."""
     constraint = np.stack([inst.constraint for inst in instances])  # (N, L, 3)
     length = constraint.shape[1]
+    earlier = earlier or [None] * len(instances)
     changed = np.stack(
         [np.ones(length, bool) if e is None else np.asarray(e.changed, bool) for e in earlier]
     )
@@ -131,6 +200,7 @@ def _plan_by_name(layer, template, instances, settings, earlier) -> list[list[Gr
     neighbours = _neighbours(instances, settings.params.neighbours)
     borders = border_costs(template, layer, settings.params.coupling_weight)
     spread = feature_spread(template.features)
+    lead_share = 1.0 if lead_pays or layer.group_count < 2 else settings.params.lead_repeat
     walks: list[np.ndarray] = []
     per_group = []
     for g, group in enumerate(layer.groups):
@@ -152,10 +222,7 @@ def _plan_by_name(layer, template, instances, settings, earlier) -> list[list[Gr
             [None if e is None else e.plans[g] for e in earlier],
             changed,
             active,
-            # The first of several groups may replay: the later ones, which pay for replaying
-            # only where it does, keep the instance as a whole from repeating.
-            settings.params.repeat_penalty
-            * (settings.params.lead_repeat if g == 0 and layer.group_count > 1 else 1.0),
+            settings.params.repeat_penalty * (lead_share if g == 0 else 1.0),
         )
         walks.append(np.stack([plan.frames for plan in plans]))
         per_group.append(plans)
@@ -246,21 +313,34 @@ def _plan_group(
     # Repeats and neighbours broken up in the global pass add transitions the single walks
     # that set the costs do not make: where the plans still run over the rate, plan again
     # with transitions dearer by a secant step on log rate against log cost (the rate
-    # falls about as cost^-slope; the first step guesses the slope).
+    # falls about as cost^-slope; the first step guesses the slope). Where that lands well
+    # under the rate, bisect back toward the step that ran over: every transition the rate
+    # allows and a walk leaves unspent is constraint it does not follow.
     params = settings.params
     step = rate_step(costs, edges, settings, params.max_rate - params.rate_headroom)
     aim, slope, last = params.max_rate - params.rate_headroom / 2, 0.5, None
+    over, fitting = None, None  # the cheapest step known to run over; the best plans within
     for _ in range(RATE_REPLANS + 1):
         plans = solve(copy.deepcopy(rngs), 2.0 ** (step / STEPS_PER_OCTAVE))
         rate = np.mean([plan.jumps.size for plan in plans]) / _minutes(costs, settings)
         if rate <= params.max_rate:
-            break
+            fitting = step, plans
+            if over is None or step - over < 2 or rate >= params.max_rate - params.rate_headroom:
+                break
+            step = (over + step) // 2
+            continue
+        over = step
+        if fitting is not None:  # bisecting: between this step and the one that fits
+            if fitting[0] - step < 2:
+                break
+            step = (step + fitting[0]) // 2
+            continue
         if last is not None:
             fall = np.log2(last[1] / rate) / ((step - last[0]) / STEPS_PER_OCTAVE)
             slope = float(np.clip(fall, 0.2, 1.0))
         last = step, rate
         step += max(1, int(np.ceil(STEPS_PER_OCTAVE * np.log2(rate / aim) / slope)))
-    return plans
+    return plans if fitting is None else fitting[1]
 
 
 def _solve_group(
