@@ -134,12 +134,17 @@ def _repair_replays(layer, template, instances, settings, earlier, draws, plans)
     it does. Where a later group's border holds it to the first too tightly to break what
     the instance as a whole replays, those frames are re-solved as an edit of every group,
     with the first paying for replays too and transitions repair_dearer times dearer, since
-    the rate has little room for the ones breaking a replay takes."""
+    the rate has little room for the ones breaking a replay takes. In an edit, only replays
+    in the frames it planned anew are repaired, and only by changing those frames."""
     stretch = int(settings.params.repeat_seconds * settings.fps)
+    earlier = earlier or [None] * len(plans)
+    moved = [
+        np.ones(len(groups[0].frames), bool) if e is None else _moved(groups, e.plans)
+        for groups, e in zip(plans, earlier, strict=True)
+    ]
     replayed = [
-        repeated_mask(np.stack([plan.frames for plan in groups], axis=1), stretch)
-        & _replanned(groups, before, stretch)
-        for groups, before in zip(plans, earlier or [None] * len(plans), strict=True)
+        repeated_mask(np.stack([plan.frames for plan in groups], axis=1), stretch) & anew
+        for groups, anew in zip(plans, moved, strict=True)
     ]
     if not any(mask.any() for mask in replayed):
         return plans
@@ -151,7 +156,9 @@ def _repair_replays(layer, template, instances, settings, earlier, draws, plans)
     repaired = _plan_groups(layer, template, instances, settings, repair, draws, lead_pays=True)
     repaired = [  # an edit later re-solves with the costs the rate asked for
         [dataclasses.replace(p, dearer=old.dearer) for p, old in zip(new, groups, strict=True)]
-        for new, groups in zip(repaired, plans, strict=True)
+        if not (_moved(new, groups) & ~anew).any()
+        else groups
+        for new, groups, anew in zip(repaired, plans, moved, strict=True)
     ]
     return _within_rate(plans, repaired, settings)
 
@@ -172,16 +179,9 @@ def _within_rate(plans, repaired, settings: Settings) -> list[list[GroupPlan]]:
     return result
 
 
-def _replanned(plans: list[GroupPlan], earlier: Earlier | None, stretch: int) -> np.ndarray:
-    """(L,) the output frames this run planned anew, and a stretch around them: an edit
-    repairs only the replays it made, and keeps the rest of an earlier walk."""
-    if earlier is None:
-        return np.ones(plans[0].frames.size, dtype=bool)
-    moved = np.any(
-        [plan.frames != old.frames for plan, old in zip(plans, earlier.plans, strict=True)],
-        axis=0,
-    )
-    return _dilate(moved[None], stretch)[0]
+def _moved(plans: list[GroupPlan], others: list[GroupPlan]) -> np.ndarray:
+    """(L,) the output frames where any group plays another frame than in `others`."""
+    return np.any([p.frames != o.frames for p, o in zip(plans, others, strict=True)], axis=0)
 
 
 def _plan_groups(
