@@ -51,8 +51,8 @@ from motiongraph.synthesis.search import BLOCKED, Edges, best_walks, make_edges
 UNSOLVED = -1_000_000  # the frame of a walk not solved yet: no frame is near it
 MEMORY_ELEMENTS = 3_000_000  # instances solved per batch: about this many cost entries
 RATE_SAMPLE = 8  # instances whose best walks set how dear a group's transitions are
-STEPS_PER_OCTAVE = 16  # a group's transitions cost 2^(k/16) times what they would
-MAX_RATE_STEPS = 160  # at most 2^10 times
+STEPS_PER_OCTAVE = 8  # a group's transitions cost 2^(k/8) times what they would
+MAX_RATE_STEPS = 80  # at most 2^10 times
 RATE_REPLANS = 3  # plans again at most this often to keep to the rate
 
 
@@ -313,34 +313,33 @@ def _plan_group(
     # Repeats and neighbours broken up in the global pass add transitions the single walks
     # that set the costs do not make: where the plans still run over the rate, plan again
     # with transitions dearer by a secant step on log rate against log cost (the rate
-    # falls about as cost^-slope; the first step guesses the slope). Where that lands well
-    # under the rate, bisect back toward the step that ran over: every transition the rate
-    # allows and a walk leaves unspent is constraint it does not follow.
+    # falls about as cost^-slope; the first step guesses the slope).
     params = settings.params
     step = rate_step(costs, edges, settings, params.max_rate - params.rate_headroom)
-    aim, slope, last = params.max_rate - params.rate_headroom / 2, 0.5, None
-    over, fitting = None, None  # the cheapest step known to run over; the best plans within
+    aim, slope, last, over = params.max_rate - params.rate_headroom / 2, 0.5, None, None
     for _ in range(RATE_REPLANS + 1):
         plans = solve(copy.deepcopy(rngs), 2.0 ** (step / STEPS_PER_OCTAVE))
-        rate = np.mean([plan.jumps.size for plan in plans]) / _minutes(costs, settings)
+        rate = _rate(plans, costs, settings)
         if rate <= params.max_rate:
-            fitting = step, plans
-            if over is None or step - over < 2 or rate >= params.max_rate - params.rate_headroom:
-                break
-            step = (over + step) // 2
-            continue
-        over = step
-        if fitting is not None:  # bisecting: between this step and the one that fits
-            if fitting[0] - step < 2:
-                break
-            step = (step + fitting[0]) // 2
-            continue
+            break
         if last is not None:
             fall = np.log2(last[1] / rate) / ((step - last[0]) / STEPS_PER_OCTAVE)
             slope = float(np.clip(fall, 0.2, 1.0))
-        last = step, rate
+        last = over = step, rate
         step += max(1, int(np.ceil(STEPS_PER_OCTAVE * np.log2(rate / aim) / slope)))
-    return plans if fitting is None else fitting[1]
+    # Where the last step landed well under the rate, try once halfway back toward the one
+    # that ran over: every transition the rate allows and a walk leaves unspent is
+    # constraint it does not follow.
+    if over and step - over[0] > 1 and rate < params.max_rate - params.rate_headroom:
+        closer = solve(copy.deepcopy(rngs), 2.0 ** ((over[0] + step) // 2 / STEPS_PER_OCTAVE))
+        if _rate(closer, costs, settings) <= params.max_rate:
+            return closer
+    return plans
+
+
+def _rate(plans: list[GroupPlan], costs: FrameCosts, settings: Settings) -> float:
+    """The plans' transitions a minute, on average."""
+    return float(np.mean([plan.jumps.size for plan in plans])) / _minutes(costs, settings)
 
 
 def _solve_group(
