@@ -9,7 +9,7 @@ from numba import get_num_threads, set_num_threads
 from scipy import ndimage
 
 from motiongraph.compose.executor import task_threads, workers
-from motiongraph.core.kernels import mix_into, project_frames, smooth_rows
+from motiongraph.core.kernels import frame_mismatches, mix_into, project_frames, smooth_rows
 
 KERNEL = np.array([1, 4, 6, 4, 1], dtype=np.float32) / 16
 
@@ -24,6 +24,22 @@ def test_smoothing_equals_scipy_convolution(length):
         expected = ndimage.convolve1d(expected, KERNEL, axis=0, mode="constant")
     assert smooth_rows(values, 5).tobytes() == expected.tobytes()
     assert smooth_rows(values, 0).tobytes() == values.tobytes()
+
+
+def test_frame_mismatches_equal_the_largest_distances_over_the_vertices():
+    rng = np.random.default_rng(4)
+    points = (rng.standard_normal((12, 7, 3)) * 10.0 ** rng.uniform(-3, 2, (12, 7, 1))).astype(
+        np.float32
+    )
+    steps = np.diff(points, axis=0)
+    far, fast = frame_mismatches(points, steps)
+    assert far.shape == fast.shape == (11, 11)
+    for table, values in ((far, points[:-1]), (fast, steps)):
+        # The same float32 sums of squares, the largest over the vertices, then the root.
+        d = values[None] - values[:, None]
+        squares = d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1] + d[..., 2] * d[..., 2]
+        expected = np.sqrt(squares.max(axis=2).astype(np.float64))
+        assert table.tobytes() == expected.tobytes()
 
 
 def test_mix_equals_the_blend_formula():

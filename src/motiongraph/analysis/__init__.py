@@ -14,6 +14,7 @@ from motiongraph.analysis.transitions import (
     blend_lengths,
     cost_matrix,
     find_candidates,
+    mismatch_table,
     reaching_candidates,
 )
 from motiongraph.analysis.velocity import windowed_speed_matrix
@@ -104,12 +105,14 @@ def analyze(
         # Blends are hardest where the motion is largest: on a big group, judge them on its
         # most moving vertices, which keeps the cost independent of the mesh size.
         probe = group_points[:, _most_moving(group_points, PROBE_VERTICES)]
+        table = mismatch_table(probe)
         blends, _ = blend_lengths(
             probe,
             candidates.sources,
             candidates.targets,
             params.max_half_blend,
             params.acceleration_budget,
+            table,
         )
         # (Edges a crossfade stretches are pulled back by playback's edge projection, and
         # what a too-short crossfade leaves of a pop is smoothed by its pop guard.)
@@ -117,7 +120,7 @@ def analyze(
             group_points, template.window, jump, costs, params.reach_span, params.reach_rows
         )
         reach_blends, smooth = blend_lengths(
-            probe, reach.sources, reach.targets, params.max_half_reach, params.reach_budget
+            probe, reach.sources, reach.targets, params.max_half_reach, params.reach_budget, table
         )
         extra = (reach.subset(np.flatnonzero(smooth)), reach_blends[smooth])
         graph = build_graph(vertices, frames, candidates, blends, extra, params)

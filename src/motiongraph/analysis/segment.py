@@ -192,7 +192,8 @@ def make_coherent(
 
 
 def _majority(votes: sparse.csr_matrix) -> np.ndarray:
-    return np.asarray(votes.argmax(axis=1)).ravel()
+    # Dense: a few labels a vertex; scipy's sparse argmax loops over the rows in Python.
+    return votes.toarray().argmax(axis=1)
 
 
 def _one_hot(labels: np.ndarray) -> sparse.csr_matrix:

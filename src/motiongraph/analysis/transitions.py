@@ -19,7 +19,7 @@ import numpy as np
 from scipy import ndimage
 
 from motiongraph.analysis.params import AnalysisParams
-from motiongraph.core.kernels import largest_mismatches
+from motiongraph.core.kernels import frame_mismatches
 
 MINIMUM_FOOTPRINT = (1, 3)  # local minima along each row: every source frame's best targets
 DEFAULTS = AnalysisParams()
@@ -163,9 +163,10 @@ def blend_lengths(
     targets: np.ndarray,
     longest: int = DEFAULTS.max_half_blend,
     budget: float = DEFAULTS.acceleration_budget,
+    table: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Frames of crossfade (odd, centred on the jump) for each transition, and whether it
-    keeps under the budget.
+    keeps under the budget. table: mismatch_table(points), when the caller has it.
 
     The blend mixes the old timeline (i + 1 + u) into the new one (t + u), u in [-h, h],
     with a smoothstep weight over 2h + 2 steps. The acceleration it adds is about
@@ -187,13 +188,10 @@ def blend_lengths(
 
     # Largest mismatch of position and of velocity at each offset u, over the vertices.
     offsets = np.arange(-longest, longest + 1, dtype=np.int64)
-    position, velocity = largest_mismatches(
-        np.ascontiguousarray(pts),
-        np.ascontiguousarray(steps),
-        np.asarray(old, np.int64),
-        np.asarray(targets, np.int64),
-        offsets,
-    )
+    far, fast = table or mismatch_table(points)
+    a = np.clip(old[:, None] + offsets, 0, frames - 2)
+    b = np.clip(targets[:, None] + offsets, 0, frames - 2)
+    position, velocity = far[a, b], fast[a, b]
 
     half = np.full(sources.size, -1)
     smooth = np.zeros(sources.size, dtype=bool)
@@ -208,6 +206,14 @@ def blend_lengths(
         half[fits] = h
     half[half < 0] = room[half < 0]
     return (2 * np.minimum(half, room) + 1).astype(np.int32), smooth
+
+
+def mismatch_table(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For every pair of frames (but the last), the largest distance over the vertices
+    between their positions and between their frame-to-frame steps: what blend_lengths
+    looks up (a clip has fewer pairs of frames than its jumps have frames blended)."""
+    pts = np.ascontiguousarray(points, dtype=np.float32)
+    return frame_mismatches(pts, np.ascontiguousarray(np.diff(pts, axis=0)))
 
 
 def _largest_norm(vectors: np.ndarray) -> np.ndarray:

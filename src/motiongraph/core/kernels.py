@@ -107,34 +107,30 @@ def mix_into(
 
 
 @njit(cache=True, nogil=True, parallel=True)
-def largest_mismatches(
+def frame_mismatches(
     points: np.ndarray,  # (F, V, 3) float32
     steps: np.ndarray,  # (F - 1, V, 3) float32 frame-to-frame steps
-    old: np.ndarray,  # (C,) int64 the frame each timeline would have played...
-    new: np.ndarray,  # (C,) int64 ...and the frame it plays instead
-    offsets: np.ndarray,  # (U,) int64
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(C, U) the largest distance, over the vertices, between the two timelines' positions
-    and between their steps, offsets[u] frames from the jump (frames clipped to the clip)."""
-    frames, vertices = points.shape[0], points.shape[1]
-    position = np.zeros((old.size, offsets.size))
-    velocity = np.zeros((old.size, offsets.size))
-    for c in prange(old.size):
-        for column in range(offsets.size):
-            o = min(max(old[c] + offsets[column], 0), frames - 2)
-            t = min(max(new[c] + offsets[column], 0), frames - 2)
+    """(F - 1, F - 1) the largest distance, over the vertices, between the positions of
+    frames a and b, and between their steps (frames 0..F - 2, where both have a step).
+    Symmetric: each pair is measured once."""
+    size, vertices = steps.shape[0], steps.shape[1]
+    position = np.zeros((size, size))
+    velocity = np.zeros((size, size))
+    for a in prange(size):
+        for b in range(a + 1, size):
             far, fast = 0.0, 0.0
             for v in range(vertices):
-                dx = points[t, v, 0] - points[o, v, 0]
-                dy = points[t, v, 1] - points[o, v, 1]
-                dz = points[t, v, 2] - points[o, v, 2]
+                dx = points[b, v, 0] - points[a, v, 0]
+                dy = points[b, v, 1] - points[a, v, 1]
+                dz = points[b, v, 2] - points[a, v, 2]
                 far = max(far, dx * dx + dy * dy + dz * dz)
-                dx = steps[t, v, 0] - steps[o, v, 0]
-                dy = steps[t, v, 1] - steps[o, v, 1]
-                dz = steps[t, v, 2] - steps[o, v, 2]
+                dx = steps[b, v, 0] - steps[a, v, 0]
+                dy = steps[b, v, 1] - steps[a, v, 1]
+                dz = steps[b, v, 2] - steps[a, v, 2]
                 fast = max(fast, dx * dx + dy * dy + dz * dz)
-            position[c, column] = np.sqrt(far)
-            velocity[c, column] = np.sqrt(fast)
+            position[a, b] = position[b, a] = np.sqrt(far)
+            velocity[a, b] = velocity[b, a] = np.sqrt(fast)
     return position, velocity
 
 
