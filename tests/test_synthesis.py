@@ -439,6 +439,46 @@ def test_replays_a_border_keeps_are_repaired_within_the_rate(sample_stage, monke
         assert max(replayed(plan_template(layers[path], tpl, insts, settings))) > 0.05
 
 
+def test_an_edit_of_a_repaired_plan_keeps_every_frame_before_its_reach(sample_stage):
+    """The bird's plans (3 of 5 instances repaired), edited from frame 240 to ask for what
+    its first frames asked for: re-solving, and repairing what the edit replays, leave every
+    frame before the re-solve's widest reach as it was."""
+    from motiongraph.compose.analyze_stage import analyze_templates
+    from motiongraph.compose.validate import output_length
+    from motiongraph.scene import design_scene
+    from motiongraph.usd.read import open_stage, read_stage
+
+    stage = open_stage(str(sample_stage("bird")))
+    data = read_stage(stage)
+    layers, _ = analyze_templates(stage, data, lambda message: None, None)
+    insts, _ = design_scene(data, output_length(data), data.start_time_code)
+    (path, tpl), fps = next(iter(data.templates.items())), data.time_codes_per_second
+    settings = Settings(1.0, data.settings.transition_weight, data.settings.seed, fps)
+    fresh = plan_template(layers[path], tpl, insts, settings)
+    length, start = insts[0].constraint.shape[0], 240
+    changed = np.arange(length) >= start
+    # The second half asks for what the first did: walks that follow it replay.
+    edited = [
+        dataclasses.replace(
+            i, constraint=np.r_[i.constraint[:start], i.constraint[: length - start]]
+        )
+        for i in insts
+    ]
+    earlier = [Earlier(plans, changed) for plans in fresh]
+    plans = plan_template(layers[path], tpl, edited, settings, earlier)
+    params = SynthesisParams()
+    reach = int(params.margin_seconds * fps) * params.widening**params.widenings
+    for new, old in zip(plans, fresh, strict=True):
+        for a, b in zip(new, old, strict=True):
+            np.testing.assert_array_equal(a.frames[: start - reach], b.frames[: start - reach])
+    moved = [
+        (a.frames != b.frames).any()
+        for p, q in zip(plans, fresh, strict=True)
+        for a, b in zip(p, q, strict=True)
+    ]
+    assert any(moved)
+
+
 def test_repairs_are_taken_while_every_group_keeps_to_the_rate():
     from motiongraph.synthesis.synthesize import GroupPlan, _within_rate
 
