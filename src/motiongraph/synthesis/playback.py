@@ -331,7 +331,7 @@ def project_edges(points: np.ndarray, rig: Rig, loose: bool = False) -> np.ndarr
         stops,
         shortest,
         longest,
-        share,
+        share * np.float32(rig.params.projection_relaxation),  # over-relaxed
         rig.movable,
         rig.params.projection_passes,
         rig.params.projection_tolerance,
