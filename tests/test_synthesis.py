@@ -253,19 +253,6 @@ def test_edge_projection_brings_every_edge_into_its_clip_range():
     np.testing.assert_array_equal(project_edges(one, shared), out[:1])
     np.testing.assert_array_equal(one, mixed[:1])  # its input is left as it was
 
-    # Over-relaxed corrections converge in fewer passes: after 4, less is left outside.
-    def left_after_few_passes(relaxation: float) -> float:
-        few = rig(tpl, layer, PlaybackParams(projection_passes=4, projection_relaxation=relaxation))
-        done = project_edges(mixed, few)
-        size = np.linalg.norm(done[:, edges[:, 1]] - done[:, edges[:, 0]], axis=2)
-        return float(np.maximum(low - size, size - high).clip(0).sum())
-
-    relaxed, plain = (
-        left_after_few_passes(PlaybackParams().projection_relaxation),
-        left_after_few_passes(1.0),
-    )
-    assert 0 < relaxed < plain
-
 
 def test_crossfades_prepared_in_one_batch_play_the_same_points():
     from motiongraph.synthesis.playback import prepare_crossfades

@@ -47,8 +47,6 @@ class PlaybackParams:
 
     border_rings: int = 3  # rings of mesh neighbours over which adjacent groups mix
     projection_passes: int = 200  # edge projection passes per frame, at most
-    projection_relaxation: float = 1.4  # each correction over-relaxed by this (successive
-    # over-relaxation: Gauss-Seidel converges in fewer passes; 1.9x faster on flag_field)
     projection_slack: float = 0.03  # edges kept within 3% of their range in the clip...
     crack_slack: float = 0.045  # ...or 4.5% where that would leave a pop
     projection_tolerance: float = 0.005  # an edge this close to its range counts as inside

@@ -331,7 +331,7 @@ def project_edges(points: np.ndarray, rig: Rig, loose: bool = False) -> np.ndarr
         stops,
         shortest,
         longest,
-        share * np.float32(rig.params.projection_relaxation),  # over-relaxed
+        share,
         rig.movable,
         rig.params.projection_passes,
         rig.params.projection_tolerance,
