@@ -406,15 +406,11 @@ def test_method_parameters_are_checked_and_used():
     assert shortest_run(0.25) < min(round(2.0 * fps), 160 // 4)
 
 
-def test_replays_a_border_keeps_are_repaired_within_the_rate(sample_stage, monkeypatch):
-    """On the bird, whose wings' border holds them to the body, the first pass leaves
-    instances that replay 2 s stretches as a whole; the repair re-solves those frames of
-    every group, and no group runs over max_rate."""
+def bird(sample_stage):
+    """The bird sample's analysis, template, placed instances and settings."""
     from motiongraph.compose.analyze_stage import analyze_templates
     from motiongraph.compose.validate import output_length
-    from motiongraph.core.metrics import repeated_mask
     from motiongraph.scene import design_scene
-    from motiongraph.synthesis import synthesize
     from motiongraph.usd.read import open_stage, read_stage
 
     stage = open_stage(str(sample_stage("bird")))
@@ -423,6 +419,18 @@ def test_replays_a_border_keeps_are_repaired_within_the_rate(sample_stage, monke
     insts, _ = design_scene(data, output_length(data), data.start_time_code)
     (path, tpl), fps = next(iter(data.templates.items())), data.time_codes_per_second
     settings = Settings(1.0, data.settings.transition_weight, data.settings.seed, fps)
+    return layers[path], tpl, insts, settings
+
+
+def test_replays_a_border_keeps_are_repaired_within_the_rate(sample_stage, monkeypatch):
+    """On the bird, whose wings' border holds them to the body, the first pass leaves
+    instances that replay 2 s stretches as a whole; the repair re-solves those frames of
+    every group, and no group runs over max_rate."""
+    from motiongraph.core.metrics import repeated_mask
+    from motiongraph.synthesis import synthesize
+
+    layer, tpl, insts, settings = bird(sample_stage)
+    fps = settings.fps
     stretch = int(SynthesisParams().repeat_seconds * fps)
 
     def replayed(planned):
@@ -431,30 +439,21 @@ def test_replays_a_border_keeps_are_repaired_within_the_rate(sample_stage, monke
             for plans in planned
         ]
 
-    repaired = plan_template(layers[path], tpl, insts, settings)
+    repaired = plan_template(layer, tpl, insts, settings)
     assert max(replayed(repaired)) == 0
     assert max(_rate(repaired, fps, insts[0].constraint.shape[0])) <= 40.0
     with monkeypatch.context() as patch:
         patch.setattr(synthesize, "_repair_replays", lambda *args: args[-1])
-        assert max(replayed(plan_template(layers[path], tpl, insts, settings))) > 0.05
+        assert max(replayed(plan_template(layer, tpl, insts, settings))) > 0.05
 
 
 def test_an_edit_of_a_repaired_plan_keeps_every_frame_before_its_reach(sample_stage):
     """The bird's plans (3 of 5 instances repaired), edited from frame 240 to ask for what
     its first frames asked for: re-solving, and repairing what the edit replays, leave every
     frame before the re-solve's widest reach as it was."""
-    from motiongraph.compose.analyze_stage import analyze_templates
-    from motiongraph.compose.validate import output_length
-    from motiongraph.scene import design_scene
-    from motiongraph.usd.read import open_stage, read_stage
-
-    stage = open_stage(str(sample_stage("bird")))
-    data = read_stage(stage)
-    layers, _ = analyze_templates(stage, data, lambda message: None, None)
-    insts, _ = design_scene(data, output_length(data), data.start_time_code)
-    (path, tpl), fps = next(iter(data.templates.items())), data.time_codes_per_second
-    settings = Settings(1.0, data.settings.transition_weight, data.settings.seed, fps)
-    fresh = plan_template(layers[path], tpl, insts, settings)
+    layer, tpl, insts, settings = bird(sample_stage)
+    fps = settings.fps
+    fresh = plan_template(layer, tpl, insts, settings)
     length, start = insts[0].constraint.shape[0], 240
     changed = np.arange(length) >= start
     # The second half asks for what the first did: walks that follow it replay.
@@ -465,7 +464,7 @@ def test_an_edit_of_a_repaired_plan_keeps_every_frame_before_its_reach(sample_st
         for i in insts
     ]
     earlier = [Earlier(plans, changed) for plans in fresh]
-    plans = plan_template(layers[path], tpl, edited, settings, earlier)
+    plans = plan_template(layer, tpl, edited, settings, earlier)
     params = SynthesisParams()
     reach = int(params.margin_seconds * fps) * params.widening**params.widenings
     for new, old in zip(plans, fresh, strict=True):
