@@ -2,17 +2,19 @@
 the peak memory of the client and of each worker.
 
     python benchmarks/bench_scale.py [--flags 400 1600 6400] [--frames 480]
-        [--modes workers cluster]
+        [--modes one workers cluster]
 
 For each count it builds the flag field of bench_compose.py and runs the `motiongraph
 compose` command (a process of its own, like a user's) once per mode:
 
+- one: `--workers 1`, everything in the command's own process;
 - workers: `--workers 2`, a pool of two spawned processes;
 - cluster: `--scheduler tcp://...` on a `dask scheduler` and two `dask worker --nthreads 1`
   processes started for the run (not timed: a farm's cluster is up before a compose).
 
 Peak memory is each process's VmHWM (Linux), sampled until it exits. Every output goes
-before the next run (6400 flags x 480 frames is about 12 GB).
+before the next run (6400 flags x 480 frames is about 12 GB). After the counts, each
+mode's time and largest peak are given against its first count's.
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ from bench_compose import make_field
 
 BIN = Path(sys.executable).parent
 MODES = {
+    "one": "--workers 1",
     "workers": "--workers 2",
     "cluster": "dask scheduler + 2 workers",
 }
@@ -136,8 +139,8 @@ def stop(processes: list[subprocess.Popen]) -> None:
 
 
 def run_mode(mode: str, field: Path, out: Path, folder: Path) -> dict:
-    if mode == "workers":
-        return compose(field, out, ["--workers", "2"], [])
+    if mode != "cluster":
+        return compose(field, out, MODES[mode].split(), [])
     address, processes = start_cluster(folder)
     try:
         return compose(field, out, ["--scheduler", address], [p.pid for p in processes[1:]])
@@ -149,8 +152,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--flags", type=int, nargs="+", default=[400, 1600, 6400])
     parser.add_argument("--frames", type=int, default=480)
-    parser.add_argument("--modes", nargs="+", default=list(MODES), choices=MODES)
+    parser.add_argument("--modes", nargs="+", default=["workers", "cluster"], choices=MODES)
     args = parser.parse_args()
+    runs: dict[str, list[tuple[int, float, float]]] = {}  # mode: (flags, seconds, peak MB)
     for flags in args.flags:
         with tempfile.TemporaryDirectory() as tmp:
             folder = Path(tmp)
@@ -161,6 +165,8 @@ def main() -> None:
                 figures = run_mode(mode, field, out, folder)
                 shutil.rmtree(out.parent)
                 times[mode] = figures["seconds"]
+                peak = max([figures["client"], *figures["workers"]])
+                runs.setdefault(mode, []).append((flags, figures["seconds"], peak))
                 workers = ", ".join(f"{peak:.0f}" for peak in figures["workers"])
                 print(
                     f"{flags} flags x {args.frames} frames, {MODES[mode]}: "
@@ -173,6 +179,13 @@ def main() -> None:
                 if "workers" in times:
                     ratio = times[mode] / times["workers"]
                     print(f"  {MODES[mode]} / --workers 2: {ratio:.2f}x", flush=True)
+    for mode, rows in runs.items():
+        flags, seconds, peak = rows[0]
+        for more, later, high in rows[1:]:
+            print(
+                f"{MODES[mode]}: {more} flags against {flags}: {later / seconds:.2f}x the time, "
+                f"{high / peak:.2f}x the largest peak ({high:.0f} MB against {peak:.0f} MB)"
+            )
 
 
 if __name__ == "__main__":
