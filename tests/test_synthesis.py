@@ -168,6 +168,38 @@ def test_transitions_are_rationed_to_the_rate_where_cheap_ones_would_follow_ever
     assert {plan.dearer for p in edited for plan in p} == {3.5}
 
 
+def test_an_edit_that_runs_over_the_rate_re_solves_its_frames_with_dearer_transitions(
+    monkeypatch,
+):
+    """Calm constraints planned within max_rate, then gusts every 4 frames over the second
+    half: with the costs the run planned with, the edit makes more transitions than the
+    rate allows, so its frames are solved again with dearer ones; the frames before the
+    re-solve's reach stay as they were."""
+    from motiongraph.synthesis import synthesize
+
+    tpl, layer = sheet_layer()
+    length, fps = 240, 24.0
+    rng = np.random.default_rng(2)
+    calm = _features(160)[np.repeat(rng.integers(0, 160, length // 24), 24)]
+    gusty = _features(160)[np.repeat(rng.integers(0, 160, length // 4), 4)]
+    settings, params = Settings(1.0, 0.01, 0, fps), SynthesisParams()
+    insts = instances(4, length, calm)
+    plans = plan_template(layer, tpl, insts, settings)
+    start = length // 2
+    edited = [dataclasses.replace(i, constraint=np.r_[calm[:start], gusty[start:]]) for i in insts]
+    earlier = [Earlier(p, np.arange(length) >= start) for p in plans]
+    again = plan_template(layer, tpl, edited, settings, earlier)
+    assert max(_rate(plans, fps, length)) <= params.max_rate
+    assert max(_rate(again, fps, length)) <= params.max_rate
+    assert min(p[0].dearer for p in again) > max(p[0].dearer for p in plans)
+    kept = start - int(params.margin_seconds * fps) * params.widening**params.widenings
+    for new, old in zip(again, plans, strict=True):
+        np.testing.assert_array_equal(new[0].frames[:kept], old[0].frames[:kept])
+    with monkeypatch.context() as patch:
+        patch.setattr(synthesize, "RATE_REPLANS", 0)  # the earlier costs only
+        assert max(_rate(plan_template(layer, tpl, edited, settings, earlier), fps, length)) > 40
+
+
 def test_plans_are_deterministic_and_independent_of_order():
     tpl, layer = sheet_layer()
     insts = instances(5, 120, np.tile([0.5, 0, 0], (120, 1)))

@@ -308,8 +308,9 @@ def _plan_group(
         _solve_group, edges, costs, neighbours, settings, earlier, changed, active, repeat
     )
     dearer = {plan.dearer for plan in earlier if plan is not None}
-    if dearer:  # an edit re-solves with the transition costs the earlier run planned with
-        return solve(rngs, dearer.pop())
+    if dearer:  # an edit: from the costs the earlier run planned with (the dearest, where
+        # an earlier edit made some dearer)
+        return _edit_within_rate(solve, rngs, max(dearer), active, costs, settings)
     # Repeats and neighbours broken up in the global pass add transitions the single walks
     # that set the costs do not make: where the plans still run over the rate, plan again
     # with transitions dearer by a secant step on log rate against log cost (the rate
@@ -334,6 +335,33 @@ def _plan_group(
         closer = solve(copy.deepcopy(rngs), 2.0 ** ((over[0] + step) // 2 / STEPS_PER_OCTAVE))
         if _rate(closer, costs, settings) <= params.max_rate:
             return closer
+    return plans
+
+
+def _edit_within_rate(solve, rngs, dearer: float, active, costs: FrameCosts, settings: Settings):
+    """An edit's plans with the earlier run's transition costs; where they take the group
+    over max_rate, the re-solved frames again with dearer transitions. The rest of every
+    walk is frozen, so the steps are secant steps on the transitions inside the active
+    frames (log count against log cost, as a fresh plan takes on the whole walk), aimed at
+    what leaves the group rate_headroom / 2 under max_rate."""
+    params = settings.params
+    scale = _minutes(costs, settings) * costs.constraint.shape[0]
+    cap, aim = params.max_rate * scale, (params.max_rate - params.rate_headroom / 2) * scale
+    draws = copy.deepcopy(rngs)  # every try draws its spread of costs as the first did
+    plans = solve(rngs, dearer)
+    step, slope, last = 0, 0.5, None
+    for _ in range(RATE_REPLANS):
+        total = sum(plan.jumps.size for plan in plans)
+        moving = sum(int(active[n, plan.jumps].sum()) for n, plan in enumerate(plans))
+        room = aim - (total - moving)
+        if total <= cap or room <= 0:  # within the rate, or frozen frames alone run over
+            break
+        if last is not None and moving < last[1]:
+            fall = np.log2(last[1] / moving) / ((step - last[0]) / STEPS_PER_OCTAVE)
+            slope = float(np.clip(fall, 0.2, 1.0))
+        last = step, moving
+        step += max(1, int(np.ceil(STEPS_PER_OCTAVE * np.log2(moving / room) / slope)))
+        plans = solve(copy.deepcopy(draws), dearer * 2.0 ** (step / STEPS_PER_OCTAVE))
     return plans
 
 
