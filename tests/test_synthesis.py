@@ -168,6 +168,18 @@ def test_transitions_are_rationed_to_the_rate_where_cheap_ones_would_follow_ever
     assert {plan.dearer for p in edited for plan in p} == {3.5}
 
 
+@pytest.mark.parametrize("seed", [5, 6, 7, 8])
+def test_a_few_instances_keep_to_the_rate_however_unevenly_it_falls(seed):
+    """Four instances over 10 s: one transition more or less is 1.5 a minute, and the
+    rate does not fall evenly with their cost. (Three re-plans left these over 40.)"""
+    tpl, layer = sheet_layer()
+    length, fps = 240, 24.0
+    rng = np.random.default_rng(seed)
+    calm = _features(160)[np.repeat(rng.integers(0, 160, length // 24), 24)]
+    plans = plan_template(layer, tpl, instances(4, length, calm), Settings(1.0, 0.01, 0, fps))
+    assert max(_rate(plans, fps, length)) <= SynthesisParams().max_rate
+
+
 def test_an_edit_that_runs_over_the_rate_re_solves_its_frames_with_dearer_transitions(
     monkeypatch,
 ):

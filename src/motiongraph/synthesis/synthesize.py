@@ -53,7 +53,8 @@ MEMORY_ELEMENTS = 3_000_000  # instances solved per batch: about this many cost 
 RATE_SAMPLE = 8  # instances whose best walks set how dear a group's transitions are
 STEPS_PER_OCTAVE = 8  # a group's transitions cost 2^(k/8) times what they would
 MAX_RATE_STEPS = 80  # at most 2^10 times
-RATE_REPLANS = 3  # plans again at most this often to keep to the rate
+RATE_REPLANS = 8  # plans again at most this often to keep to the rate (a few instances
+# make a coarse, uneven rate: four took up to 7 solves)
 
 
 @dataclass(frozen=True)
