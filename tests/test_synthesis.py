@@ -168,6 +168,23 @@ def test_transitions_are_rationed_to_the_rate_where_cheap_ones_would_follow_ever
     assert {plan.dearer for p in edited for plan in p} == {3.5}
 
 
+def test_the_rate_search_steps_dearer_until_within_and_bisects_back_from_well_under():
+    """The steps and rates of the meadow's second Flower group: the secant step from 23
+    (48.8 a minute) lands at 29 (34.0), well under; halfway back, 26 runs over (40.8), and
+    halfway again, 27 is within (37.6)."""
+    from motiongraph.synthesis.synthesize import _ration
+
+    curve = {23: 48.8, 29: 34.0, 26: 40.8, 27: 37.6}
+    tried = []
+
+    def attempt(step):
+        tried.append(step)
+        return f"plans at {step}", curve[step]
+
+    assert _ration(attempt, 23, SynthesisParams()) == "plans at 27"
+    assert tried == [23, 29, 26, 27]
+
+
 @pytest.mark.parametrize("seed", [5, 6, 7, 8])
 def test_a_few_instances_keep_to_the_rate_however_unevenly_it_falls(seed):
     """Four instances over 10 s: one transition more or less is 1.5 a minute, and the

@@ -53,6 +53,7 @@ MEMORY_ELEMENTS = 3_000_000  # instances solved per batch: about this many cost 
 RATE_SAMPLE = 8  # instances whose best walks set how dear a group's transitions are
 STEPS_PER_OCTAVE = 8  # a group's transitions cost 2^(k/8) times what they would
 MAX_RATE_STEPS = 80  # at most 2^10 times
+BISECTIONS = 2  # tries back toward a step that ran over, where one landed well under
 RATE_REPLANS = 8  # plans again at most this often to keep to the rate (a few instances
 # make a coarse, uneven rate: four took up to 7 solves)
 
@@ -312,16 +313,30 @@ def _plan_group(
     if dearer:  # an edit: from the costs the earlier run planned with (the dearest, where
         # an earlier edit made some dearer)
         return _edit_within_rate(solve, rngs, max(dearer), active, costs, settings)
-    # Repeats and neighbours broken up in the global pass add transitions the single walks
-    # that set the costs do not make: where the plans still run over the rate, plan again
-    # with transitions dearer by a secant step on log rate against log cost (the rate
-    # falls about as cost^-slope; the first step guesses the slope).
     params = settings.params
     step = rate_step(costs, edges, settings, params.max_rate - params.rate_headroom)
+
+    def attempt(k: int) -> tuple[list[GroupPlan], float]:
+        plans = solve(copy.deepcopy(rngs), 2.0 ** (k / STEPS_PER_OCTAVE))
+        return plans, _rate(plans, costs, settings)
+
+    return _ration(attempt, step, params)
+
+
+def _ration(attempt, step: int, params: SynthesisParams):
+    """attempt(k)'s plans at the step k the rate asks for, starting from `step`.
+
+    Repeats and neighbours broken up in the global pass add transitions the single walks
+    that set the first step do not make: where the plans still run over max_rate, plan
+    again with transitions dearer by a secant step on log rate against log cost (the rate
+    falls about as cost^-slope; the first step guesses the slope). Where the last step
+    landed well under the rate, bisect back toward the one that ran over: every
+    transition the rate allows and a walk leaves unspent is constraint it does not
+    follow. attempt(k) returns the plans with transitions 2^(k/STEPS_PER_OCTAVE) times
+    dearer and their rate."""
     aim, slope, last, over = params.max_rate - params.rate_headroom / 2, 0.5, None, None
     for _ in range(RATE_REPLANS + 1):
-        plans = solve(copy.deepcopy(rngs), 2.0 ** (step / STEPS_PER_OCTAVE))
-        rate = _rate(plans, costs, settings)
+        plans, rate = attempt(step)
         if rate <= params.max_rate:
             break
         if last is not None:
@@ -329,13 +344,15 @@ def _plan_group(
             slope = float(np.clip(fall, 0.2, 1.0))
         last = over = step, rate
         step += max(1, int(np.ceil(STEPS_PER_OCTAVE * np.log2(rate / aim) / slope)))
-    # Where the last step landed well under the rate, try once halfway back toward the one
-    # that ran over: every transition the rate allows and a walk leaves unspent is
-    # constraint it does not follow.
-    if over and step - over[0] > 1 and rate < params.max_rate - params.rate_headroom:
-        closer = solve(copy.deepcopy(rngs), 2.0 ** ((over[0] + step) // 2 / STEPS_PER_OCTAVE))
-        if _rate(closer, costs, settings) <= params.max_rate:
-            return closer
+    for _ in range(BISECTIONS):
+        if not (over and step - over[0] > 1 and rate < params.max_rate - params.rate_headroom):
+            break
+        middle = (over[0] + step) // 2
+        closer, closer_rate = attempt(middle)
+        if closer_rate <= params.max_rate:
+            plans, rate, step = closer, closer_rate, middle
+        else:
+            over = middle, closer_rate
     return plans
 
 
