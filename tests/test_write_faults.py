@@ -106,7 +106,8 @@ def test_a_full_disk_is_one_line_and_keeps_the_previous_output(tmp_path, tiny_di
     out = tiny_disk / "out.usda"
     compose_stage(file, out)  # about 150 kB: fits
     before, points = snapshot(tiny_disk), points_of(out, 100)
-    args = ["compose", str(file), "-o", str(out), "-q", "--frames", "2000"]  # does not fit
+    # Run files of about 1.6 MB: they do not fit.
+    args = ["compose", str(file), "-o", str(out), "-q", "--frames", "4000"]
     done = subprocess.run(
         [sys.executable, "-m", "motiongraph.cli", *args], capture_output=True, text=True
     )
