@@ -339,11 +339,9 @@ def _ration(attempt, step: int, params: SynthesisParams):
         plans, rate = attempt(step)
         if rate <= params.max_rate:
             break
-        if last is not None:
-            fall = np.log2(last[1] / rate) / ((step - last[0]) / STEPS_PER_OCTAVE)
-            slope = float(np.clip(fall, 0.2, 1.0))
+        following, slope = _secant(step, rate, aim, last, slope)
         last = over = step, rate
-        step += max(1, int(np.ceil(STEPS_PER_OCTAVE * np.log2(rate / aim) / slope)))
+        step = following
     for _ in range(BISECTIONS):
         if not (over and step - over[0] > 1 and rate < params.max_rate - params.rate_headroom):
             break
@@ -374,13 +372,20 @@ def _edit_within_rate(solve, rngs, dearer: float, active, costs: FrameCosts, set
         room = aim - (total - moving)
         if total <= cap or room <= 0:  # within the rate, or frozen frames alone run over
             break
-        if last is not None and moving < last[1]:
-            fall = np.log2(last[1] / moving) / ((step - last[0]) / STEPS_PER_OCTAVE)
-            slope = float(np.clip(fall, 0.2, 1.0))
-        last = step, moving
-        step += max(1, int(np.ceil(STEPS_PER_OCTAVE * np.log2(moving / room) / slope)))
+        following, slope = _secant(step, moving, room, last, slope)
+        last, step = (step, moving), following
         plans = solve(copy.deepcopy(draws), dearer * 2.0 ** (step / STEPS_PER_OCTAVE))
     return plans
+
+
+def _secant(step: int, value: float, target: float, last, slope: float) -> tuple[int, float]:
+    """The next step toward `target` of a value (a rate, a count of transitions) that falls
+    about as cost^-slope, and the slope: measured from the last (step, value) where there
+    is one (0.2 to 1), else as guessed."""
+    if last is not None:
+        fall = np.log2(last[1] / value) / ((step - last[0]) / STEPS_PER_OCTAVE)
+        slope = float(np.clip(fall, 0.2, 1.0))
+    return step + max(1, int(np.ceil(STEPS_PER_OCTAVE * np.log2(value / target) / slope))), slope
 
 
 def _rate(plans: list[GroupPlan], costs: FrameCosts, settings: Settings) -> float:
