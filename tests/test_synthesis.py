@@ -315,6 +315,39 @@ def test_edge_projection_brings_every_edge_into_its_clip_range():
     np.testing.assert_array_equal(one, mixed[:1])  # its input is left as it was
 
 
+def test_the_loose_projection_stops_well_inside_a_crack():
+    """Where the pop guard pulls edges back only to crack_slack past their range, it does
+    so to within crack_tolerance. The tight projection's tolerance there would let an
+    edge stop at up to 4.5% x 1.005 past its range, at the 5% a crack is; on these
+    stretched poses it stops at 4.9%."""
+    from motiongraph.core.mesh_edges import mesh_edges
+    from motiongraph.core.metrics import CRACK_SLACK, crack_share
+    from motiongraph.synthesis.params import PlaybackParams
+    from motiongraph.synthesis.playback import project_edges
+
+    tpl, layer = sheet_layer()
+    params, edges = PlaybackParams(), mesh_edges(tpl)
+    assert params.crack_slack + 2 * params.crack_tolerance < CRACK_SLACK
+    wide = dataclasses.replace(params, crack_tolerance=params.projection_tolerance)
+    for factor in (0.8, 1.2):  # every free edge shrunk, then stretched, past a crack
+        stopped = {}
+        for name, chosen in (("default", params), ("wide", wide)):
+            shared = rig(tpl, layer, chosen)
+            strained = tpl.points[10:40].copy()
+            strained[:, shared.movable > 0] *= np.float32(factor)
+            assert crack_share(strained, tpl.points, edges) == 1.0
+            out = project_edges(strained, shared, loose=True)
+            assert crack_share(out, tpl.points, edges) == 0.0
+            length = np.linalg.norm(out[:, edges[:, 1]] - out[:, edges[:, 0]], axis=2)
+            stopped[name] = np.maximum(
+                1 - length / shared.clip_shortest, length / shared.clip_longest - 1
+            ).max()
+        within = (1 + params.crack_slack) * (1 + 2 * params.crack_tolerance) - 1
+        assert stopped["default"] <= within
+        if factor > 1:
+            assert stopped["wide"] > (1 + params.crack_slack) * (1 + 3 * params.crack_tolerance) - 1
+
+
 def test_crossfades_prepared_in_one_batch_play_the_same_points():
     from motiongraph.synthesis.playback import prepare_crossfades
 

@@ -320,9 +320,10 @@ def _project_crossfades(points, frames, lines, rig: Rig) -> None:
 
 def project_edges(points: np.ndarray, rig: Rig, loose: bool = False) -> np.ndarray:
     """Move vertices so that every edge's length lies within its range in the source clip
-    (projection_slack inside the crack limit): passes over each frame until it no longer
-    breaks it, each correcting one colour class of edges after another, each edge both its
-    ends (pinned vertices stay). points: (K, V, 3); returns a corrected copy."""
+    (projection_slack inside the crack limit; loose: crack_slack, to within the smaller
+    crack_tolerance, so that no edge stops past the limit): passes over each frame until
+    it no longer breaks it, each correcting one colour class of edges after another, each
+    edge both its ends (pinned vertices stay). points: (K, V, 3); returns a corrected copy."""
     out = np.array(points, dtype=np.float32, order="C")  # (a copy: points stay apart)
     starts, stops, shortest, longest, share = rig.loose_projection if loose else rig.projection
     project_frames(
@@ -334,7 +335,7 @@ def project_edges(points: np.ndarray, rig: Rig, loose: bool = False) -> np.ndarr
         share,
         rig.movable,
         rig.params.projection_passes,
-        rig.params.projection_tolerance,
+        rig.params.crack_tolerance if loose else rig.params.projection_tolerance,
     )
     return out
 
