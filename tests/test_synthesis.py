@@ -140,6 +140,11 @@ def test_plans_do_not_depend_on_the_units_features_are_authored_in():
     assert feature_spread(np.tile([0.3, 0, 0], (5, 1))) == 1.0  # features that never change
 
 
+def _held(rng, length, hold):
+    """A constraint that holds one of the sheet's features for `hold` frames at a time."""
+    return _features(160)[np.repeat(rng.integers(0, 160, length // hold), hold)]
+
+
 def _rate(plans, fps, length):
     """Each group's transitions a minute, averaged over the instances."""
     minutes = length / fps / 60
@@ -153,7 +158,7 @@ def test_transitions_are_rationed_to_the_rate_where_cheap_ones_would_follow_ever
     tpl, layer = sheet_layer()
     length, fps = 240, 24.0
     rng = np.random.default_rng(5)
-    target = _features(160)[np.repeat(rng.integers(0, 160, length // 6), 6)]
+    target = _held(rng, length, 6)
     insts = instances(4, length, target)
     free = Settings(1.0, 0.01, 0, fps, SynthesisParams(max_rate=1000.0))
     assert max(_rate(plan_template(layer, tpl, insts, free), fps, length)) > 50
@@ -192,7 +197,7 @@ def test_a_few_instances_keep_to_the_rate_however_unevenly_it_falls(seed):
     tpl, layer = sheet_layer()
     length, fps = 240, 24.0
     rng = np.random.default_rng(seed)
-    calm = _features(160)[np.repeat(rng.integers(0, 160, length // 24), 24)]
+    calm = _held(rng, length, 24)
     plans = plan_template(layer, tpl, instances(4, length, calm), Settings(1.0, 0.01, 0, fps))
     assert max(_rate(plans, fps, length)) <= SynthesisParams().max_rate
 
@@ -209,8 +214,7 @@ def test_an_edit_that_runs_over_the_rate_re_solves_its_frames_with_dearer_transi
     tpl, layer = sheet_layer()
     length, fps = 240, 24.0
     rng = np.random.default_rng(2)
-    calm = _features(160)[np.repeat(rng.integers(0, 160, length // 24), 24)]
-    gusty = _features(160)[np.repeat(rng.integers(0, 160, length // 4), 4)]
+    calm, gusty = _held(rng, length, 24), _held(rng, length, 4)
     settings, params = Settings(1.0, 0.01, 0, fps), SynthesisParams()
     insts = instances(4, length, calm)
     plans = plan_template(layer, tpl, insts, settings)
