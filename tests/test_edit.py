@@ -1,6 +1,7 @@
 """Incremental compose: a rerun after an edit redoes only what the edit touched."""
 
 import os
+import shutil
 
 import numpy as np
 import pytest
@@ -15,7 +16,7 @@ from stages import (
 )
 
 from motiongraph.cli import main
-from motiongraph.compose import chunks
+from motiongraph.compose import chunks, method, phases
 from motiongraph.compose.compose_stage import compose_stage
 from motiongraph.core import metrics
 from motiongraph.core.errors import StageFileError
@@ -369,3 +370,28 @@ def test_rounding_is_no_change_and_a_real_change_is():
     keyed[40:, 2] += 1e-4
     changed = _changed_frames(record, instance(keyed, moved, yaws))
     np.testing.assert_array_equal(np.flatnonzero(changed), [30, *range(40, length)])
+
+
+def test_a_result_of_other_code_composes_afresh(tmp_path, monkeypatch):
+    """An upgrade's first run redoes what an older build made, instead of keeping its
+    frames beside the new build's."""
+    file = make_stage(tmp_path, frames=90)
+    out = tmp_path / "out.usda"
+    compose_stage(file, out)
+    assert "4 kept" in compose_stage(file, out).redone
+    monkeypatch.setattr(phases, "method_hash", lambda: "another build")
+    assert "composed afresh (method changed" in compose_stage(file, out).redone
+    assert "4 kept" in compose_stage(file, out).redone
+
+
+def test_the_method_hash_follows_the_code_that_decides_outputs(tmp_path, monkeypatch):
+    package = tmp_path / "motiongraph"
+    shutil.copytree(method.PACKAGE, package)
+    monkeypatch.setattr(method, "PACKAGE", package)
+    hashes = [method.method_hash.__wrapped__()]
+    for changed in ("viz/preview.py", "synthesis/playback.py", "core/kernels.py"):
+        with open(package / changed, "a") as code:
+            code.write("\n# a change\n")
+        hashes.append(method.method_hash.__wrapped__())
+    assert hashes[0] == hashes[1]  # what shows results decides nothing written
+    assert len(set(hashes[1:])) == 3

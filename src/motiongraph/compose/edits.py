@@ -39,6 +39,7 @@ YAW_TOLERANCE = 1e-6
 # Settings whose change touches every instance (frames, a length, is an edit of its own).
 GLOBAL_SETTINGS = (
     "version",
+    "method",
     "seed",
     "constraintWeight",
     "transitionWeight",

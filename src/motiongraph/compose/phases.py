@@ -21,6 +21,7 @@ from motiongraph.compose.chunks import ChunkJob, Playback, chunk_jobs, play_and_
 from motiongraph.compose.context import EarlierRun, Placed, RunContext, Settled
 from motiongraph.compose.edits import find_edit, fresh_reason, template_hash
 from motiongraph.compose.executor import task_threads
+from motiongraph.compose.method import method_hash
 from motiongraph.compose.run_state import STATE_NAME, Record, RunState, save_state
 from motiongraph.compose.trusted_state import trusted_state
 from motiongraph.compose.validate import check_output_length, output_length
@@ -83,6 +84,7 @@ def settle(ctx: RunContext) -> Settled:
     state = {
         **used,
         "version": __version__,
+        "method": method_hash(),
         "timeCodesPerSecond": settings.fps,
         "start": float(data.start_time_code),
         "upAxis": data.up_axis,
