@@ -62,24 +62,28 @@ def project_frames(
                 break
 
 
-@njit(cache=True, nogil=True)  # at memory speed on one thread: threads do not help
 def smooth_rows(values: np.ndarray, passes: int) -> np.ndarray:
     """values (L, N) float32 filtered along L by the binomial kernel (1 4 6 4 1)/16 `passes`
     times, zero beyond the ends; a new array. Each pass sums in float64 and rounds to
     float32, in scipy.ndimage.convolve1d's order, so the result is the same to the bit."""
-    length, n = values.shape
-    now = np.zeros((length + 4, n), dtype=np.float32)  # two rows of zeros either end
-    now[2:-2] = values
+    now = np.zeros((values.shape[0] + 4, values.shape[1]), dtype=np.float32)  # two rows of
+    now[2:-2] = values  # zeros either end
     out = now.copy()
-    for _ in range(passes):
-        for t in range(2, length + 2):
-            for j in range(n):
-                centre = np.float64(now[t, j]) * 0.375
-                outer = np.float64(now[t - 2, j]) + np.float64(now[t + 2, j])
-                inner = np.float64(now[t - 1, j]) + np.float64(now[t + 1, j])
-                out[t, j] = np.float32(centre + outer * 0.0625 + inner * 0.25)
+    for _ in range(passes):  # (a loop here: inside the kernel it compiles 25x slower)
+        _smooth_pass(now, out)
         now, out = out, now
     return now[2:-2].copy()
+
+
+@njit(cache=True, nogil=True)  # at memory speed on one thread: threads do not help
+def _smooth_pass(now: np.ndarray, out: np.ndarray) -> None:
+    """One pass of smooth_rows: out's rows 2..L+1 from now's (both (L + 4, N))."""
+    for t in range(2, now.shape[0] - 2):
+        for j in range(now.shape[1]):
+            centre = np.float64(now[t, j]) * 0.375
+            outer = np.float64(now[t - 2, j]) + np.float64(now[t + 2, j])
+            inner = np.float64(now[t - 1, j]) + np.float64(now[t + 1, j])
+            out[t, j] = np.float32(centre + outer * 0.0625 + inner * 0.25)
 
 
 @njit(cache=True, nogil=True)
