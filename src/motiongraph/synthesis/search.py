@@ -135,7 +135,8 @@ def best_walks(
     order = np.argsort(edges.ends, kind="stable")
     sources, targets = edges.sources[order], edges.targets[order]
     holds = edges.holds[order]
-    costs = np.broadcast_to(jumps, (count, edges.sources.size))[:, order]  # (a copy)
+    # (A C-ordered copy: the gather's own layout varies, and each layout compiles anew.)
+    costs = np.ascontiguousarray(np.broadcast_to(jumps, (count, edges.sources.size))[:, order])
 
     # value: the least cost of a walk that plays f at u; diagonal: running sums of frame
     # costs along play-on diagonals (a hold's cost is one difference of two); reached: the
