@@ -380,7 +380,8 @@ def test_a_result_of_other_code_composes_afresh(tmp_path, monkeypatch):
     compose_stage(file, out)
     assert "4 kept" in compose_stage(file, out).redone
     monkeypatch.setattr(phases, "method_hash", lambda: "another build")
-    assert "composed afresh (method changed" in compose_stage(file, out).redone
+    redone = compose_stage(file, out).redone
+    assert redone == "composed afresh (the earlier result was made by other motiongraph code)"
     assert "4 kept" in compose_stage(file, out).redone
 
 

@@ -104,6 +104,8 @@ def fresh_reason(state: RunState | None, settings: dict) -> str | None:
         return "no earlier result"
     for key in GLOBAL_SETTINGS:
         if state.settings.get(key) != settings.get(key):
+            if key == "method":  # (a hash means nothing to a reader)
+                return "the earlier result was made by other motiongraph code"
             return f"{key} changed ({state.settings.get(key)} -> {settings.get(key)})"
     return None
 
