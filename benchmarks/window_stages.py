@@ -39,6 +39,12 @@ def sampled_paths(layer: Sdf.Layer) -> list[Sdf.Path]:
     return paths
 
 
+def copy_writable(source: Path, target: Path) -> None:
+    """A copy the scripts may edit (the real clips are read-only)."""
+    shutil.copy(source, target)
+    target.chmod(0o644)
+
+
 def window_clip(file: Path, first: int, last: int) -> None:
     """Keep the time samples of frames first..last, renumbered from 1."""
     layer = Sdf.Layer.FindOrOpen(str(file))
@@ -57,8 +63,7 @@ def window_stage(folder: Path, name: str, first: int, last: int) -> Path:
     """A copy of the dev stage `name` in folder (beside its windowed clips), its template
     features keyed from their curves over first..last."""
     out = folder / f"{name}_{first}_{last}.usda"
-    shutil.copy(REAL / f"{name}.usda", out)
-    out.chmod(0o644)
+    copy_writable(REAL / f"{name}.usda", out)
     stage = Usd.Stage.Open(str(out))
     times = list(range(first, last + 1, FEATURE_STEP))
     times += [last] if times[-1] != last else []
@@ -89,8 +94,7 @@ def main() -> None:
         folder = args.folder / f"w{first}"
         folder.mkdir(parents=True)
         for clip in sorted(REAL.glob("*.usdc")):
-            shutil.copy(clip, folder / clip.name)
-            (folder / clip.name).chmod(0o644)
+            copy_writable(clip, folder / clip.name)
             window_clip(folder / clip.name, first, last)
         for name in STAGES:
             print(window_stage(folder, name, first, last))

@@ -125,8 +125,8 @@ def plan(ctx: RunContext) -> dict[str, list[GroupPlan]]:
         elif members:
             tasks.append((ctx.layers[path], template, members, settled.settings, earlier))
     if tasks:  # (the first line in what can be minutes of planning)
-        count, kinds = sum(len(task[2]) for task in tasks), len(tasks)
-        of = f"{kinds} template" + ("s" if kinds > 1 else "")
+        count = sum(len(members) for _, _, members, *_ in tasks)
+        of = f"{len(tasks)} template" + ("s" if len(tasks) > 1 else "")
         ctx.progress(f"planning {count} instances x {settled.length} frames of {of}")
     for (_, template, members, *_), planned in zip(tasks, _plan_tasks(ctx, tasks), strict=True):
         plans.update((inst.name, plan) for inst, plan in zip(members, planned, strict=True))
