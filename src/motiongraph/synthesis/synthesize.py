@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import functools
 import hashlib
 from dataclasses import dataclass, field
 
@@ -121,23 +120,36 @@ def plan_template(
     return plans
 
 
+@dataclass(frozen=True)
+class _Planning:
+    """What planning one template's instances shares, whatever an edit keeps."""
+
+    layer: MotionGraphLayer
+    template: Template
+    instances: list[Instance]  # in name order
+    settings: Settings
+    draws: list[list[np.random.Generator]]  # each instance's random stream per group
+
+
 def _plan_by_name(layer, template, instances, settings, earlier) -> list[list[GroupPlan]]:
     """plan_template, for instances in name order."""
     rngs = [instance_rng(settings.seed, inst.name) for inst in instances]
     draws = [[rng.spawn(1)[0] for _ in layer.groups] for rng in rngs]
-    plans = _plan_groups(layer, template, instances, settings, earlier, draws, lead_pays=False)
+    planning = _Planning(layer, template, instances, settings, draws)
+    plans = _plan_groups(planning, earlier, lead_pays=False)
     if layer.group_count < 2:
         return plans
-    return _repair_replays(layer, template, instances, settings, earlier, draws, plans)
+    return _repair_replays(planning, earlier, plans)
 
 
-def _repair_replays(layer, template, instances, settings, earlier, draws, plans):
+def _repair_replays(planning: _Planning, earlier, plans) -> list[list[GroupPlan]]:
     """The first of several groups may replay: the later ones pay for replaying only where
     it does. Where a later group's border holds it to the first too tightly to break what
     the instance as a whole replays, those frames are re-solved as an edit of every group,
     with the first paying for replays too and transitions repair_dearer times dearer, since
     the rate has little room for the ones breaking a replay takes. In an edit, only replays
     in the frames it planned anew are repaired, and only by changing those frames."""
+    settings = planning.settings
     stretch = int(settings.params.repeat_seconds * settings.fps)
     earlier = earlier or [None] * len(plans)
     moved = [
@@ -155,7 +167,7 @@ def _repair_replays(layer, template, instances, settings, earlier, draws, plans)
         Earlier([dataclasses.replace(p, dearer=p.dearer * factor) for p in groups], mask)
         for groups, mask in zip(plans, replayed, strict=True)
     ]
-    repaired = _plan_groups(layer, template, instances, settings, repair, draws, lead_pays=True)
+    repaired = _plan_groups(planning, repair, lead_pays=True)
     repaired = [  # an edit later re-solves with the costs the rate asked for
         [dataclasses.replace(p, dearer=old.dearer) for p, old in zip(new, groups, strict=True)]
         if not (_moved(new, groups) & ~anew).any()
@@ -186,12 +198,12 @@ def _moved(plans: list[GroupPlan], others: list[GroupPlan]) -> np.ndarray:
     return np.any([p.frames != o.frames for p, o in zip(plans, others, strict=True)], axis=0)
 
 
-def _plan_groups(
-    layer, template, instances, settings, earlier, draws, lead_pays: bool
-) -> list[list[GroupPlan]]:
+def _plan_groups(planning: _Planning, earlier, lead_pays: bool) -> list[list[GroupPlan]]:
     """Every group's plans, in group order (each later group follows its borders with the
     ones before it); the first of several pays lead_repeat of the repeat penalty unless
     lead_pays."""
+    layer, template, instances = planning.layer, planning.template, planning.instances
+    settings = planning.settings
     constraint = np.stack([inst.constraint for inst in instances])  # (N, L, 3)
     length = constraint.shape[1]
     earlier = earlier or [None] * len(instances)
@@ -215,10 +227,9 @@ def _plan_groups(
             [(borders[g, h][0], walks[h]) for h in range(g) if (g, h) in borders],
             np.stack(walks) if walks else np.zeros((0, *constraint.shape[:2]), np.int64),
         )
-        plans = _plan_group(
-            group,
+        task = _GroupTask(
+            group_edges(group, settings),
             costs,
-            [d[g] for d in draws],
             neighbours,
             settings,
             [None if e is None else e.plans[g] for e in earlier],
@@ -226,6 +237,7 @@ def _plan_groups(
             active,
             settings.params.repeat_penalty * (lead_share if g == 0 else 1.0),
         )
+        plans = _plan_group(task, [d[g] for d in planning.draws])
         walks.append(np.stack([plan.frames for plan in plans]))
         per_group.append(plans)
     return [[per_group[g][n] for g in range(len(layer.groups))] for n in range(len(instances))]
@@ -292,32 +304,34 @@ class FrameCosts:
         )
 
 
-def _plan_group(
-    group: GroupGraph,
-    costs: FrameCosts,
-    rngs: list[np.random.Generator],
-    neighbours: np.ndarray,
-    settings: Settings,
-    earlier: list[GroupPlan | None],
-    changed: np.ndarray,
-    active: np.ndarray,
-    repeat: float,
-) -> list[GroupPlan]:
+@dataclass(frozen=True)
+class _GroupTask:
+    """What planning one group needs for all a template's instances, whatever its
+    transitions cost."""
+
+    edges: Edges
+    costs: FrameCosts
+    neighbours: np.ndarray  # (N, K)
+    settings: Settings
+    earlier: list[GroupPlan | None]  # an edit's plans (None: an instance planned anew)
+    changed: np.ndarray  # (N, L) bool: the frames whose constraint an edit changed
+    active: np.ndarray  # (N, L) bool: the frames it re-solves (widened in place)
+    repeat: float  # the cost of replaying a frame, per output frame
+
+
+def _plan_group(task: _GroupTask, rngs: list[np.random.Generator]) -> list[GroupPlan]:
     """One group's plans for every instance, with its transitions as much dearer than the
     scene's as keeping to max_rate transitions a minute asks."""
-    edges = group_edges(group, settings)
-    solve = functools.partial(
-        _solve_group, edges, costs, neighbours, settings, earlier, changed, active, repeat
-    )
-    dearer = {plan.dearer for plan in earlier if plan is not None}
+    dearer = {plan.dearer for plan in task.earlier if plan is not None}
     if dearer:  # an edit: from the costs the earlier run planned with (the dearest, where
         # an earlier edit made some dearer)
-        return _edit_within_rate(solve, rngs, max(dearer), active, costs, settings)
+        return _edit_within_rate(task, rngs, max(dearer))
+    costs, settings = task.costs, task.settings
     params = settings.params
-    step = rate_step(costs, edges, settings, params.max_rate - params.rate_headroom)
+    step = rate_step(costs, task.edges, settings, params.max_rate - params.rate_headroom)
 
     def attempt(k: int) -> tuple[list[GroupPlan], float]:
-        plans = solve(copy.deepcopy(rngs), 2.0 ** (k / STEPS_PER_OCTAVE))
+        plans = _solve_group(task, copy.deepcopy(rngs), 2.0 ** (k / STEPS_PER_OCTAVE))
         return plans, _rate(plans, costs, settings)
 
     return _ration(attempt, step, params)
@@ -354,17 +368,18 @@ def _ration(attempt, step: int, params: SynthesisParams):
     return plans
 
 
-def _edit_within_rate(solve, rngs, dearer: float, active, costs: FrameCosts, settings: Settings):
+def _edit_within_rate(task: _GroupTask, rngs, dearer: float) -> list[GroupPlan]:
     """An edit's plans with the earlier run's transition costs; where they take the group
     over max_rate, the re-solved frames again with dearer transitions. The rest of every
     walk is frozen, so the steps are secant steps on the transitions inside the active
     frames (log count against log cost, as a fresh plan takes on the whole walk), aimed at
     what leaves the group rate_headroom / 2 under max_rate."""
+    costs, settings, active = task.costs, task.settings, task.active
     params = settings.params
     scale = _minutes(costs, settings) * costs.constraint.shape[0]
     cap, aim = params.max_rate * scale, (params.max_rate - params.rate_headroom / 2) * scale
     draws = copy.deepcopy(rngs)  # every try draws its spread of costs as the first did
-    plans = solve(rngs, dearer)
+    plans = _solve_group(task, rngs, dearer)
     step, slope, last = 0, 0.5, None
     for _ in range(RATE_REPLANS):
         total = sum(plan.jumps.size for plan in plans)
@@ -374,7 +389,7 @@ def _edit_within_rate(solve, rngs, dearer: float, active, costs: FrameCosts, set
             break
         following, slope = _secant(step, moving, room, last, slope)
         last, step = (step, moving), following
-        plans = solve(copy.deepcopy(draws), dearer * 2.0 ** (step / STEPS_PER_OCTAVE))
+        plans = _solve_group(task, copy.deepcopy(draws), dearer * 2.0 ** (step / STEPS_PER_OCTAVE))
     return plans
 
 
@@ -394,20 +409,13 @@ def _rate(plans: list[GroupPlan], costs: FrameCosts, settings: Settings) -> floa
 
 
 def _solve_group(
-    edges: Edges,
-    costs: FrameCosts,
-    neighbours: np.ndarray,
-    settings: Settings,
-    earlier: list[GroupPlan | None],
-    changed: np.ndarray,
-    active: np.ndarray,
-    repeat: float,
-    rngs: list[np.random.Generator],
-    dearer: float,
+    task: _GroupTask, rngs: list[np.random.Generator], dearer: float
 ) -> list[GroupPlan]:
     """The plans with every transition `dearer` times its cost: a first pass for the new
     walks, re-solving the edited ones, the global pass against neighbours and replays, and
     a last pass that breaks up what replays remain."""
+    edges, costs, neighbours, settings = task.edges, task.costs, task.neighbours, task.settings
+    earlier, changed, active = task.earlier, task.changed, task.active
     count, length = costs.constraint.shape[:2]
     spread = np.stack(
         [np.exp(settings.params.cost_spread * r.standard_normal(edges.sources.size)) for r in rngs]
@@ -423,7 +431,9 @@ def _solve_group(
     for n, plan in enumerate(earlier):
         if plan is not None:
             walks[n], jumps[n] = plan.frames, plan.jumps
-    problem = _Problem(costs, edges, jump_costs, neighbours, settings, open_starts, free, repeat)
+    problem = _Problem(
+        costs, edges, jump_costs, neighbours, settings, open_starts, free, task.repeat
+    )
     # First pass, one colour class after another: each class already avoids what the
     # neighbours solved before it play (an unsolved walk is far from every frame).
     for members in _colour_classes(neighbours, np.flatnonzero(unsolved)):
