@@ -173,21 +173,37 @@ def test_transitions_are_rationed_to_the_rate_where_cheap_ones_would_follow_ever
     assert {plan.dearer for p in edited for plan in p} == {3.5}
 
 
-def test_the_rate_search_steps_dearer_until_within_and_bisects_back_from_well_under():
-    """The steps and rates of the meadow's second Flower group: the secant step from 23
-    (48.8 a minute) lands at 29 (34.0), well under; halfway back, 26 runs over (40.8), and
-    halfway again, 27 is within (37.6)."""
-    from motiongraph.synthesis.synthesize import _ration
+def test_a_group_over_the_rate_plans_again_only_its_instances_over_the_aim(monkeypatch):
+    """Where a group's first plans run over max_rate (here: its transitions at half the
+    cost its single walks ask, a gust every few frames), only the instances over the aim
+    are planned again from scratch, with dearer transitions, and the others' walks are
+    kept but for what the global pass moves; the group ends within the rate."""
+    from motiongraph.synthesis import synthesize
 
-    curve = {23: 48.8, 29: 34.0, 26: 40.8, 27: 37.6}
-    tried = []
+    tpl, layer = sheet_layer()
+    length, fps, params = 240, 24.0, SynthesisParams()
+    target = _held(np.random.default_rng(5), length, 6)
+    calls, solve, step = [], synthesize._solve_group, synthesize.rate_step
 
-    def attempt(step):
-        tried.append(step)
-        return f"plans at {step}", curve[step]
+    def recorded(task, rngs, dearer):
+        calls.append(([plan is None for plan in task.earlier], solve(task, rngs, dearer)))
+        return calls[-1][1]
 
-    assert _ration(attempt, 23, SynthesisParams()) == "plans at 27"
-    assert tried == [23, 29, 26, 27]
+    monkeypatch.setattr(synthesize, "rate_step", lambda *args: step(*args) - 8)
+    monkeypatch.setattr(synthesize, "_solve_group", recorded)
+    monkeypatch.setattr(synthesize, "_repair_replays", lambda *args: args[-1])
+    plans = plan_template(layer, tpl, instances(8, length, target), Settings(1.0, 0.01, 0, fps))
+    aim = (params.max_rate - params.rate_headroom / 2) * length / fps / 60
+    first = calls[0][1]  # the first group's first plans
+    over = [plan.jumps.size > aim for plan in first]
+    assert any(over) and not all(over) and len(calls) > len(layer.groups)
+    assert calls[1][0] == over  # planned again from scratch: those over the aim alone
+    for groups, before, again in zip(plans, first, over, strict=True):
+        if again:
+            assert groups[0].dearer > before.dearer
+        else:  # kept, but where the global pass moved it
+            assert (groups[0].frames == before.frames).mean() > 0.5
+    assert max(_rate(plans, fps, length)) <= params.max_rate
 
 
 @pytest.mark.parametrize("seed", [5, 6, 7, 8])

@@ -315,81 +315,86 @@ class _GroupTask:
     settings: Settings
     earlier: list[GroupPlan | None]  # an edit's plans (None: an instance planned anew)
     changed: np.ndarray  # (N, L) bool: the frames whose constraint an edit changed
-    active: np.ndarray  # (N, L) bool: the frames it re-solves (widened in place)
+    active: np.ndarray  # (N, L) bool: the frames that may change (widened in place): an
+    # edit re-solves them where changed, else only the global pass may move them
     repeat: float  # the cost of replaying a frame, per output frame
 
 
 def _plan_group(task: _GroupTask, rngs: list[np.random.Generator]) -> list[GroupPlan]:
     """One group's plans for every instance, with its transitions as much dearer than the
     scene's as keeping to max_rate transitions a minute asks."""
-    dearer = {plan.dearer for plan in task.earlier if plan is not None}
-    if dearer:  # an edit: from the costs the earlier run planned with (the dearest, where
-        # an earlier edit made some dearer)
-        return _edit_within_rate(task, rngs, max(dearer))
+    planned_with = {plan.dearer for plan in task.earlier if plan is not None}
+    if planned_with:  # an edit: from the costs the earlier run planned with (the dearest,
+        # where an earlier edit made some dearer)
+        return _edit_within_rate(task, rngs, max(planned_with))
     costs, settings = task.costs, task.settings
     params = settings.params
     step = rate_step(costs, task.edges, settings, params.max_rate - params.rate_headroom)
-
-    def attempt(k: int) -> tuple[list[GroupPlan], float]:
-        plans = _solve_group(task, copy.deepcopy(rngs), 2.0 ** (k / STEPS_PER_OCTAVE))
-        return plans, _rate(plans, costs, settings)
-
-    return _ration(attempt, step, params)
-
-
-def _ration(attempt, step: int, params: SynthesisParams):
-    """attempt(k)'s plans at the step k the rate asks for, starting from `step`.
-
-    Repeats and neighbours broken up in the global pass add transitions the single walks
-    that set the first step do not make: where the plans still run over max_rate, plan
-    again with transitions dearer by a secant step on log rate against log cost (the rate
-    falls about as cost^-slope; the first step guesses the slope). Where the last step
-    landed well under the rate, bisect back toward the one that ran over: every
-    transition the rate allows and a walk leaves unspent is constraint it does not
-    follow. attempt(k) returns the plans with transitions 2^(k/STEPS_PER_OCTAVE) times
-    dearer and their rate."""
-    aim, slope, last, over = params.max_rate - params.rate_headroom / 2, 0.5, None, None
-    for _ in range(RATE_REPLANS + 1):
-        plans, rate = attempt(step)
-        if rate <= params.max_rate:
-            break
-        following, slope = _secant(step, rate, aim, last, slope)
-        last = over = step, rate
-        step = following
-    for _ in range(BISECTIONS):
-        if not (over and step - over[0] > 1 and rate < params.max_rate - params.rate_headroom):
-            break
-        middle = (over[0] + step) // 2
-        closer, closer_rate = attempt(middle)
-        if closer_rate <= params.max_rate:
-            plans, rate, step = closer, closer_rate, middle
-        else:
-            over = middle, closer_rate
-    return plans
+    dearer = 2.0 ** (step / STEPS_PER_OCTAVE)
+    plans = _solve_group(task, copy.deepcopy(rngs), dearer)  # (each try draws as the first)
+    if _rate(plans, costs, settings) <= params.max_rate:
+        return plans
+    # Repeats and neighbours broken up in the global pass add transitions the single walks
+    # that set the step do not make: the instances over the aim are planned again, against
+    # the others' walks, with dearer transitions (the fewer re-solved, the less it costs).
+    # The global pass may also move those that count one of them as a neighbour: only they
+    # see where it plays what they play.
+    aim = (params.max_rate - params.rate_headroom / 2) * _minutes(costs, settings)
+    over = np.array([plan.jumps.size > aim for plan in plans])
+    near = over | over[task.neighbours].any(axis=1)
+    length = costs.constraint.shape[1]
+    again = dataclasses.replace(
+        task,
+        earlier=[None if o else plan for o, plan in zip(over, plans, strict=True)],
+        changed=np.repeat(over[:, None], length, axis=1),
+        active=np.repeat(near[:, None], length, axis=1),
+    )
+    return _keep_to_rate(again, rngs, plans, dearer)
 
 
 def _edit_within_rate(task: _GroupTask, rngs, dearer: float) -> list[GroupPlan]:
-    """An edit's plans with the earlier run's transition costs; where they take the group
-    over max_rate, the re-solved frames again with dearer transitions. The rest of every
-    walk is frozen, so the steps are secant steps on the transitions inside the active
-    frames (log count against log cost, as a fresh plan takes on the whole walk), aimed at
-    what leaves the group rate_headroom / 2 under max_rate."""
+    """An edit's plans with the earlier run's transition costs, kept to the rate."""
+    draws = copy.deepcopy(rngs)  # every try draws its spread of costs as the first did
+    return _keep_to_rate(task, draws, _solve_group(task, rngs, dearer), dearer)
+
+
+def _keep_to_rate(task: _GroupTask, draws, plans, dearer: float) -> list[GroupPlan]:
+    """The plans, or where they take the group over max_rate, the task's active frames
+    solved again with dearer transitions. The rest of every walk is frozen, so the steps
+    are secant steps on the transitions inside the active frames (log count against log
+    cost: the count falls about as cost^-slope; the first step guesses the slope), aimed
+    at what leaves the group rate_headroom / 2 under max_rate. Where the last step landed
+    well under the rate, it bisects back toward the one that ran over: every transition
+    the rate allows and a walk leaves unspent is constraint it does not follow."""
     costs, settings, active = task.costs, task.settings, task.active
     params = settings.params
     scale = _minutes(costs, settings) * costs.constraint.shape[0]
     cap, aim = params.max_rate * scale, (params.max_rate - params.rate_headroom / 2) * scale
-    draws = copy.deepcopy(rngs)  # every try draws its spread of costs as the first did
-    plans = _solve_group(task, rngs, dearer)
-    step, slope, last = 0, 0.5, None
+    under = (params.max_rate - params.rate_headroom) * scale
+
+    def solve(step: int) -> tuple[list[GroupPlan], int]:
+        again = _solve_group(task, copy.deepcopy(draws), dearer * 2.0 ** (step / STEPS_PER_OCTAVE))
+        return again, sum(plan.jumps.size for plan in again)
+
+    step, slope, last, over = 0, 0.5, None, None
+    total = sum(plan.jumps.size for plan in plans)
     for _ in range(RATE_REPLANS):
-        total = sum(plan.jumps.size for plan in plans)
         moving = sum(int(active[n, plan.jumps].sum()) for n, plan in enumerate(plans))
         room = aim - (total - moving)
         if total <= cap or room <= 0:  # within the rate, or frozen frames alone run over
             break
         following, slope = _secant(step, moving, room, last, slope)
-        last, step = (step, moving), following
-        plans = _solve_group(task, copy.deepcopy(draws), dearer * 2.0 ** (step / STEPS_PER_OCTAVE))
+        last, over, step = (step, moving), step, following
+        plans, total = solve(step)
+    for _ in range(BISECTIONS):
+        if over is None or step - over <= 1 or total >= under:
+            break
+        middle = (over + step) // 2
+        closer, closer_total = solve(middle)
+        if closer_total <= cap:
+            plans, total, step = closer, closer_total, middle
+        else:
+            over = middle
     return plans
 
 
@@ -424,7 +429,7 @@ def _solve_group(
     starts, open_starts = _starts(costs, edges, rngs, settings.params.start_tolerance)
     unsolved = np.array([plan is None for plan in earlier])
     edited = ~unsolved & changed.any(axis=1)
-    free = _free(active & (unsolved | edited)[:, None], edges.blend)
+    free = _free(active, edges.blend)
 
     walks = np.full((count, length), UNSOLVED, dtype=np.int64)
     jumps: list[np.ndarray] = [np.zeros(0, dtype=np.int64)] * count
