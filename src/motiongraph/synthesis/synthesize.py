@@ -315,8 +315,8 @@ class _GroupTask:
     settings: Settings
     earlier: list[GroupPlan | None]  # an edit's plans (None: an instance planned anew)
     changed: np.ndarray  # (N, L) bool: the frames whose constraint an edit changed
-    active: np.ndarray  # (N, L) bool: the frames that may change (widened in place): an
-    # edit re-solves them where changed, else only the global pass may move them
+    active: np.ndarray  # (N, L) bool: the frames that may change (an edit widens them in
+    # place): re-solved on walks planned anew or edited, else moved by the global pass alone
     repeat: float  # the cost of replaying a frame, per output frame
 
 
