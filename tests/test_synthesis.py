@@ -13,6 +13,7 @@ from motiongraph.synthesis.playback import play, rig, timelines
 from motiongraph.synthesis.search import BLOCKED, best_walks, make_edges
 from motiongraph.synthesis.synthesize import (
     Earlier,
+    GroupPlan,
     Settings,
     feature_spread,
     plan_template,
@@ -176,34 +177,84 @@ def test_transitions_are_rationed_to_the_rate_where_cheap_ones_would_follow_ever
 def test_a_group_over_the_rate_plans_again_only_its_instances_over_the_aim(monkeypatch):
     """Where a group's first plans run over max_rate (here: its transitions at half the
     cost its single walks ask, a gust every few frames), only the instances over the aim
-    are planned again from scratch, with dearer transitions, and the others' walks are
-    kept but for what the global pass moves; the group ends within the rate."""
+    (39 a minute) are planned again from scratch, with dearer transitions; those that list
+    one of them as a neighbour may move in the global pass, the rest keep their walks; the
+    group ends within the rate, and its instances' random streams are not used up (the
+    replay repair draws from them again)."""
     from motiongraph.synthesis import synthesize
 
     tpl, layer = sheet_layer()
     length, fps, params = 240, 24.0, SynthesisParams()
     target = _held(np.random.default_rng(5), length, 6)
-    calls, solve, step = [], synthesize._solve_group, synthesize.rate_step
+    calls, streams = [], []
+    solve, step, plan_group = synthesize._solve_group, synthesize.rate_step, synthesize._plan_group
 
     def recorded(task, rngs, dearer):
-        calls.append(([plan is None for plan in task.earlier], solve(task, rngs, dearer)))
+        calls.append((task, solve(task, rngs, dearer)))
         return calls[-1][1]
+
+    def planned(task, rngs):
+        before = [rng.bit_generator.state for rng in rngs]
+        plans = plan_group(task, rngs)
+        streams.append(before == [rng.bit_generator.state for rng in rngs])
+        return plans
 
     monkeypatch.setattr(synthesize, "rate_step", lambda *args: step(*args) - 8)
     monkeypatch.setattr(synthesize, "_solve_group", recorded)
-    monkeypatch.setattr(synthesize, "_repair_replays", lambda *args: args[-1])
-    plans = plan_template(layer, tpl, instances(8, length, target), Settings(1.0, 0.01, 0, fps))
+    monkeypatch.setattr(synthesize, "_plan_group", planned)
+    insts = instances(8, length, target)
+    plans = plan_template(layer, tpl, insts, Settings(1.0, 0.01, 0, fps))
     aim = (params.max_rate - params.rate_headroom / 2) * length / fps / 60
     first = calls[0][1]  # the first group's first plans
-    over = [plan.jumps.size > aim for plan in first]
-    assert any(over) and not all(over) and len(calls) > len(layer.groups)
-    assert calls[1][0] == over  # planned again from scratch: those over the aim alone
-    for groups, before, again in zip(plans, first, over, strict=True):
-        if again:
+    over = np.array([plan.jumps.size > aim for plan in first])
+    assert over.any() and not over.all() and streams == [True]
+    again = calls[1][0]
+    assert [plan is None for plan in again.earlier] == over.tolist()  # planned from scratch
+    near = over | over[synthesize._neighbours(insts, params.neighbours)].any(axis=1)
+    assert (again.active.any(axis=1) == near).all() and (near & ~over).any()
+    for groups, before, anew, moves in zip(plans, first, over, near, strict=True):
+        if anew:
             assert groups[0].dearer > before.dearer
-        else:  # kept, but where the global pass moved it
-            assert (groups[0].frames == before.frames).mean() > 0.5
+        elif not moves:
+            np.testing.assert_array_equal(groups[0].frames, before.frames)
     assert max(_rate(plans, fps, length)) <= params.max_rate
+
+
+def test_keeping_to_the_rate_steps_dearer_by_secant_and_bisects_back_from_well_under(
+    monkeypatch,
+):
+    """Four walks over 10 s (max_rate 40: 26.7 transitions in all, the aim 26, well under
+    25.3) making 40 transitions: the secant step from 0 lands at 10 (20, well under);
+    halfway back, 5 runs over (28), and halfway again, 7 is within (25)."""
+    from types import SimpleNamespace
+
+    from motiongraph.synthesis import synthesize
+
+    count, length, fps = 4, 240, 24.0
+    curve = {10: 20, 5: 28, 7: 25}
+    tried = []
+
+    def plans_making(total: int, dearer: float) -> list:
+        split = np.array_split(np.arange(total), count)
+        return [
+            GroupPlan(np.zeros(length, int), part + 1, np.ones(part.size), dearer) for part in split
+        ]
+
+    def solve(task, rngs, dearer):
+        step = int(round(8 * np.log2(dearer)))
+        tried.append(step)
+        return plans_making(curve[step], dearer)
+
+    monkeypatch.setattr(synthesize, "_solve_group", solve)
+    task = SimpleNamespace(
+        costs=SimpleNamespace(constraint=np.zeros((count, length, 3))),
+        settings=Settings(1.0, 0.01, 0, fps),
+        earlier=[None] * count,
+        active=np.ones((count, length), bool),
+    )
+    plans = synthesize._keep_to_rate(task, [], plans_making(40, 1.0), 1.0)
+    assert tried == [10, 5, 7]
+    assert sum(plan.jumps.size for plan in plans) == 25
 
 
 @pytest.mark.parametrize("seed", [5, 6, 7, 8])
@@ -287,7 +338,6 @@ def test_playback_is_continuous_and_reports_source_frames():
 
 
 def test_timelines_crossfade_from_a_jump_on():
-    from motiongraph.synthesis.synthesize import GroupPlan
 
     frames = np.r_[np.arange(10, 20), np.arange(50, 60)]
     plan = GroupPlan(frames, np.array([10]), np.array([5]))
@@ -484,7 +534,6 @@ def test_a_later_group_pays_for_replaying_only_where_the_groups_before_it_replay
 
 
 def test_an_output_shorter_than_the_smoothing_reach_plays_its_blends():
-    from motiongraph.synthesis.synthesize import GroupPlan
 
     tpl, layer = sheet_layer()
     length = 12  # fewer frames than projection's corrections are smoothed over
