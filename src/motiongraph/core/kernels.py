@@ -69,7 +69,7 @@ def smooth_rows(values: np.ndarray, passes: int) -> np.ndarray:
     now = np.zeros((values.shape[0] + 4, values.shape[1]), dtype=np.float32)  # two rows of
     now[2:-2] = values  # zeros either end
     out = now.copy()
-    for _ in range(passes):  # (here: looped inside the kernel, LLVM took 4 s to compile it)
+    for _ in range(passes):  # (passes loop here: inside the kernel, LLVM took 4 s on them)
         _smooth_pass(now, out)
         now, out = out, now
     return now[2:-2].copy()
