@@ -321,7 +321,7 @@ def test_a_worker_serving_two_runs_keeps_them_apart():
 
     cache, first = PlaybackCache(), playback("run-a")
     assert cache.playback(first) is first
-    assert cache.playback(playback("run-a")) is first  # the copy holding its crossfades
+    assert cache.playback(playback("run-a")) is first  # the copy holding its poses
     other = playback("run-b")
     assert cache.playback(other) is other
     again = playback("run-a")

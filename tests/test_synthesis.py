@@ -418,23 +418,32 @@ def test_the_loose_projection_stops_well_inside_a_crack():
             assert stopped["wide"] > (1 + params.crack_slack) * (1 + 3 * params.crack_tolerance) - 1
 
 
-def test_crossfades_prepared_in_one_batch_play_the_same_points():
-    from motiongraph.synthesis.playback import prepare_crossfades
+@pytest.mark.parametrize("groups", [1, 2])
+def test_cached_poses_play_the_same_points(groups):
+    """Projected mixed poses are kept and shared by every instance that plays the same mix,
+    as many as the cap allows: playing from a full cache, a cache the cap keeps small or
+    none at all gives the same points to the bit."""
+    from motiongraph.synthesis.params import PlaybackParams
 
-    tpl, layer = sheet_layer()
+    tpl, _ = sheet_layer()
+    # One group mixes poses in its crossfades only; two mix them along their border too.
+    layer = analyze(type(tpl)(**{**tpl.__dict__, "vertex_groups": groups}))
+    assert layer.group_count == groups
     insts = instances(4, 150, np.tile([0.5, 0, 0], (150, 1)))
     plans = plan_template(layer, tpl, insts, Settings(1.0, 0.1, 1, 24.0))
-    if layer.group_count != 1:  # prepared crossfades are for one-group templates
-        layer = analyze(type(tpl)(**{**tpl.__dict__, "vertex_groups": 1}))
-        plans = plan_template(layer, tpl, insts, Settings(1.0, 0.1, 1, 24.0))
-    one_by_one, batched = rig(tpl, layer), rig(tpl, layer)
-    prepare_crossfades(tpl, layer, plans, batched)
-    assert batched.crossfades  # the instances take transitions, and they were projected
-    for inst, plan in zip(insts, plans, strict=True):
-        a = play(inst.name, tpl, layer, plan, one_by_one).points
-        b = play(inst.name, tpl, layer, plan, batched).points
-        np.testing.assert_array_equal(a, b)
-    assert batched.crossfades.keys() == one_by_one.crossfades.keys()
+    pose_mb = tpl.vertex_count * 3 * 4 / 1e6
+    shared, small, none = (
+        rig(tpl, layer, PlaybackParams(cached_poses_mb=mb)) for mb in (32.0, 5 * pose_mb, 0.0)
+    )
+    first = [play(inst.name, tpl, layer, plan, shared).points for inst, plan in zip(insts, plans)]
+    kept = dict(shared.poses)
+    assert len(kept) > 5  # the instances mix, and their poses were kept
+    for inst, plan, points in zip(insts, plans, first, strict=True):
+        for cached in (shared, small, none):
+            again = play(inst.name, tpl, layer, plan, cached).points
+            np.testing.assert_array_equal(again, points)
+    assert shared.poses.keys() == kept.keys()  # the second playing found every pose kept
+    assert len(small.poses) == 5 and not none.poses
 
 
 def test_a_span_plays_what_the_whole_output_plays():

@@ -196,7 +196,7 @@ def compose_command(
     from motiongraph.compose.cache import PlaybackCache
     from motiongraph.compose.compose_stage import compose_stage
 
-    cache = PlaybackCache()  # a --watch recompose replays the crossfades it knows
+    cache = PlaybackCache()  # a --watch recompose replays the poses it knows
 
     def run(fresh: bool = fresh) -> str:
         result = compose_stage(

@@ -1,9 +1,10 @@
 """What a process keeps between the chunks and runs it composes: rigs and shared data.
 
-A Rig holds the crossfades it has projected, so the chunks of a run that play the same
-transitions project each once. The cache is explicit: compose_stage takes one (the
-command line's --watch passes the same one to every run, so a recompose replays known
-transitions for free), and each worker process holds one made by the pool's initializer.
+A Rig holds the mixed poses it has projected (up to PlaybackParams.cached_poses_mb), so
+the chunks of a run that play the same mix project it once. The cache is explicit:
+compose_stage takes one (the command line's --watch passes the same one to every run, so a
+recompose replays known mixes for free), and each worker process holds one made by the
+pool's initializer.
 """
 
 from __future__ import annotations
@@ -42,7 +43,7 @@ class PlaybackCache:
 
     def playback(self, sent: Playback) -> Playback:
         """The run's shared data as this process first received it: every task brings a
-        copy, but the first one's rigs hold the crossfades this process has projected."""
+        copy, but the first one's rigs hold the poses this process has projected."""
         if self._playback is None or self._playback.run != sent.run:
             self._playback = sent
         return self._playback

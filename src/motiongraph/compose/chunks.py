@@ -17,7 +17,7 @@ from motiongraph.analysis import MotionGraphLayer
 from motiongraph.compose.executor import Workers, task_threads, worker_cache
 from motiongraph.core.stage_data import Template
 from motiongraph.scene import Instance
-from motiongraph.synthesis.playback import Rig, play, prepare_crossfades
+from motiongraph.synthesis.playback import Rig, play
 from motiongraph.synthesis.synthesize import GroupPlan
 from motiongraph.usd.write import link_file, write_chunk
 
@@ -32,7 +32,7 @@ class Playback:
     run: str  # a token for the run: a worker that served an earlier run starts afresh
     templates: dict[str, Template]
     layers: dict[str, MotionGraphLayer]
-    rigs: dict[str, Rig]  # with their caches of crossfades, filled as chunks play
+    rigs: dict[str, Rig]  # with their caches of projected poses, filled as chunks play
     template_types: dict[str, str]
     times: np.ndarray
     up_axis: str
@@ -117,14 +117,6 @@ def write_job(job: ChunkJob, shared: Playback) -> int:
     """Play back one chunk's instances and write its layer; returns its bytes."""
     if job.same_as is not None:
         return link_file(job.same_as, job.path)
-    for path in {inst.template for inst in job.instances}:
-        whole = [
-            plan
-            for inst, plan in zip(job.instances, job.plans, strict=True)
-            if inst.template == path and inst.name not in job.copies
-        ]
-        template, layer = shared.templates[path], shared.layers[path]
-        prepare_crossfades(template, layer, whole, shared.rigs[path])
     motions = [
         None
         if inst.name in job.copies and inst.name not in job.spans

@@ -67,8 +67,8 @@ def compose_stage(
     Templates are planned and chunks written in `workers` spawned processes, or through
     `executor` when given (any concurrent.futures.Executor; the caller owns it); the result
     is the same, as it is on the Dask cluster whose scheduler is at `scheduler`
-    (tcp://HOST:PORT; see cluster.py). `cache` keeps rigs and their crossfades between runs
-    in this process."""
+    (tcp://HOST:PORT; see cluster.py). `cache` keeps rigs and their projected poses between
+    runs in this process."""
     request = _request(file, output, frames, seed, workers, fresh, command, overwrite)
     if scheduler is not None:
         check_scheduler(scheduler)

@@ -56,6 +56,7 @@ class PlaybackParams:
     correction_passes: int = 5  # temporal smoothing of edge projection's corrections...
     correction_rounds: int = 4  # ...in this many rounds
     guard_rounds: int = 14  # ...in rounds of projection and pop smoothing, each on what still pops
+    cached_poses_mb: float = 32.0  # projected mixed poses a rig keeps for its duplicates
 
     def __post_init__(self) -> None:
         check_non_negative(self)

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import cached_property
+from itertools import islice
 
 import numpy as np
 from scipy import ndimage, sparse
@@ -43,9 +44,15 @@ class Rig:
     colours: tuple[np.ndarray, ...]  # the edges in classes that share no vertex
     share: np.ndarray  # (E,) the part of an edge's correction each movable end takes
     params: PlaybackParams
-    # Projected crossfade poses of a one-group template, by (from, toward, weight): every
-    # duplicate that takes the same transition shares them.
-    crossfades: dict = field(default_factory=dict, compare=False)
+    # Projected mixed poses by what they mix (_mix_keys): every duplicate that plays the same
+    # mix shares them, up to params.cached_poses_mb of them.
+    poses: dict = field(default_factory=dict, compare=False)
+
+    @property
+    def pose_room(self) -> int:
+        """How many more projected poses the cache may hold."""
+        size = max(1, self.movable.size * 3 * 4)  # float32 points
+        return max(0, int(self.params.cached_poses_mb * 1e6) // size - len(self.poses))
 
     @cached_property
     def projection(self) -> tuple[np.ndarray, ...]:
@@ -188,9 +195,9 @@ def _play(name, template, layer, walks, lines, rig: Rig) -> Motion:
     }
     source_frames = np.zeros((length, layer.group_count), dtype=np.int32)
     mixed = np.zeros(length, dtype=bool)  # frames that are not one source frame
+    # A still group's loop (last frame -> first) blends from past the clip's end: hold.
+    lines = [(np.minimum(source, template.frame_count - 1), *rest) for source, *rest in lines]
     for g, (source, toward, w) in enumerate(lines):
-        # A still group's loop (last frame -> first) blends from past the clip's end: hold.
-        source = np.minimum(source, template.frame_count - 1)
         mixed |= w < 1
         if g:
             mixed |= walks[g] != walks[0]
@@ -207,10 +214,7 @@ def _play(name, template, layer, walks, lines, rig: Rig) -> Motion:
             extra[data.name][mixed] = values / np.where(size > 0, size, 1.0)
     if mixed.any() and rig.edges.size:
         before = points.copy()
-        if len(walks) == 1:
-            _project_crossfades(points, np.flatnonzero(mixed), lines[0], rig)
-        else:
-            points[mixed] = project_edges(points[mixed], rig)
+        _project_mixes(points, np.flatnonzero(mixed), lines, rig)
         # Projection corrects each frame alone, and its corrections jump from frame to
         # frame where the mixed poses fold differently: smoothed over time, they do not pop
         # but leave edges a little out of range, so they are made again from there (each
@@ -279,43 +283,33 @@ def _mix_into(out, values, element_weights, source, toward, w) -> None:
     )
 
 
-def prepare_crossfades(
-    template: Template, layer: MotionGraphLayer, plans: list[list[GroupPlan]], rig: Rig
-) -> None:
-    """Project in one batch the crossfades that these instances of a one-group template will
-    play and the rig has not cached: one call over many frames costs far fewer numpy calls
-    than one per instance, and a frame's projection does not depend on its batch."""
-    if layer.group_count != 1 or rig.edges.size == 0:
-        return
-    poses: dict[tuple, tuple[int, int, float]] = {}
-    for plan in plans:
-        source, toward, weight = timelines(plan[0])
-        held = np.minimum(source, template.frame_count - 1)  # as _play holds a still loop
-        for u in np.flatnonzero(weight < 1):
-            key = _crossfade_key(source[u], toward[u], weight[u])
-            if key not in rig.crossfades:
-                poses.setdefault(key, (int(held[u]), int(toward[u]), float(weight[u])))
-    if not poses:
-        return
-    source, toward, weight = (np.array(column) for column in zip(*poses.values(), strict=True))
-    batch = np.zeros((len(poses), template.vertex_count, 3), dtype=np.float32)
-    _mix_into(batch, template.points, rig.weights[:, 0], source, toward, weight)  # as _play
-    rig.crossfades.update(zip(poses, project_edges(batch, rig), strict=True))
-
-
-def _crossfade_key(source, toward, weight) -> tuple[int, int, float]:
-    return int(source), int(toward), round(float(weight), 6)
-
-
-def _project_crossfades(points, frames, lines, rig: Rig) -> None:
-    """Project the crossfade frames of a one-group instance, through the rig's cache."""
-    source, toward, weight = lines
-    keys = [_crossfade_key(source[u], toward[u], weight[u]) for u in frames]
-    missing = {key: u for key, u in zip(keys, frames, strict=True) if key not in rig.crossfades}
+def _project_mixes(points, frames, lines, rig: Rig) -> None:
+    """Project these mixed frames in place, through the rig's cache of poses: a frame's
+    projection depends on its pose alone, and equal keys mix equal poses."""
+    keys = _mix_keys(lines, frames)
+    missing: dict[bytes, int] = {}
+    for key, u in zip(keys, frames, strict=True):
+        if key not in rig.poses:
+            missing.setdefault(key, u)
+    made = {}
     if missing:
         done = project_edges(points[list(missing.values())], rig)
-        rig.crossfades.update(zip(missing, done, strict=True))
-    points[frames] = np.stack([rig.crossfades[key] for key in keys])
+        made = dict(zip(missing, done, strict=True))
+    points[frames] = np.stack([rig.poses.get(key, made.get(key)) for key in keys])
+    # Copies: a pose kept must not hold its whole batch in memory.
+    rig.poses.update((key, pose.copy()) for key, pose in islice(made.items(), rig.pose_room))
+
+
+def _mix_keys(lines, frames: np.ndarray) -> list[bytes]:
+    """For each of these output frames, what its pose mixes: per group the frame played
+    toward, the frame blended from (-1 outside a blend, where it takes no part) and the
+    weight; as bytes, for a dict."""
+    columns = []
+    for source, toward, weight in lines:
+        blending = weight[frames] < 1
+        columns += [toward[frames], np.where(blending, source[frames], -1), weight[frames]]
+    keys = np.ascontiguousarray(np.stack(columns, axis=1), dtype=np.float64)
+    return keys.view(np.dtype((np.void, keys.shape[1] * 8))).ravel().tolist()
 
 
 def project_edges(points: np.ndarray, rig: Rig, loose: bool = False) -> np.ndarray:
