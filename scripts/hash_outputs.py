@@ -1,6 +1,6 @@
 """Compose every sample stage and print one SHA-256 per stage over what it composed.
 
-    python scripts/hash_outputs.py [--frames N] [--workers N] [--stages flag_field,meadow]
+    python scripts/hash_outputs.py [--frames N] [--seed N] [--workers N] [--stages a,b]
     python scripts/hash_outputs.py --file ../shared/realclips/dev_flags.usda
 
 Each stage under sample_stages/ is composed by the `motiongraph compose` command (the
@@ -27,11 +27,14 @@ ROOT = Path(__file__).resolve().parent.parent
 INSTANCES = "/MotionGraph/Instances"
 
 
-def compose(stage_file: Path, output: Path, frames: int | None, workers: int) -> None:
+def compose(
+    stage_file: Path, output: Path, frames: int | None, seed: int | None, workers: int
+) -> None:
     command = Path(sys.executable).with_name("motiongraph")
     args = [str(command), "compose", str(stage_file), "-o", str(output), "-q"]
-    if frames is not None:
-        args += ["--frames", str(frames)]
+    for option, value in (("--frames", frames), ("--seed", seed)):
+        if value is not None:
+            args += [option, str(value)]
     args += ["--workers", str(workers)]
     subprocess.run(args, check=True)
 
@@ -79,6 +82,7 @@ def hash_output(output: Path) -> tuple[str, str, int, int]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=None)
+    parser.add_argument("--seed", type=int, default=None, help="default: each stage's own")
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--stages", default="", help="comma-separated folder names")
     parser.add_argument("--file", action="append", default=[], help="any stage (repeatable)")
@@ -92,7 +96,7 @@ def main() -> None:
         for stage_file in files:
             name = stage_file.stem
             output = Path(folder) / name / f"{name}.usda"
-            compose(stage_file, output, args.frames, args.workers)
+            compose(stage_file, output, args.frames, args.seed, args.workers)
             main_hash, every_hash, prims, times = hash_output(output)
             print(f"{name} prims={prims} times={times} points={main_hash} all={every_hash}")
             sys.stdout.flush()

@@ -435,7 +435,10 @@ def test_cached_poses_play_the_same_points(groups):
     shared, small, none = (
         rig(tpl, layer, PlaybackParams(cached_poses_mb=mb)) for mb in (32.0, 5 * pose_mb, 0.0)
     )
-    first = [play(inst.name, tpl, layer, plan, shared).points for inst, plan in zip(insts, plans)]
+    first = [
+        play(inst.name, tpl, layer, plan, shared).points
+        for inst, plan in zip(insts, plans, strict=True)
+    ]
     kept = dict(shared.poses)
     assert len(kept) > 5  # the instances mix, and their poses were kept
     for inst, plan, points in zip(insts, plans, first, strict=True):
