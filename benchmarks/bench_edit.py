@@ -126,7 +126,7 @@ def main() -> None:
         names = ("incremental cold", "incremental warm", "fresh cold", "fresh warm")
         times: dict[str, list[float]] = {name: [] for name in names}
         results = {}
-        cache = PlaybackCache()  # rigs and crossfades, as compose --watch keeps them
+        cache = PlaybackCache()  # rigs and their projected poses, as --watch keeps them
         for _ in range(args.rounds):
             for kind in ("cold", "warm"):
                 set_last_key(file, original)

@@ -1,6 +1,7 @@
 """Synthesis: exact best walks, plans that follow constraints and differ, smooth playback."""
 
 import dataclasses
+import pickle
 
 import numpy as np
 import pytest
@@ -419,34 +420,51 @@ def test_the_loose_projection_stops_well_inside_a_crack():
 
 
 @pytest.mark.parametrize("groups", [1, 2])
-def test_cached_poses_play_the_same_points(groups):
+def test_cached_poses_play_the_same_points(groups, monkeypatch):
     """Projected mixed poses are kept and shared by every instance that plays the same mix,
-    as many as the cap allows: playing from a full cache, a cache the cap keeps small or
-    none at all gives the same points to the bit."""
+    as many as the cap allows: playing from a full cache, a small one or none gives the
+    points that projecting every mixed frame anew gives, to the bit."""
+    from motiongraph.synthesis import playback
     from motiongraph.synthesis.params import PlaybackParams
 
     tpl, _ = sheet_layer()
     # One group mixes poses in its crossfades only; two mix them along their border too.
     layer = analyze(type(tpl)(**{**tpl.__dict__, "vertex_groups": groups}))
     assert layer.group_count == groups
-    insts = instances(4, 150, np.tile([0.5, 0, 0], (150, 1)))
+    insts = instances(5, 150, np.tile([0.5, 0, 0], (150, 1)))
     plans = plan_template(layer, tpl, insts, Settings(1.0, 0.1, 1, 24.0))
-    pose_mb = tpl.vertex_count * 3 * 4 / 1e6
-    shared, small, none = (
-        rig(tpl, layer, PlaybackParams(cached_poses_mb=mb)) for mb in (32.0, 5 * pose_mb, 0.0)
-    )
-    first = [
-        play(inst.name, tpl, layer, plan, shared).points
-        for inst, plan in zip(insts, plans, strict=True)
+    # The last loops from the clip's last frame to its first: that crossfade holds the
+    # last frame (it blends from past the clip's end).
+    loop = np.arange(150) + tpl.frame_count - 3
+    plans[-1] = [
+        GroupPlan((loop + g) % tpl.frame_count, np.array([3 - g]), np.array([3]))
+        for g in range(groups)
     ]
-    kept = dict(shared.poses)
-    assert len(kept) > 5  # the instances mix, and their poses were kept
-    for inst, plan, points in zip(insts, plans, first, strict=True):
-        for cached in (shared, small, none):
-            again = play(inst.name, tpl, layer, plan, cached).points
-            np.testing.assert_array_equal(again, points)
-    assert shared.poses.keys() == kept.keys()  # the second playing found every pose kept
-    assert len(small.poses) == 5 and not none.poses
+
+    def play_all(shared):
+        return [
+            play(i.name, tpl, layer, p, shared).points for i, p in zip(insts, plans, strict=True)
+        ]
+
+    def anew(points, frames, lines, rig):  # the reference: every mixed frame projected anew
+        points[frames] = playback.project_edges(points[frames], rig)
+
+    with monkeypatch.context() as patched:
+        patched.setattr(playback, "_project_mixes", anew)
+        reference = play_all(rig(tpl, layer))
+    shared = rig(tpl, layer)
+    size = shared.pose_bytes / 1e6
+    small, none = (rig(tpl, layer, PlaybackParams(cached_poses_mb=mb)) for mb in (5.5 * size, 0))
+    for cached in (shared, shared, small, none):  # shared: filling it, then from it
+        for points, expected in zip(play_all(cached), reference, strict=True):
+            np.testing.assert_array_equal(points, expected)
+    assert len(shared.poses) > 5 and len(small.poses) == 5 and not none.poses
+    assert not pickle.loads(pickle.dumps(shared)).poses  # a worker's rig comes without
+    assert all(pose.base is None for pose in shared.poses.values())  # not views of a batch
+    poisoned = rig(tpl, layer)  # the poses kept are what is played
+    poisoned.poses.update((key, pose + 1) for key, pose in shared.poses.items())
+    played = zip(play_all(poisoned), reference, strict=True)
+    assert not any(np.array_equal(a, b) for a, b in played)
 
 
 def test_a_span_plays_what_the_whole_output_plays():

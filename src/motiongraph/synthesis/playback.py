@@ -12,6 +12,7 @@ edge back inside the range of lengths it has in the source clip.
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass, field
 from functools import cached_property
 from itertools import islice
@@ -29,6 +30,7 @@ from motiongraph.synthesis.params import PlaybackParams
 from motiongraph.synthesis.synthesize import GroupPlan
 
 KERNEL = np.array([1, 4, 6, 4, 1], dtype=np.float32) / 16
+POSE_OVERHEAD = 512  # bytes a kept pose takes beyond its points: array header, key, dict slot
 
 
 @dataclass(frozen=True)
@@ -45,14 +47,24 @@ class Rig:
     share: np.ndarray  # (E,) the part of an edge's correction each movable end takes
     params: PlaybackParams
     # Projected mixed poses by what they mix (_mix_keys): every duplicate that plays the same
-    # mix shares them, up to params.cached_poses_mb of them.
+    # mix in this process shares them, up to params.cached_poses_mb of them.
     poses: dict = field(default_factory=dict, compare=False)
+
+    def __getstate__(self) -> dict:
+        # A rig sent to a worker travels without its poses: they are this process's cache.
+        return {**self.__dict__, "poses": {}}
+
+    @property
+    def pose_bytes(self) -> int:
+        """The memory one kept pose takes: its float32 points, and about POSE_OVERHEAD."""
+        return self.movable.size * 3 * 4 + POSE_OVERHEAD
 
     @property
     def pose_room(self) -> int:
-        """How many more projected poses the cache may hold."""
-        size = max(1, self.movable.size * 3 * 4)  # float32 points
-        return max(0, int(self.params.cached_poses_mb * 1e6) // size - len(self.poses))
+        """How many more projected poses the cache may hold. (Threads playing on one rig
+        may each fill it up to the cap at once: memory, not the output, can overshoot.)"""
+        kept = min(self.params.cached_poses_mb * 1e6 / self.pose_bytes, sys.maxsize)
+        return max(0, int(kept) - len(self.poses))
 
     @cached_property
     def projection(self) -> tuple[np.ndarray, ...]:
@@ -295,7 +307,7 @@ def _project_mixes(points, frames, lines, rig: Rig) -> None:
     if missing:
         done = project_edges(points[list(missing.values())], rig)
         made = dict(zip(missing, done, strict=True))
-    points[frames] = np.stack([rig.poses.get(key, made.get(key)) for key in keys])
+    points[frames] = np.stack([made[key] if key in made else rig.poses[key] for key in keys])
     # Copies: a pose kept must not hold its whole batch in memory.
     rig.poses.update((key, pose.copy()) for key, pose in islice(made.items(), rig.pose_room))
 
