@@ -9,7 +9,13 @@ from numba import get_num_threads, set_num_threads
 from scipy import ndimage
 
 from motiongraph.compose.executor import task_threads, workers
-from motiongraph.core.kernels import frame_mismatches, mix_into, project_frames, smooth_rows
+from motiongraph.core.kernels import (
+    RELAXED_UNTIL,
+    frame_mismatches,
+    mix_into,
+    project_frames,
+    smooth_rows,
+)
 
 KERNEL = np.array([1, 4, 6, 4, 1], dtype=np.float32) / 16
 
@@ -63,8 +69,12 @@ def test_mix_equals_the_blend_formula():
     assert out.tobytes() == expected.tobytes()
 
 
-def reference_projection(frame, starts, stops, shortest, longest, share, movable, passes, tol):
-    """Gauss-Seidel projection of one frame in float32 scalars, every edge every pass."""
+def reference_projection(
+    frame, starts, stops, shortest, longest, share, movable, passes, tol, relaxation
+):
+    """Over-relaxed Gauss-Seidel projection of one frame in float32 scalars, every edge
+    every pass: relaxed passes until within RELAXED_UNTIL tolerances, then plain ones."""
+    over = np.float32(relaxation)
     for _ in range(passes):
         worst = 0.0
         for e in range(starts.size):
@@ -74,15 +84,19 @@ def reference_projection(frame, starts, stops, shortest, longest, share, movable
             clipped = min(max(length, shortest[e]), longest[e])
             excess = (length - clipped) / max(length, np.float32(1e-12))
             worst = max(worst, abs(excess))
-            fix = excess * share[e]
+            fix = excess * share[e] * over
             frame[i] += fix * movable[i] * d
             frame[j] -= fix * movable[j] * d
-        if worst <= tol:
+        if worst <= tol and over == 1:
             break
+        if worst <= RELAXED_UNTIL * tol:
+            over = np.float32(1)
 
 
-def test_projection_equals_its_plain_definition():
-    """The kernel skips edges well inside their range; that must change nothing."""
+@pytest.mark.parametrize("relaxation", [1.0, 1.5])
+def test_projection_equals_its_plain_definition(relaxation):
+    """The kernel skips edges well inside their range; that must change nothing. Relaxed
+    or not, it ends a frame only with every edge within tolerance of its range."""
     rng = np.random.default_rng(5)
     vertices, edges = 12, 30
     pairs = np.array([rng.choice(vertices, 2, replace=False) for _ in range(edges)])
@@ -94,7 +108,8 @@ def test_projection_equals_its_plain_definition():
     movable[0] = 0
     frames = (base + rng.normal(0, 0.05, (6, vertices, 3))).astype(np.float32)
     frames[0] = base  # every edge inside its range: nothing moves
-    args = (pairs[:, 0].copy(), pairs[:, 1].copy(), shortest, longest, share, movable, 50, 0.005)
+    args = (pairs[:, 0].copy(), pairs[:, 1].copy(), shortest, longest, share, movable, 200, 0.005)
+    args += (relaxation,)
     out = frames.copy()
     project_frames(out, *args)
     for k, frame in enumerate(frames.copy()):
@@ -102,6 +117,9 @@ def test_projection_equals_its_plain_definition():
         assert out[k].tobytes() == frame.tobytes()
     assert out[0].tobytes() == base.tobytes()
     assert not np.array_equal(out[1:], frames[1:])
+    length = np.linalg.norm(out[:, pairs[:, 1]] - out[:, pairs[:, 0]], axis=2)
+    # (a later edge's correction may move an earlier one by as much again)
+    assert (length >= shortest * 0.99).all() and (length <= longest * 1.01).all()
 
 
 def threads_in_a_task() -> int:

@@ -582,6 +582,8 @@ def test_method_parameters_are_checked_and_used():
         SynthesisParams(repeat_penalty=-1)
     with pytest.raises(TypeError, match="'pop_passes' parameter must be an int >= 0"):
         PlaybackParams(pop_passes=2.5)
+    with pytest.raises(ValueError, match="'projection_relaxation' parameter must be >= 1 and < 2"):
+        PlaybackParams(projection_relaxation=2.0)
     tpl, layer = sheet_layer()
     length = 200
     target = _features(160)[np.r_[np.arange(120, 20, -1), np.arange(20, 120)]]

@@ -6,6 +6,8 @@ from __future__ import annotations
 import numpy as np
 from numba import config, njit, prange, set_num_threads
 
+RELAXED_UNTIL = 4.0  # project_frames over-relaxes while an edge is this many tolerances out
+
 
 def use_threads(count: int) -> None:
     """Run the parallel kernels that this thread calls on `count` threads (at least one, at
@@ -25,17 +27,24 @@ def project_frames(
     movable: np.ndarray,  # (V,) float32 1 where a vertex moves in the clip, else 0
     passes: int,
     tolerance: float,
+    relaxation: float,  # corrections x this while an edge is far outside its range
 ) -> None:
     """Gauss-Seidel edge projection, frame by frame, until no edge of a frame is more than
     `tolerance` (relative) outside its range or `passes` run out. Edges of one colour class
     share no vertex, so taking them one by one in class order is the same as taking each
-    class at once. Frames run on all cores."""
+    class at once. Frames run on all cores.
+
+    Over-relaxed: while some edge is more than RELAXED_UNTIL x tolerance out, each
+    correction overshoots by `relaxation` (successive over-relaxation: the constraints of a
+    chain of edges settle in about half the passes); then plain passes, and only a plain
+    pass can end a frame, so that every edge is within tolerance when it does."""
     # Squared lengths surely inside each range, past float rounding of the square and sqrt:
     # an edge there would be corrected by exactly nothing.
     inside_low = shortest.astype(np.float64) ** 2 * (1 + 1e-5)
     inside_high = longest.astype(np.float64) ** 2 * (1 - 1e-5)
     for k in prange(points.shape[0]):  # frames are independent
         frame = points[k]
+        over = np.float32(relaxation)
         for _ in range(passes):
             worst = 0.0
             for e in range(starts.size):
@@ -50,7 +59,7 @@ def project_frames(
                 clipped = min(max(length, shortest[e]), longest[e])
                 excess = (length - clipped) / max(length, np.float32(1e-12))
                 worst = max(worst, abs(excess))
-                fix = excess * share[e]
+                fix = excess * share[e] * over
                 move_i, move_j = fix * movable[i], fix * movable[j]
                 frame[i, 0] += move_i * dx
                 frame[i, 1] += move_i * dy
@@ -58,8 +67,10 @@ def project_frames(
                 frame[j, 0] -= move_j * dx
                 frame[j, 1] -= move_j * dy
                 frame[j, 2] -= move_j * dz
-            if worst <= tolerance:
+            if worst <= tolerance and over == 1:
                 break
+            if worst <= RELAXED_UNTIL * tolerance:
+                over = np.float32(1)
 
 
 def smooth_rows(values: np.ndarray, passes: int) -> np.ndarray:

@@ -47,6 +47,7 @@ class PlaybackParams:
 
     border_rings: int = 3  # rings of mesh neighbours over which adjacent groups mix
     projection_passes: int = 200  # edge projection passes per frame, at most
+    projection_relaxation: float = 1.5  # over-relaxed corrections: half the passes
     projection_slack: float = 0.03  # edges kept within 3% of their range in the clip...
     crack_slack: float = 0.045  # ...or 4.5% where that would leave a pop
     projection_tolerance: float = 0.005  # an edge this close to its range counts as inside...
@@ -60,6 +61,11 @@ class PlaybackParams:
 
     def __post_init__(self) -> None:
         check_non_negative(self)
+        if not 1 <= self.projection_relaxation < 2:  # over-relaxation diverges from 2 on
+            raise ValueError(
+                "The 'projection_relaxation' parameter must be >= 1 and < 2. "
+                f"Got {self.projection_relaxation!r} instead."
+            )
 
     @property
     def span_margin(self) -> int:

@@ -342,6 +342,7 @@ def project_edges(points: np.ndarray, rig: Rig, loose: bool = False) -> np.ndarr
         rig.movable,
         rig.params.projection_passes,
         rig.params.crack_tolerance if loose else rig.params.projection_tolerance,
+        rig.params.projection_relaxation,
     )
     return out
 
