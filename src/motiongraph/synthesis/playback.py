@@ -329,7 +329,9 @@ def project_edges(points: np.ndarray, rig: Rig, loose: bool = False) -> np.ndarr
     (projection_slack inside the crack limit; loose: crack_slack, to within the smaller
     crack_tolerance, so that no edge stops past the limit): passes over each frame until
     it no longer breaks it, each correcting one colour class of edges after another, each
-    edge both its ends (pinned vertices stay). points: (K, V, 3); returns a corrected copy."""
+    edge both its ends (pinned vertices stay). points: (K, V, 3); returns a corrected copy.
+    Only the strict projection over-relaxes: the pop guard's loose one moves a few frames a
+    little, where overshooting would only move them more."""
     out = np.array(points, dtype=np.float32, order="C")  # (a copy: points stay apart)
     starts, stops, shortest, longest, share = rig.loose_projection if loose else rig.projection
     project_frames(
@@ -342,7 +344,7 @@ def project_edges(points: np.ndarray, rig: Rig, loose: bool = False) -> np.ndarr
         rig.movable,
         rig.params.projection_passes,
         rig.params.crack_tolerance if loose else rig.params.projection_tolerance,
-        rig.params.projection_relaxation,
+        1.0 if loose else rig.params.projection_relaxation,
     )
     return out
 
