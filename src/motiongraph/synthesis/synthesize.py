@@ -34,6 +34,7 @@ import copy
 import dataclasses
 import hashlib
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -292,14 +293,15 @@ class FrameCosts:
         played = lengths(self.features[np.maximum(walks, 0)] - self.constraint)
         return np.where(walks >= 0, played, 0.0)
 
-    def best_distance(self) -> np.ndarray:
-        """(N, L) the least feature distance over the kept frames."""
-        count, length = self.constraint.shape[:2]
-        batch = max(1, MEMORY_ELEMENTS // (length * self.features.shape[0]))
+    def best_distance(self, frames: np.ndarray) -> np.ndarray:
+        """(N, len(frames)) the least feature distance over the kept frames at these output
+        frames."""
+        wanted = self.constraint[:, frames]
+        batch = max(1, MEMORY_ELEMENTS // (max(frames.size, 1) * self.features.shape[0]))
         return np.concatenate(
             [
-                feature_distance(self.constraint[lo : lo + batch], self.features[self.kept]).min(2)
-                for lo in range(0, count, batch)
+                feature_distance(wanted[lo : lo + batch], self.features[self.kept]).min(2)
+                for lo in range(0, len(wanted), batch)
             ]
         )
 
@@ -318,6 +320,16 @@ class _GroupTask:
     active: np.ndarray  # (N, L) bool: the frames that may change (an edit widens them in
     # place): re-solved on walks planned anew or edited, else moved by the global pass alone
     repeat: float  # the cost of replaying a frame, per output frame
+
+    @cached_property
+    def best(self) -> np.ndarray:
+        """(N, L) the least feature distance at the frames whose constraint an edit changed
+        (0 elsewhere), which its re-solves are judged against: made once, for every rate
+        step."""
+        best = np.zeros(self.changed.shape)
+        frames = np.flatnonzero(self.changed.any(axis=0))
+        best[:, frames] = self.costs.best_distance(frames)
+        return best
 
 
 def _plan_group(task: _GroupTask, rngs: list[np.random.Generator]) -> list[GroupPlan]:
@@ -443,7 +455,7 @@ def _solve_group(
     # neighbours solved before it play (an unsolved walk is far from every frame).
     for members in _colour_classes(neighbours, np.flatnonzero(unsolved)):
         _first_pass(walks, jumps, members, problem, starts)
-    _resolve_edits(walks, jumps, problem, edited, changed, active)
+    _resolve_edits(walks, jumps, problem, task, edited)
     _global_pass(walks, jumps, problem)
     return _plans(walks, jumps, edges, earlier, free, dearer)
 
@@ -517,7 +529,7 @@ def _starts(costs: FrameCosts, edges: Edges, rngs, tolerance: float):
     return starts, open_starts
 
 
-def _resolve_edits(walks, jumps, problem: _Problem, edited, changed, active) -> None:
+def _resolve_edits(walks, jumps, problem: _Problem, task: _GroupTask, edited) -> None:
     """Re-solve each edited walk over each stretch of its free frames. Where it cannot
     close half the gap from its earlier walk to the best frames for its changed constraint
     (its graph needs a longer run-up to get there), the margin is widened. (A later group
@@ -525,7 +537,8 @@ def _resolve_edits(walks, jumps, problem: _Problem, edited, changed, active) -> 
     costs, free, neighbours = problem.costs, problem.free, problem.neighbours
     params = problem.settings.params
     before = costs.distance_played(walks)
-    best = costs.best_distance() if edited.any() else np.zeros(walks.shape)
+    changed, active = task.changed, task.active
+    best = task.best if edited.any() else np.zeros(walks.shape)
     judged = changed & (walks >= 0)  # frames past an earlier end have nothing to compare
     retry, margin = edited.copy(), _margin(problem.settings)
     for widened in range(params.widenings + 1):
