@@ -2,6 +2,8 @@
 of the cores."""
 
 import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -139,3 +141,31 @@ def test_workers_share_the_cores(monkeypatch):
         assert threads_in_a_task() == 1
     finally:
         set_num_threads(before)
+
+
+OPENMP_START = """
+import numba
+import numpy as np
+from motiongraph.core.kernels import frame_mismatches
+points = np.zeros((4, 3, 3), np.float32)
+frame_mismatches(points, np.diff(points, axis=0))  # a parallel kernel: OpenMP starts
+print("layer", numba.threading_layer())
+"""
+
+
+@pytest.mark.parametrize(
+    ("given", "expected"),
+    [(None, "GOMP_SPINCOUNT = '0'"), ("active", "OMP_WAIT_POLICY = 'ACTIVE'")],
+)
+def test_openmp_threads_sleep_while_they_wait_unless_told(given, expected):
+    """The kernels' OpenMP threads sleep as soon as they wait (beside another busy process,
+    spinning ones take its cores; OpenMP's own default spins 300,000 times first), as OpenMP
+    reports when it starts; a user's own wait policy stays."""
+    env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
+    env.update({"OMP_DISPLAY_ENV": "VERBOSE"} | ({"OMP_WAIT_POLICY": given} if given else {}))
+    run = subprocess.run(
+        [sys.executable, "-c", OPENMP_START], env=env, capture_output=True, text=True, check=True
+    )
+    if "layer omp" not in run.stdout:
+        pytest.skip(f"numba runs its kernels on another threading layer: {run.stdout.strip()}")
+    assert expected in run.stderr

@@ -3,8 +3,16 @@ plain arrays out, compiled once per machine (cache=True)."""
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 from numba import config, njit, prange, set_num_threads
+
+# OpenMP's threads spin while they wait for work, by default: beside another busy process
+# they take the cores it needs, and each parallel kernel waits for its slowest thread (a
+# compose took twice as long beside another). Passive threads sleep at once. Set before
+# numba starts its threads, at the first parallel kernel; a user's own setting stays.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 RELAXED_UNTIL = 4.0  # project_frames over-relaxes while an edge is this many tolerances out
 
@@ -12,7 +20,7 @@ RELAXED_UNTIL = 4.0  # project_frames over-relaxes while an edge is this many to
 def use_threads(count: int) -> None:
     """Run the parallel kernels that this thread calls on `count` threads (at least one, at
     most numba's): processes computing side by side should share the cores, since more
-    threads than cores, and OpenMP's idle threads spinning, slow every one of them down."""
+    threads than cores slow every one of them down."""
     set_num_threads(min(max(1, count), config.NUMBA_NUM_THREADS))
 
 
