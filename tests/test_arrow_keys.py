@@ -167,6 +167,9 @@ def test_in_place_writes_into_the_stage(tmp_path):
         (["set", WIND, "--force", "0.8", "0.8", "0"], "--force"),
         (["add", "/Arrows/Gust", "--position", "0", "nan", "0"], "--position"),
         (["set", WIND, "--time", "3"], "--position, --force and --radius"),
+        # What the contract refuses is not written either (validate would reject it):
+        (["set", WIND, "--radius", "1e-9"], f"{WIND}.motionGraph:radius: 1e-09 is not valid"),
+        (["add", "/Arrows/Far", "--position", "2e9", "0", "0"], "/Arrows/Far: its world-space"),
     ],
 )
 def test_errors_are_one_line_naming_the_prim_or_option(scene, capfd, args, named):
@@ -188,6 +191,10 @@ def test_layer_errors(scene, capfd, tmp_path):
     assert run("set", WIND, "--radius", "1", output=other) == 1
     err = capfd.readouterr().err
     assert err.count("\n") == 1 and str(other) in err and str(stage_file) in err
+    package = tmp_path / "edit.usdz"  # USD writes a package only of finished files
+    assert run("set", WIND, "--radius", "1", output=package) == 1
+    err = capfd.readouterr().err
+    assert err.count("\n") == 1 and ".usd, .usda and .usdc" in err and not package.exists()
 
 
 def test_the_edited_layer_composes(scene, tmp_path):

@@ -260,7 +260,7 @@ def test_negative_radius(tmp_path, capfd):
 
     message = inspect_error(broken(tmp_path, edit), capfd)
     assert "/World/Wind.motionGraph:radius: -1 is not valid" in message
-    assert "it must be >= 0" in message
+    assert "it must be 0 or a finite number from 1e-06 to 1e+12" in message
 
 
 # ---------------------------------------------------------------------------- paths
@@ -480,3 +480,55 @@ def test_analyze_on_a_bad_stage_writes_nothing(tmp_path, capfd, edit):
     assert len(err.splitlines()) == 1
     assert not (tmp_path / "out.usdc").exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == inputs
+
+
+# ---------------------------------------------------------------------------- time codes
+
+
+def rated(folder: Path, root_rate: float, inner_rate: float | None = None) -> Path:
+    """A root layer at root_rate time codes per second over make_stage's stage (inner.usda,
+    at inner_rate, or unauthored: 24), which USD rescales by their ratio."""
+    inner = make_stage(folder, name="inner.usda")
+    if inner_rate is not None:
+        layer = Sdf.Layer.FindOrOpen(str(inner))
+        layer.timeCodesPerSecond = inner_rate
+        layer.Save()
+    root = Sdf.Layer.CreateNew(str(folder / "root.usda"))
+    root.subLayerPaths.append("./inner.usda")
+    root.timeCodesPerSecond = root_rate
+    root.Save()
+    return folder / "root.usda"
+
+
+@pytest.mark.parametrize(
+    ("root_rate", "inner_rate", "expected"),
+    [
+        (0.0, None, "root.usda: its timeCodesPerSecond 0 is not valid"),
+        (float("nan"), None, "root.usda: its timeCodesPerSecond nan is not valid"),
+        (24.0, 0.0, "inner.usda: its timeCodesPerSecond 0 is not valid"),
+    ],
+    ids=["zero", "nan", "zero-in-a-sublayer"],
+)
+def test_a_rate_usd_cannot_scale_by_is_one_line(tmp_path, root_rate, inner_rate, expected):
+    """USD never returns from listing time samples it must scale by a zero or NaN rate: the
+    rate is refused first (in a process of its own, so that a hang fails the test)."""
+    file = rated(tmp_path, root_rate, inner_rate)
+    for command in ("inspect", "validate"):
+        done = subprocess.run(
+            [sys.executable, "-m", "motiongraph.cli", command, str(file)],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        assert done.returncode == 1, done.stderr
+        assert "Traceback" not in done.stdout + done.stderr
+        assert expected in done.stdout + done.stderr
+        assert "a finite number > 0" in done.stdout + done.stderr
+
+
+def test_samples_a_rate_apart_say_which_layer_they_come_from(tmp_path, capfd):
+    message = inspect_error(rated(tmp_path, 48.0), capfd)
+    assert f"{SHEET}.points: samples must sit on consecutive integer time codes" in message
+    assert "inner.usda at 24 time codes per second, which USD rescales to the stage's 48" in (
+        message
+    )

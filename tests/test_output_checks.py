@@ -46,6 +46,17 @@ def test_an_output_that_is_not_a_usd_file_name(tmp_path, capfd, no_work, command
 
 
 @pytest.mark.parametrize("command", ["compose", "analyze"])
+def test_a_usdz_output_is_refused_before_any_work(tmp_path, capfd, no_work, command):
+    """USD reads .usdz packages but makes them only of finished files, not as a layer."""
+    file = make_stage(tmp_path)
+    line = error_line(capfd, [command, str(file), "-o", str(tmp_path / "out.usdz")])
+    assert line.startswith(f"motiongraph: error: {tmp_path / 'out.usdz'}: a .usdz package ")
+    assert "valid extensions are .usd, .usda and .usdc" in line
+    assert not (tmp_path / "out.usdz").exists()
+    assert not (tmp_path / "out.usdz.motiongraph").exists()
+
+
+@pytest.mark.parametrize("command", ["compose", "analyze"])
 def test_the_input_as_output(tmp_path, capfd, no_work, command):
     file = make_stage(tmp_path)
     before = file.read_bytes()

@@ -349,6 +349,14 @@ def test_compose_refuses_to_replace_a_layer_it_did_not_write(tmp_path, capsys):
     assert "motiongraph:inputsHash" in replaced.customLayerData
     assert not replaced.GetPrimAtPath("/Precious")
     assert main(args) == 0  # now it is compose's own output: no --overwrite needed
+    composed = victim.read_bytes()
+    assert main(["analyze", str(stage_file), "-o", str(victim), "-q"]) == 1  # nor analyze's
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert line.startswith(f"motiongraph: error: {victim}: exists and is an output of ")
+    assert line.endswith(
+        "not of `motiongraph analyze`; choose another path, or pass --overwrite to replace it"
+    )
+    assert victim.read_bytes() == composed
 
 
 def test_a_file_that_is_not_usd_is_not_replaced_either(tmp_path, capsys):

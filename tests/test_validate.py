@@ -342,8 +342,8 @@ def test_three_independent_problems_are_all_reported(tmp_path, capfd):
     out, err = capfd.readouterr()
     errors = [line for line in out.splitlines() if line.startswith("error: ")]
     assert errors == [
-        "error: /World/Wind.motionGraph:radius: -1 is not valid; it must be >= 0 (0, or a "
-        "finite number from 1e-06 to 1e+12)",
+        "error: /World/Wind.motionGraph:radius: -1 is not valid; it must be 0 or a finite "
+        "number from 1e-06 to 1e+12",
         "error: /World/Scatter.motionGraph:scaleRange: (2, 1) is not a valid range; it needs "
         "0 < min <= max <= 10000",
         "error: /World/Scene.motionGraph:seed: -3 is not valid; it must be an int >= 0",

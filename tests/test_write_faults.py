@@ -26,6 +26,7 @@ from stages import make_stage, points_of
 from motiongraph.cli import main
 from motiongraph.compose import chunks as compose_module
 from motiongraph.compose.compose_stage import compose_stage
+from motiongraph.usd import write
 
 LIMITED = """
 import resource, signal, sys
@@ -172,3 +173,26 @@ def test_a_chunk_that_does_not_read_back_keeps_the_previous_output(
     assert expected in line and line.endswith("the previous output is kept")
     assert snapshot(tmp_path) == before
     assert_whole(out, points)
+
+
+def test_an_old_run_folder_that_cannot_be_removed_is_one_warning(tmp_path, monkeypatch, capfd):
+    """The new output lands; the old run's folder stays, said in one line (not as Python
+    shows a warning), and the next run removes it."""
+    file = make_stage(tmp_path, frames=90)
+    out = tmp_path / "out.usda"
+    compose_stage(file, out)
+    old = {p for p in (tmp_path / "out.usda.motiongraph").iterdir() if p.is_dir()}
+
+    def refuse(folder, *args, **kwargs):
+        raise PermissionError(1, "Operation not permitted", folder)
+
+    monkeypatch.setattr(write.shutil, "rmtree", refuse)
+    capfd.readouterr()
+    assert main(["compose", str(file), "-o", str(out), "-q", "--fresh", "--seed", "3"]) == 0
+    err = capfd.readouterr().err.splitlines()
+    assert len(err) >= 1 and all(line.startswith("motiongraph: warning: ") for line in err), err
+    assert "could not be removed (Operation not permitted)" in err[0]
+    assert old <= {p for p in (tmp_path / "out.usda.motiongraph").iterdir()}
+    monkeypatch.undo()
+    assert main(["compose", str(file), "-o", str(out), "-q", "--fresh", "--seed", "5"]) == 0
+    assert not old & {p for p in (tmp_path / "out.usda.motiongraph").iterdir()}

@@ -98,8 +98,9 @@ def analyze_command(stage: str, output: str, overwrite: bool, quiet: bool) -> No
         stage, output, command=_command_line(), progress=_progress(quiet), overwrite=overwrite
     )
     groups = sum(layer.group_count for layer in result.layers.values())
+    templates = f"{len(result.layers)} template{'s' if len(result.layers) != 1 else ''}"
     click.echo(
-        f"wrote {output}: {len(result.layers)} templates, {groups} vertex groups "
+        f"wrote {output}: {templates}, {groups} vertex groups "
         f"({len(result.reused)} reused) in {result.seconds:.2f} s"
     )
 

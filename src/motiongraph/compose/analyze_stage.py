@@ -42,7 +42,10 @@ def analyze_stage(
     start = time.perf_counter()
     if output is not None:
         check_output_path(os.fspath(output), os.fspath(file))
-        check_replaceable(os.fspath(output), "analyze", ("version",), overwrite, os.fspath(file))
+        # (A compose root records the hash of its inputs: never replaced by a typo.)
+        check_replaceable(
+            os.fspath(output), "analyze", ("version",), overwrite, os.fspath(file), ("inputsHash",)
+        )
     stage = open_stage(file)
     data = read_stage(stage)
     if not data.templates:

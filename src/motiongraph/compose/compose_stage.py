@@ -73,7 +73,10 @@ def compose_stage(
     if scheduler is not None:
         check_scheduler(scheduler)
         if workers != 1 or executor is not None:
-            raise ParameterError("give a scheduler or workers (or an executor), not both")
+            raise ParameterError(
+                "--scheduler and --workers: give one, not both (a cluster's own workers do "
+                "its work; nor an executor beside a scheduler)"
+            )
     # One compose at a time into OUT (compose/output_lock.py).
     with (
         output_lock(request.output),

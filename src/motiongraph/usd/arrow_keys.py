@@ -17,7 +17,8 @@ from pxr import Sdf, Usd, UsdGeom
 
 from motiongraph.core.atomic import atomic_file
 from motiongraph.core.errors import ContractError, ParameterError, StageFileError
-from motiongraph.usd.files import export_quietly, relative_path
+from motiongraph.usd.contract import check_prim, raise_first
+from motiongraph.usd.files import check_usd_name, export_quietly, relative_path
 from motiongraph.usd.metadata import copy_stage_metadata
 from motiongraph.usd.read import LENGTH_TOLERANCE, open_stage
 from motiongraph.usd.tokens import ARROW_TYPE, FORCE, RADIUS
@@ -42,7 +43,7 @@ def add_arrow(
     `time` (or as default values without it); what is not given gets its fallback."""
     path = _prim_path(prim_path)
     _check_values(time, position, force, radius)
-    with _editing(stage_file, layer_file, in_place) as stage:
+    with _editing(stage_file, layer_file, in_place, path) as stage:
         existing = stage.GetPrimAtPath(path)
         if existing:
             raise ContractError(
@@ -76,7 +77,7 @@ def set_arrow(
     keyed."""
     path = _prim_path(prim_path)
     _check_values(time, position, force, radius)
-    with _editing(stage_file, layer_file, in_place) as stage:
+    with _editing(stage_file, layer_file, in_place, path) as stage:
         prim = _arrow(stage, path)
         edits = []
         if position is not None:
@@ -113,7 +114,7 @@ def remove_arrow(
     deactivate the arrow so that it no longer counts."""
     path = _prim_path(prim_path)
     _check_time(time)
-    with _editing(stage_file, layer_file, in_place) as stage:
+    with _editing(stage_file, layer_file, in_place, path) as stage:
         prim = _arrow(stage, path)
         if time is None:
             prim.SetActive(False)
@@ -132,12 +133,16 @@ def remove_arrow(
 
 @contextlib.contextmanager
 def _editing(
-    stage_file: str | os.PathLike, layer_file: str | os.PathLike, in_place: bool
+    stage_file: str | os.PathLike, layer_file: str | os.PathLike, in_place: bool, path: Sdf.Path
 ) -> Iterator[Usd.Stage]:
     """The stage to edit, whose root layer is the edit layer; the layer is written to
-    layer_file when the block completes (and not at all on an error)."""
+    layer_file when the block completes with the arrow at `path` as the contract allows
+    (and not at all on an error)."""
     stage = _edit_stage(os.fspath(stage_file), os.fspath(layer_file), in_place)
     yield stage
+    arrow = stage.GetPrimAtPath(path)
+    if arrow and arrow.IsActive():  # (a deactivated arrow no longer counts)
+        raise_first(check_prim(arrow))
     with atomic_file(layer_file) as temporary:
         export_quietly(stage.GetRootLayer(), temporary, os.fspath(layer_file))
 
@@ -145,6 +150,7 @@ def _editing(
 def _edit_stage(stage_file: str, layer_file: str, in_place: bool) -> Usd.Stage:
     if not os.path.exists(stage_file):
         raise StageFileError(f"{stage_file}: no such file")
+    check_usd_name(layer_file)
     is_stage = os.path.exists(layer_file) and _same_file(layer_file, stage_file)
     if is_stage and not in_place:
         raise ParameterError(
@@ -173,10 +179,6 @@ def _new_layer_stage(input_stage: Usd.Stage, layer_file: str) -> Usd.Stage:
     """A stage over a new, not yet written layer at layer_file that sublayers the input and
     carries its stage metadata."""
     file_format = Sdf.FileFormat.FindByExtension(os.path.splitext(layer_file)[1].lstrip("."))
-    if file_format is None:
-        raise StageFileError(
-            f"{layer_file}: not a USD file name; valid extensions are .usda, .usdc and .usd"
-        )
     source = input_stage.GetRootLayer()
     layer = Sdf.Layer.New(file_format, os.path.abspath(layer_file))
     copy_stage_metadata(input_stage, layer)

@@ -103,7 +103,7 @@ def float_range(low: float, high: float, above: bool = False, zero: bool = False
         if (math.isfinite(number) and inside) or (zero and number == 0):
             return None
         if zero:
-            bound = f">= 0 (0, or a finite number from {low:g} to {high:g})"
+            bound = f"0 or a finite number from {low:g} to {high:g}"
         else:
             bound = f"{'>' if above else '>='} {low:g} and <= {high:g}, and finite"
         return f"{_number(value)}{at} is not valid; it must be {bound}"
@@ -265,7 +265,7 @@ def check_metadata(stage: Usd.Stage) -> list[Problem]:
         problems.append(Problem(where, "", f"its {key} {message}"))
 
     rate = stage.GetTimeCodesPerSecond()
-    if not (math.isfinite(rate) and rate > 0):
+    if not valid_rate(rate):
         bad("timeCodesPerSecond", f"{rate:g} is not valid; it must be a finite number > 0")
     for key, value in (
         ("startTimeCode", stage.GetStartTimeCode()),
@@ -281,6 +281,10 @@ def check_metadata(stage: Usd.Stage) -> list[Problem]:
         if not (isinstance(meters, float) and math.isfinite(meters) and meters > 0):
             bad("metersPerUnit", f"{meters!r} is not valid; it must be a finite number > 0")
     return problems
+
+
+def valid_rate(rate: float) -> bool:
+    return math.isfinite(rate) and rate > 0
 
 
 def check_length(length: int, where: str) -> None:

@@ -20,7 +20,7 @@ def check_output_path(output: str, input_file: str | None = None) -> None:
     """Refuse, before any work, an output that cannot be written: not a USD file name,
     the input file itself, a folder, or in a folder that cannot be made. (check_not_input
     then refuses any other file the input uses, once the stage is open.)"""
-    _check_usd_name(output)
+    check_usd_name(output)
     target = os.path.realpath(output)
     if input_file is not None and target == os.path.realpath(input_file):
         raise StageFileError(
@@ -38,8 +38,15 @@ def check_output_path(output: str, input_file: str | None = None) -> None:
         raise StageFileError(f"{output}: cannot be made, {folder} is not writable")
 
 
-def _check_usd_name(output: str) -> None:
+def check_usd_name(output: str) -> None:
+    """Refuse an output file name USD cannot write a layer to."""
     extension = os.path.splitext(output)[1].lstrip(".")
+    if extension == "usdz":  # a package: USD makes one of finished files, not as a layer
+        raise StageFileError(
+            f"{output}: a .usdz package cannot be written as a layer; valid extensions are "
+            f"{USD_EXTENSIONS} (package the result afterwards, e.g. with "
+            "UsdUtils.CreateNewUsdzPackage)"
+        )
     if not extension or Sdf.FileFormat.FindByExtension(extension) is None:
         raise StageFileError(
             f"{output}: not a USD file name; valid extensions are {USD_EXTENSIONS}"
@@ -58,11 +65,17 @@ def check_not_input(output: str, stage: Usd.Stage) -> None:
 
 
 def check_replaceable(
-    output: str, command: str, keys: tuple[str, ...], overwrite: bool, stage_file: str
+    output: str,
+    command: str,
+    keys: tuple[str, ...],
+    overwrite: bool,
+    stage_file: str,
+    foreign: tuple[str, ...] = (),
 ) -> None:
     """Refuse to replace an existing file that is not an output of `command` (its
-    customLayerData lacks a motiongraph:<key> of keys), unless overwrite is given: -o with
-    a typo must not clobber someone's layer. A file the input stage at stage_file uses is
+    customLayerData lacks a motiongraph:<key> of keys, or has one of `foreign`, which
+    another command writes), unless overwrite is given: -o with a typo must not clobber
+    someone's layer, or a long compose. A file the input stage at stage_file uses is
     refused as such (check_not_input; with overwrite, the writing refuses it later)."""
     if overwrite or not os.path.lexists(output):
         return
@@ -74,6 +87,13 @@ def check_replaceable(
         header = None
     data = (header.customLayerData or {}) if header is not None else {}
     missing = [key for key in keys if f"motiongraph:{key}" not in data]
+    other = [key for key in foreign if f"motiongraph:{key}" in data]
+    if other:
+        made_by = data.get("motiongraph:command") or "another motiongraph command"
+        raise StageFileError(
+            f"{output}: exists and is an output of `{made_by}`, not of `motiongraph "
+            f"{command}`; choose another path, or pass --overwrite to replace it"
+        )
     if missing:
         from motiongraph.usd.read import open_stage  # (read does not import this module)
 
@@ -97,7 +117,7 @@ def atomic_layer(output: str) -> Iterator[Sdf.Layer]:
     from the extension; the folder is made if needed) and renamed over `output`; on any
     error the temporary file is removed and an existing `output` is left as it was.
     """
-    _check_usd_name(output)
+    check_usd_name(output)
     extension = os.path.splitext(output)[1]
     with atomic_file(output) as temporary:
         layer = Sdf.Layer.CreateAnonymous(extension)

@@ -25,7 +25,7 @@ from motiongraph.core.stage_data import (
     StageData,
     Template,
 )
-from motiongraph.usd.contract import check_stage, raise_first
+from motiongraph.usd.contract import check_stage, raise_first, valid_rate
 from motiongraph.usd.tokens import (
     ARROW_TYPE,
     FEATURE,
@@ -72,7 +72,25 @@ def open_stage(file: str | os.PathLike) -> Usd.Stage:
                 if trapping:
                     trap.Clear()
                 raise StageFileError(f"{file}: {_composition_message(error)}")
+    _check_rates(stage, file)
     return stage
+
+
+def _check_rates(stage: Usd.Stage, file: str) -> None:
+    """Every layer's time codes per second (or frames per second, which USD reads where
+    that is not authored), before any time sample is read: USD scales a layer's samples by
+    its rate against the root's, and with a zero or NaN rate never returns from listing them."""
+    root = stage.GetRootLayer()
+    others = [layer for layer in stage.GetUsedLayers() if layer != root]
+    others.sort(key=lambda layer: layer.identifier)
+    for layer in (root, *others):
+        key = "timeCodesPerSecond" if layer.HasTimeCodesPerSecond() else "framesPerSecond"
+        rate = layer.timeCodesPerSecond  # (framesPerSecond where unauthored, as USD reads it)
+        if not valid_rate(rate):
+            where = file if layer == root else layer.realPath or layer.identifier
+            raise StageFileError(
+                f"{where}: its {key} {rate:g} is not valid; it must be a finite number > 0"
+            )
 
 
 def read_stage(stage_or_file: Usd.Stage | str | os.PathLike) -> StageData:
@@ -188,8 +206,27 @@ def _check_frames(attr: Usd.Attribute, times: np.ndarray, window: int) -> None:
         at = f" (after time {times[bad[0]]:g} comes {times[bad[0] + 1]:g})" if bad.size else ""
         raise ContractError(
             f"{attr.GetPath()}: samples must sit on consecutive integer time codes, one per "
-            f"frame{at}"
+            f"frame{at}{_rescaled(attr)}"
         )
+
+
+def _rescaled(attr: Usd.Attribute) -> str:
+    """Where the samples come from a layer of another rate than the stage's, which USD
+    rescales them from: a clause that says so (else "")."""
+    stage_rate = attr.GetStage().GetTimeCodesPerSecond()
+    for spec in attr.GetPropertyStack():
+        layer = spec.layer
+        if not layer.GetNumTimeSamplesForPath(spec.path):
+            continue
+        rate = layer.timeCodesPerSecond  # (framesPerSecond where unauthored, as USD reads it)
+        if rate == stage_rate:
+            return ""
+        name = layer.realPath or layer.identifier
+        return (
+            f"; they come from {name} at {rate:g} time codes per second, which USD rescales to "
+            f"the stage's {stage_rate:g}: give both layers the same timeCodesPerSecond"
+        )
+    return ""
 
 
 def _read_frames(attr: Usd.Attribute, times: np.ndarray) -> np.ndarray:

@@ -79,7 +79,7 @@ import numpy as np
 from pxr import Gf, Sdf, Tf, Usd, UsdGeom, Vt
 
 from motiongraph.core.atomic import atomic_file
-from motiongraph.core.errors import ParameterError, StageFileError
+from motiongraph.core.errors import MotionGraphWarning, ParameterError, StageFileError
 from motiongraph.usd.files import (
     atomic_layer,
     check_not_input,
@@ -699,6 +699,7 @@ class OutputFiles:
         except (OSError, StageFileError) as error:
             warnings.warn(
                 f"{own}: could not take the run's files ({error}); they stay in {numbered}",
+                MotionGraphWarning,
                 stacklevel=3,
             )
             if os.path.isdir(own) and not self.landed_in(own):
@@ -817,6 +818,7 @@ def _remove_tree(folder: str) -> None:
         warnings.warn(
             f"{folder}: could not be removed ({error.strerror}); the next run into this output "
             "removes it",
+            MotionGraphWarning,
             stacklevel=3,
         )
 
