@@ -76,9 +76,11 @@ def real_case(rounds: int) -> None:
         for _ in range(rounds):
             compose_stage(file=DEV_FLAGS, output=out, fresh=True)
             incremental, result = timed(file=layer, output=out)
-            whole, _ = timed(file=layer, output=fresh, fresh=True)
+            whole, anew = timed(file=layer, output=fresh, fresh=True)
             ratios.append(incremental / whole)
             print(f"incremental {incremental:.2f} s, fresh {whole:.2f} s: {result.redone}")
+            for name, run in (("incremental", result), ("fresh", anew)):
+                print(f"  {name}: " + ", ".join(f"{k} {v:.2f} s" for k, v in run.seconds.items()))
         print(f"incremental / fresh: {statistics.median(ratios):.2f} (median of {rounds})")
         base = folder / "base" / "flags.usda"
         compose_stage(file=DEV_FLAGS, output=base, fresh=True)
