@@ -226,7 +226,9 @@ def test_a_killed_worker_changes_nothing(dask_cluster, sheets, tmp_path):
 
 def test_ctrl_c_cancels_and_keeps_the_previous_output(dask_cluster, sheets, tmp_path):
     """SIGINT while chunks are written: exit 130, one line, and the earlier output and its
-    files stay as they were (no task writes after the run's folder is removed)."""
+    files stay as they were (no task writes after the run's folder is removed). Sent once
+    planning is done, as the chunks' tasks start: the chunks themselves take a tenth of a
+    second here, which a busy machine's scheduling can outlast."""
     file, one = sheets
     out = tmp_path / "crowd.usda"
     compose_stage(file, out, seed=SEED + 1, scheduler=dask_cluster.address)
@@ -246,7 +248,7 @@ def test_ctrl_c_cancels_and_keeps_the_previous_output(dask_cluster, sheets, tmp_
     said = []
     for line in process.stderr:
         said.append(line)
-        if line.startswith("writing chunks 1/"):
+        if ": planned " in line:
             process.send_signal(signal.SIGINT)
             break
     rest = process.stderr.read().splitlines()

@@ -74,8 +74,8 @@ def compose_stage(
         check_scheduler(scheduler)
         if workers != 1 or executor is not None:
             raise ParameterError(
-                "--scheduler and --workers: give one, not both (a cluster's own workers do "
-                "its work; nor an executor beside a scheduler)"
+                "--scheduler and --workers (or an executor): give one, not both; a "
+                "cluster's own workers do its work"
             )
     # One compose at a time into OUT (compose/output_lock.py).
     with (

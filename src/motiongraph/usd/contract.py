@@ -284,6 +284,7 @@ def check_metadata(stage: Usd.Stage) -> list[Problem]:
 
 
 def valid_rate(rate: float) -> bool:
+    """A time codes (or frames) per second USD can scale time samples by."""
     return math.isfinite(rate) and rate > 0
 
 
