@@ -1,9 +1,11 @@
 """`motiongraph compose` end to end on a small stage."""
 
 import os
+import subprocess
+import sys
 
 import numpy as np
-from pxr import Usd, UsdGeom, Vt
+from pxr import Sdf, Usd, UsdGeom, Vt
 from stages import (
     define_flight,
     instance_prims,
@@ -222,3 +224,75 @@ def test_a_failed_chunk_leaves_no_worker_writing(monkeypatch):
         else:
             raise AssertionError("the failed chunk was not reported")
     assert 1 in finished and 3 not in finished  # the one running finished; queued ones never ran
+
+
+INDEXED_COMPOSE = """
+import sys
+from motiongraph.compose.compose_stage import compose_stage
+compose_stage(sys.argv[1], sys.argv[2], seed=4)
+"""
+
+
+def _with_primvar(folder, indexed: bool):
+    """make_stage, its template with an animated faceVarying normals primvar over four
+    values per frame: indexed by face corner, or the same values flattened."""
+    file = make_stage(folder, frames=90)
+    stage = Usd.Stage.Open(str(file))
+    mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/Templates/Sheet"))
+    corners = len(mesh.GetFaceVertexIndicesAttr().Get())
+    indices = np.arange(corners) % 4
+    primvar = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar(
+        "normals", Sdf.ValueTypeNames.Normal3fArray, UsdGeom.Tokens.faceVarying
+    )
+    for t in mesh.GetPointsAttr().GetTimeSamples():
+        angle = 0.05 * t
+        values = np.array(
+            [[np.sin(angle + k), np.cos(angle + k), 0.0] for k in range(4)], np.float32
+        )
+        primvar.Set(Vt.Vec3fArray.FromNumpy(values if indexed else values[indices]), t)
+    if indexed:
+        primvar.SetIndices(Vt.IntArray.FromNumpy(indices.astype(np.int32)))
+    stage.Save()
+    return file
+
+
+def test_an_indexed_primvar_plays_as_its_flattened_values(tmp_path):
+    """An indexed primvar's values are mixed per element (flattened) and its instances
+    block the template's indices: the same values as the primvar authored flattened. (In a
+    process of its own: mixing per index once read past the values, a crash.)"""
+    outputs = {}
+    for indexed in (True, False):
+        folder = tmp_path / ("indexed" if indexed else "flat")
+        folder.mkdir()
+        file, out = _with_primvar(folder, indexed), folder / "out.usda"
+        command = [sys.executable, "-c", INDEXED_COMPOSE, str(file), str(out)]
+        subprocess.run(command, check=True, capture_output=True, timeout=300)
+        outputs[indexed] = Usd.Stage.Open(str(out))
+    for name in ("Sheet_0000", "Sheet_0003"):
+        path = f"/MotionGraph/Instances/{name}"
+        indexed, flat = (
+            UsdGeom.PrimvarsAPI(outputs[k].GetPrimAtPath(path)).GetPrimvar("normals")
+            for k in (True, False)
+        )
+        assert not indexed.IsIndexed()  # the template's indices are blocked on the instance
+        times = indexed.GetAttr().GetTimeSamples()
+        assert len(times) == 100 and times == flat.GetAttr().GetTimeSamples()
+        for t in times:
+            np.testing.assert_array_equal(indexed.ComputeFlattened(t), flat.ComputeFlattened(t))
+
+
+def test_a_template_transform_is_said_not_to_carry(tmp_path, capfd):
+    """Instances author their own placement over the template's points: a transform on the
+    template (a Z-up cache turned upright) does not reach them, and compose says so."""
+    file = make_stage(tmp_path, frames=90)
+    stage = Usd.Stage.Open(str(file))
+    UsdGeom.XformCommonAPI(stage.GetPrimAtPath("/Templates/Sheet")).SetRotate((-90, 0, 0))
+    stage.Save()
+    capfd.readouterr()
+    assert main(["compose", str(file), "-o", str(tmp_path / "out.usda"), "-q"]) == 0
+    warned = [line for line in capfd.readouterr().err.splitlines() if "warning" in line]
+    assert warned == [
+        "motiongraph: warning: /Templates/Sheet: has a transform (its own or a parent's), "
+        "which its instances do not take: each authors its own placement over the points as "
+        "they are; bake the transform into the points to keep it"
+    ]

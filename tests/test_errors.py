@@ -532,3 +532,21 @@ def test_samples_a_rate_apart_say_which_layer_they_come_from(tmp_path, capfd):
     assert "inner.usda at 24 time codes per second, which USD rescales to the stage's 48" in (
         message
     )
+
+
+def test_a_template_inside_an_instance(tmp_path, capfd):
+    """The templates come from a library layer through an instanceable prim: each is an
+    instance proxy, which compose can neither read as a prim of its own nor hide."""
+    library = make_stage(tmp_path, name="library.usda")
+    file = tmp_path / "shot.usda"
+    stage = Usd.Stage.CreateNew(str(file))
+    stage.GetRootLayer().subLayerPaths.append("./library.usda")
+    templates = stage.OverridePrim("/Templates")
+    templates.GetReferences().AddReference(library.name, "/Templates")
+    templates.SetInstanceable(True)
+    stage.Save()
+    message = inspect_error(file, capfd)
+    assert message.endswith(
+        f"{SHEET}: is a template inside the instance /Templates; make /Templates not "
+        "instanceable (instanceable = false) so that its templates are prims of their own"
+    )

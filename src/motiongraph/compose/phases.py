@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import secrets
+import warnings
 
 import numpy as np
 
@@ -25,7 +26,7 @@ from motiongraph.compose.method import method_hash
 from motiongraph.compose.run_state import STATE_NAME, Record, RunState, save_state
 from motiongraph.compose.trusted_state import trusted_state
 from motiongraph.compose.validate import check_output_length, output_length
-from motiongraph.core.errors import ContractError
+from motiongraph.core.errors import ContractError, MotionGraphWarning
 from motiongraph.core.hashing import inputs_hash
 from motiongraph.scene import DefaultForceArrow, design_scene
 from motiongraph.synthesis.synthesize import GroupPlan, Settings, plan_template
@@ -48,6 +49,15 @@ def read_input(ctx: RunContext) -> None:
         )
     if not request.frames:  # the length the stage gives, checked before any analysis
         check_output_length(ctx.data, request.file)
+    for template in ctx.data.templates.values():
+        if not np.allclose(template.local_to_world, np.eye(4)):
+            warnings.warn(
+                f"{template.path}: has a transform (its own or a parent's), which its "
+                "instances do not take: each authors its own placement over the points as "
+                "they are; bake the transform into the points to keep it",
+                MotionGraphWarning,
+                stacklevel=2,
+            )
 
 
 def load_earlier(ctx: RunContext) -> tuple[EarlierRun | None, str | None]:

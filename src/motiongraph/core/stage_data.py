@@ -17,8 +17,8 @@ class PerPointData:
     name: str
     type_name: str  # the Sdf value type, e.g. "normal3f[]"
     interpolation: str  # vertex, varying or faceVarying
-    values: np.ndarray  # (frames, elements, ...) one row per template frame
-    indices: np.ndarray | None = None  # constant indices of an indexed primvar
+    values: np.ndarray  # (frames, elements, ...) one row per template frame, per element
+    indexed: bool = False  # an indexed primvar's, flattened: an instance blocks its indices
 
 
 @dataclass(frozen=True)

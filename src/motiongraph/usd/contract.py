@@ -224,9 +224,30 @@ REQUIRED = ("faceVertexCounts", "faceVertexIndices", "curveVertexCounts")
 def check_stage(stage: Usd.Stage) -> list[Problem]:
     """Every problem with the types, variability, shapes and ranges of the contract's
     properties on the stage, in prim order; [] when all of them can be read."""
-    problems = check_metadata(stage)
+    problems = check_metadata(stage) + check_instanced_templates(stage)
     for prim in stage.Traverse():
         problems += check_prim(prim)
+    return problems
+
+
+def check_instanced_templates(stage: Usd.Stage) -> list[Problem]:
+    """Templates inside an instanceable prim: compose reads and hides a template as a prim
+    of its own, and an instance's descendants take no opinion of its own."""
+    problems = []
+    for prim in Usd.PrimRange.Stage(stage, Usd.TraverseInstanceProxies()):
+        if prim.IsInstanceProxy() and prim.HasAPI(TEMPLATE_API):
+            instance = prim.GetParent()
+            while not instance.IsInstance():
+                instance = instance.GetParent()
+            problems.append(
+                Problem(
+                    str(prim.GetPath()),
+                    "",
+                    f"is a template inside the instance {instance.GetPath()}; make "
+                    f"{instance.GetPath()} not instanceable (instanceable = false) so that "
+                    "its templates are prims of their own",
+                )
+            )
     return problems
 
 

@@ -17,7 +17,12 @@ from pxr import Usd
 from motiongraph.core.errors import ContractError
 from motiongraph.core.stage_data import StageData
 from motiongraph.usd import read
-from motiongraph.usd.contract import Problem, check_metadata, check_prim
+from motiongraph.usd.contract import (
+    Problem,
+    check_instanced_templates,
+    check_metadata,
+    check_prim,
+)
 from motiongraph.usd.tokens import (
     ARROW_TYPE,
     NS,
@@ -46,7 +51,7 @@ def as_problem(error: Exception, fallback: str) -> Problem:
 def stage_problems(stage: Usd.Stage) -> tuple[list[Problem], StageData | None]:
     """Every problem reading the stage finds, and the stage's data when there is none."""
     where = stage.GetRootLayer().identifier
-    problems = check_metadata(stage)
+    problems = check_metadata(stage) + check_instanced_templates(stage)
     prims = list(stage.Traverse())
     broken = set()
     for prim in prims:

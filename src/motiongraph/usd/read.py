@@ -280,12 +280,20 @@ def _read_per_point(
         if interpolation not in PER_POINT_INTERPOLATIONS or attr.GetNumTimeSamples() == 0:
             continue
         values = _read_frames(attr, times)
+        if primvar_indices is not None:  # flattened: playback mixes each element's value
+            count = values.shape[1]
+            bad = primvar_indices[(primvar_indices < 0) | (primvar_indices >= count)]
+            if bad.size:
+                raise ContractError(
+                    f"{attr.GetPath()}:indices: has index {int(bad[0])}, and the primvar has "
+                    f"{count} values; every index must lie in [0, {count - 1}]"
+                )
+            values = values[:, primvar_indices]
         size = sizes[interpolation]
-        elements = values.shape[1] if primvar_indices is None else primvar_indices.size
-        if size is not None and elements != size:
+        if size is not None and values.shape[1] != size:
             raise ContractError(
-                f"{attr.GetPath()}: has {elements} {interpolation} elements; the template "
-                f"needs {size}"
+                f"{attr.GetPath()}: has {values.shape[1]} {interpolation} elements; the "
+                f"template needs {size}"
             )
         result.append(
             PerPointData(
@@ -293,7 +301,7 @@ def _read_per_point(
                 type_name=str(attr.GetTypeName()),
                 interpolation=interpolation,
                 values=values,
-                indices=primvar_indices,
+                indexed=primvar_indices is not None,
             )
         )
     return tuple(result)

@@ -328,6 +328,9 @@ def _write_instance(
         attr = attributes[data.name] = _attribute(spec, data.name, value_type)
         if data.name.startswith("primvars:") or data.name == "normals":
             attr.SetInfo("interpolation", data.interpolation)
+        if data.indexed:  # its values are per element here: the template's indices must not
+            # apply to them through the reference (a blocked indices attribute un-indexes it)
+            _attribute(spec, f"{data.name}:indices", _TYPES.IntArray).default = Sdf.ValueBlock()
     attributes[SOURCE_FRAMES] = _attribute(spec, SOURCE_FRAMES, _TYPES.IntArray, custom=True)
     _write_motion(layer, attributes.get, stamps, motion, template, shared)
 
