@@ -550,3 +550,17 @@ def test_a_template_inside_an_instance(tmp_path, capfd):
         f"{SHEET}: is a template inside the instance /Templates; make /Templates not "
         "instanceable (instanceable = false) so that its templates are prims of their own"
     )
+
+
+def test_samples_a_reference_offset_moves_off_whole_frames_say_so(tmp_path, capfd):
+    def edit(stage):
+        define_template(stage, "/Library/Sheet")
+        moved = stage.DefinePrim("/Templates/Moved")
+        moved.GetReferences().AddInternalReference("/Library/Sheet", Sdf.LayerOffset(0.5))
+        rel(stage, "/World/Scatter", "motionGraph:templates").SetTargets(["/Templates/Moved"])
+
+    message = inspect_error(broken(tmp_path, edit), capfd)
+    assert "/Templates/Moved.points: samples must sit on consecutive integer time codes" in (
+        message
+    )
+    assert "through a reference or payload with offset 0.5 and scale 1" in message

@@ -211,20 +211,30 @@ def _check_frames(attr: Usd.Attribute, times: np.ndarray, window: int) -> None:
 
 
 def _rescaled(attr: Usd.Attribute) -> str:
-    """Where the samples come from a layer of another rate than the stage's, which USD
-    rescales them from: a clause that says so (else "")."""
+    """Where USD moves the samples off the times they were authored at (from a layer of
+    another rate than the stage's, or through a reference or payload with a fractional
+    offset or a scale): a clause that says how (else "")."""
     stage_rate = attr.GetStage().GetTimeCodesPerSecond()
     for spec in attr.GetPropertyStack():
         layer = spec.layer
         if not layer.GetNumTimeSamplesForPath(spec.path):
             continue
         rate = layer.timeCodesPerSecond  # (framesPerSecond where unauthored, as USD reads it)
-        if rate == stage_rate:
-            return ""
         name = layer.realPath or layer.identifier
+        if rate != stage_rate:
+            return (
+                f"; they come from {name} at {rate:g} time codes per second, which USD "
+                f"rescales to the stage's {stage_rate:g}: give both layers the same "
+                "timeCodesPerSecond"
+            )
+        break
+    node = attr.GetResolveInfo(Usd.TimeCode.EarliestTime()).GetNode()
+    shift = node.mapToRoot.Evaluate().timeOffset if node else Sdf.LayerOffset()
+    if shift.scale != 1 or shift.offset != round(shift.offset):
         return (
-            f"; they come from {name} at {rate:g} time codes per second, which USD rescales to "
-            f"the stage's {stage_rate:g}: give both layers the same timeCodesPerSecond"
+            f"; they come through a reference or payload with offset {shift.offset:g} and "
+            f"scale {shift.scale:g}, which USD applies to them: give it a whole-frame offset "
+            "and scale 1"
         )
     return ""
 
