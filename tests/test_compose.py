@@ -5,6 +5,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 from pxr import Sdf, Usd, UsdGeom, Vt
 from stages import (
     define_flight,
@@ -17,6 +18,7 @@ from stages import (
 
 from motiongraph.cli import main
 from motiongraph.compose.compose_stage import compose_stage
+from motiongraph.compose.executor import workers
 from motiongraph.core import metrics
 from motiongraph.scene import design_scene
 from motiongraph.usd.read import read_stage
@@ -296,3 +298,13 @@ def test_a_template_transform_is_said_not_to_carry(tmp_path, capfd):
         "which its instances do not take: each authors its own placement over the points as "
         "they are; bake the transform into the points to keep it"
     ]
+
+
+def test_ending_a_pool_waits_for_its_manager_thread():
+    """A failed run ends its pool at once and then waits for the pool's manager thread,
+    which closes a pipe that Python's exit hook would otherwise write to as it closes (a
+    traceback at exit, after the run's own one line)."""
+    with pytest.raises(RuntimeError), workers(2) as pool:
+        manager = pool.executor._executor_manager_thread
+        raise RuntimeError("a task failed")
+    assert not manager.is_alive()

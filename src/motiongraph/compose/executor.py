@@ -103,8 +103,10 @@ def _end(pool: ProcessPoolExecutor) -> None:
     ends (closing this process's end of the result pipe ends its read of a result a killed
     worker sent only in part), and is waited for. Ending it again does nothing."""
     with _sigint_held():
+        # (Taken before shutdown, which lets go of them.)
         processes = list((pool._processes or {}).values())
         results = pool._result_queue
+        manager = getattr(pool, "_executor_manager_thread", None)
         pool.shutdown(wait=False, cancel_futures=True)
         for process in processes:
             process.kill()
@@ -114,7 +116,6 @@ def _end(pool: ProcessPoolExecutor) -> None:
             results._writer.close()
         # Its manager thread closes its wake-up pipe as it ends; Python 3.11's exit hook can
         # write to that pipe meanwhile (EBADF, a traceback at exit): wait for it here.
-        manager = getattr(pool, "_executor_manager_thread", None)
         if manager is not None:
             manager.join(10)
 
