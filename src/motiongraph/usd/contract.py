@@ -234,20 +234,18 @@ def check_instanced_templates(stage: Usd.Stage) -> list[Problem]:
     """Templates inside an instanceable prim: compose reads and hides a template as a prim
     of its own, and an instance's descendants take no opinion of its own."""
     problems = []
-    for prim in Usd.PrimRange.Stage(stage, Usd.TraverseInstanceProxies()):
-        if prim.IsInstanceProxy() and prim.HasAPI(TEMPLATE_API):
-            instance = prim.GetParent()
-            while not instance.IsInstance():
-                instance = instance.GetParent()
-            problems.append(
-                Problem(
-                    str(prim.GetPath()),
-                    "",
-                    f"is a template inside the instance {instance.GetPath()}; make "
-                    f"{instance.GetPath()} not instanceable (instanceable = false) so that "
-                    "its templates are prims of their own",
+    for instance in (prim for prim in stage.Traverse() if prim.IsInstance()):
+        for prim in Usd.PrimRange(instance, Usd.TraverseInstanceProxies()):
+            if prim.IsInstanceProxy() and prim.HasAPI(TEMPLATE_API):
+                problems.append(
+                    Problem(
+                        str(prim.GetPath()),
+                        "",
+                        f"is a template inside the instance {instance.GetPath()}; make "
+                        f"{instance.GetPath()} not instanceable (instanceable = false) so "
+                        "that its templates are prims of their own",
+                    )
                 )
-            )
     return problems
 
 

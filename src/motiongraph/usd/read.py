@@ -220,8 +220,8 @@ def _rescaled(attr: Usd.Attribute) -> str:
         if not layer.GetNumTimeSamplesForPath(spec.path):
             continue
         rate = layer.timeCodesPerSecond  # (framesPerSecond where unauthored, as USD reads it)
-        name = layer.realPath or layer.identifier
         if rate != stage_rate:
+            name = layer.realPath or layer.identifier
             return (
                 f"; they come from {name} at {rate:g} time codes per second, which USD "
                 f"rescales to the stage's {stage_rate:g}: give both layers the same "
