@@ -6,14 +6,12 @@ playback, so it runs in seconds where quality_compose takes minutes):
 For each template and vertex group of each STAGE (by default every sample stage and both
 stages of ../shared/realclips): the gap closed by the walks compose plans, and by the best
 single walk the group's graph allows with the same transition costs and hold but no
-neighbours, no repeats and no border to follow (its ceiling); and the planned walks'
+neighbours, no repeats and no border to follow (its ceiling); the group's own
+self-repetition (replays of its own 2-second stretches) in both; and the planned walks'
 transitions per minute. Transitions are as dear in both: the plans make them dearer than
-the scene's weight to keep to SynthesisParams.max_rate. (Self-repetition is a figure of the
-instance as a whole, whose first group may replay where the later ones do not:
-quality_compose reports it.) The gap
-is quality_compose's: the share of the way from a loop from a random offset (evaluate's
-offsets) to the best frame at every output frame. Where the ceiling itself is under a
-bar, the clip and the hold, not the search, hold the figure back.
+the scene's weight to keep to SynthesisParams.max_rate. The gap is quality_compose's: the share of the way from a loop from a
+random offset (evaluate's offsets) to the best frame at every output frame. Where the
+ceiling itself is under a bar, the clip and the hold, not the search, hold the figure back.
 """
 
 from __future__ import annotations
@@ -26,13 +24,13 @@ import numpy as np
 from motiongraph.compose.analyze_stage import analyze_templates
 from motiongraph.compose.validate import output_length
 from motiongraph.core import metrics
-from motiongraph.measure.evaluate import transitions_per_minute
+from motiongraph.measure.evaluate import REPEAT_SECONDS, transitions_per_minute
 from motiongraph.scene import design_scene
 from motiongraph.synthesis.search import BLOCKED, best_walks
 from motiongraph.synthesis.synthesize import (
     Settings,
+    constraint_unit,
     feature_distance,
-    feature_spread,
     group_edges,
     plan_template,
 )
@@ -46,7 +44,7 @@ def lone_walks(group, template, members, settings: Settings, dearer: float) -> n
     """(N, L) each instance's best walk on the group's graph alone, with transitions as dear
     as the plans had them."""
     constraint = np.stack([inst.constraint for inst in members])
-    alpha = settings.constraint_weight / feature_spread(template.features)
+    alpha = settings.constraint_weight / constraint_unit(template.features, constraint)
     costs = alpha * feature_distance(constraint, template.features)
     costs[:, :, ~group.kept] = BLOCKED
     edges = group_edges(group, settings)
@@ -57,8 +55,9 @@ def lone_walks(group, template, members, settings: Settings, dearer: float) -> n
     return walks
 
 
-def gap_closed(walks, features, members, offsets) -> float:
-    """The share of the way from the loop to the best frame-by-frame error the walks go."""
+def gap_closed(walks, features, members, offsets) -> float | None:
+    """The share of the way from the loop to the best frame-by-frame error the walks go
+    (None where every frame meets the constraint as well as the loop)."""
     loop, ours, best = (
         np.mean(
             [
@@ -74,7 +73,11 @@ def gap_closed(walks, features, members, offsets) -> float:
         ),
         np.mean([metrics.best_error(features, i.constraint) for i in members]),
     )
-    return float((loop - ours) / (loop - best))
+    return metrics.gap_closed(float(loop), float(best), float(ours))
+
+
+def _percent(value: float | None) -> str:
+    return "-" if value is None else f"{value:.0%}"
 
 
 def stage_rows(file: Path) -> list[str]:
@@ -95,10 +98,14 @@ def stage_rows(file: Path) -> list[str]:
         for g, group in enumerate(layers[path].groups):
             walks = np.stack([plans[g].frames for plans in planned])
             lone = lone_walks(group, template, members, settings, planned[0][g].dearer)
+            closed = gap_closed(walks, template.features, members, offsets)
+            ceiling = gap_closed(lone, template.features, members, offsets)
+            stretch = int(REPEAT_SECONDS * fps)
             rows.append(
                 f"| {file.stem} | {path.rsplit('/', 1)[-1]} | {g} "
-                f"| {gap_closed(walks, template.features, members, offsets):.0%} "
-                f"| {gap_closed(lone, template.features, members, offsets):.0%} "
+                f"| {_percent(closed)} | {_percent(ceiling)} "
+                f"| {np.mean([metrics.repeat_share(w, stretch) for w in walks]):.1%} "
+                f"| {np.mean([metrics.repeat_share(w, stretch) for w in lone]):.1%} "
                 f"| {np.mean([transitions_per_minute(w, fps) for w in walks]):.0f} |"
             )
     return rows
@@ -111,8 +118,11 @@ def main() -> None:
     stages = args.stages or sorted((ROOT / "sample_stages").glob("*/*.usda")) + sorted(
         REAL.glob("dev_*.usda")
     )
-    print("| stage | template | group | gap closed | single-walk ceiling | trans/min |")
-    print("|---|---|---|---|---|---|")
+    print(
+        "| stage | template | group | gap closed | single-walk ceiling | self-rep "
+        "| ceiling's self-rep | trans/min |"
+    )
+    print("|---|---|---|---|---|---|---|---|")
     for file in stages:
         for row in stage_rows(file):
             print(row, flush=True)

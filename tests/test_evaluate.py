@@ -79,9 +79,12 @@ def test_untouched_output_has_every_figure_for_the_method_and_both_baselines(out
             "coverage",
             "overlap",
             "repetition",
+            "wholeReplays",
+            "longestStill",
             "asSource",
         }
         assert 0 < figures["coverage"] <= 1
+        assert figures["longestStill"] == 1  # every walk moves
         assert figures["constraintError"] >= entry["bestConstraintError"] - 1e-9
     # the loop plays source frames only: nothing to crack, nothing but the source shown
     assert entry["loop"]["cracks"] == 0 and entry["loop"]["asSource"] == 1
@@ -182,3 +185,58 @@ def test_cli_json_and_a_file_that_is_not_an_output(out, capsys):
     assert str(stage_file) in error[0] and "motiongraph compose" in error[0]
     with pytest.raises(MotionGraphError, match="must be an output of `motiongraph compose`"):
         evaluate(stage_file)
+
+
+@pytest.fixture
+def two_groups(tmp_path):
+    """The test stage with its sheet asked for 2 vertex groups, composed with seed 5."""
+    from pxr import Usd
+    from stages import make_stage
+
+    from motiongraph.compose.compose_stage import compose_stage
+
+    stage_file = make_stage(tmp_path, frames=60)
+    stage = Usd.Stage.Open(str(stage_file))
+    stage.GetPrimAtPath(TEMPLATE).GetAttribute("motionGraph:vertexGroups").Set(2)
+    stage.Save()
+    compose_stage(stage_file, tmp_path / "out.usda", seed=5)
+    return tmp_path / "out.usda"
+
+
+def test_repetition_counts_each_groups_own_replays_by_its_moving_vertices(two_groups):
+    """Constructed walks: one instance's largest group loops a 30-frame stretch while
+    every other group walks on fresh frames. No whole-instance replay, yet the largest
+    group's vertices replay what a loop would: evaluate counts them, weighted by the moving
+    vertices the group holds, as the definition does frame by frame."""
+    from motiongraph.analysis import analyze
+    from motiongraph.core import metrics
+
+    out = two_groups
+    read = read_output(out)
+    template = read.data.templates[TEMPLATE]
+    layer = analyze(template)
+    assert layer.group_count == 2
+    weights = metrics.group_weights(template.points, layer.labels, 2)
+    big = int(np.argmax(weights))
+    name = read.instances[0].name
+    layer, path = chunk_with(out, name)
+    attr = path.AppendProperty(SOURCE_FRAMES)
+    start = int(template.times[0])
+    u = np.arange(FRAMES)
+    loop = u % 30  # replays from output frame 30 on
+    fresh = np.random.default_rng(1).integers(0, template.frame_count, FRAMES)  # no replay
+    columns = [loop if g == big else fresh for g in range(weights.size)]
+    for k, t in enumerate(read.times):
+        value = Vt.IntArray([int(c[k]) + start for c in columns])
+        layer.SetTimeSample(attr, float(t), value)
+    layer.Save()
+    row = instance_entry(evaluate(out), name)["method"]
+    stretch = int(2.0 * read.data.time_codes_per_second)
+    replayed = np.zeros(FRAMES, bool)
+    for shift in range(3, FRAMES):  # the definition: a window equal to one played before
+        for lo in range(shift, FRAMES - stretch + 1):
+            window = np.arange(lo, lo + stretch)
+            if (np.abs(loop[window] - loop[window - shift]) <= 2).all():
+                replayed[window] = True
+    assert row["repetition"] == pytest.approx(weights[big] * replayed.mean())
+    assert row["repetition"] > 0.2 and row["wholeReplays"] == 0.0

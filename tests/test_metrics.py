@@ -83,3 +83,71 @@ def test_constraint_errors_of_loop_and_best():
     assert metrics.best_error(features, constraint) == pytest.approx(1 / 18)
     assert metrics.constraint_error(features, np.full(20, 0), constraint) == 0.5
     assert metrics.loop_error(features, constraint, np.array([0])) == pytest.approx(5 / 18)
+
+
+def _replayed_by_brute_force(column, stretch, near=2):
+    """(L,) frames inside a stretch-long window equal (within near) to one played some
+    shift > near frames before: the definition, frame by frame."""
+    length = column.size
+    out = np.zeros(length, bool)
+    for shift in range(near + 1, length):
+        for start in range(shift, length - stretch + 1):
+            window = np.arange(start, start + stretch)
+            if (np.abs(column[window] - column[window - shift]) <= near).all():
+                out[window] = True
+    return out
+
+
+def test_a_small_group_playing_something_else_does_not_hide_the_rest_replaying():
+    """A corner of 23 vertices walks on fresh frames while the other 402 loop: the whole
+    instance never replays, yet 402/425 of the mesh replays what a loop replays."""
+    length, stretch = 200, 48
+    loop = np.arange(length) % 60  # replays from frame 60 on
+    fresh = np.arange(length) + 300
+    frames = np.stack([loop, fresh], axis=1)
+    labels = np.r_[np.zeros(402, int), np.ones(23, int)]
+    points = np.zeros((5, 425, 3))
+    points[:, :, 0] = np.arange(5)[:, None]  # every vertex moves
+    weights = metrics.group_weights(points, labels, 2)
+    np.testing.assert_allclose(weights, [402 / 425, 23 / 425])
+    assert metrics.repeat_share(frames, stretch) == 0.0  # whole-instance replays
+    share = metrics.vertex_repeat_share(frames, weights, stretch)
+    expected = (402 / 425) * _replayed_by_brute_force(loop, stretch).mean()
+    assert share == pytest.approx(expected) and share > 0.6
+    replays = metrics.group_repeated(frames, stretch)
+    np.testing.assert_array_equal(replays[:, 0], np.arange(length) >= 60)
+    assert not replays[:, 1].any()
+
+
+def test_vertices_that_do_not_move_weigh_nothing():
+    points = np.zeros((4, 6, 3))
+    points[:, :4, 2] = np.arange(4)[:, None]  # vertices 0..3 move, 4..5 are pinned...
+    points[:, 4, 2] = np.float32(0.4) + np.array([0, 3e-8, -3e-8, 0])  # ...up to rounding
+    labels = np.array([0, 0, 0, 1, 2, 2])
+    np.testing.assert_allclose(metrics.group_weights(points, labels, 3), [0.75, 0.25, 0.0])
+    assert not metrics.group_weights(np.zeros((4, 6, 3)), labels, 3).any()
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_group_replays_match_the_definition_frame_by_frame(seed):
+    rng = np.random.default_rng(seed)
+    pieces = [
+        np.arange(a, a + n)
+        for a, n in zip(rng.integers(0, 40, 12), rng.integers(5, 30, 12), strict=True)
+    ]
+    column = np.concatenate(pieces)[:150]
+    np.testing.assert_array_equal(
+        metrics.group_repeated(column, 20)[:, 0], _replayed_by_brute_force(column, 20)
+    )
+
+
+def test_longest_still_counts_one_frame_played_in_a_row():
+    assert metrics.longest_still(np.arange(10)) == 1
+    assert metrics.longest_still(np.stack([np.arange(10), np.r_[0, 1, 1, 1, 2:8]], 1)) == 3
+    assert metrics.longest_still(np.zeros(480, int)) == 480
+
+
+def test_a_gap_of_rounding_is_no_gap():
+    assert metrics.gap_closed(0.5, 0.2, 0.35) == pytest.approx(0.5)
+    assert metrics.gap_closed(0.0420001, 0.042, 0.042) is None
+    assert metrics.gap_closed(0.2, 0.3, 0.25) is None

@@ -16,7 +16,7 @@ from motiongraph.synthesis.synthesize import (
     Earlier,
     GroupPlan,
     Settings,
-    feature_spread,
+    constraint_unit,
     plan_template,
 )
 
@@ -129,7 +129,8 @@ def test_plans_follow_the_constraint_better_than_a_loop():
 
 def test_plans_do_not_depend_on_the_units_features_are_authored_in():
     """Constraint cost is in units of the template's feature spread: features and
-    constraints ten times larger (wind in other units) give the same walks."""
+    constraints ten times larger (wind in other units) give the same walks. Features that
+    never change cost in a unit of their size, far above their rounding."""
     tpl, layer = sheet_layer()
     target = _features(160)[np.r_[np.arange(120, 20, -1), np.arange(20, 120)]]
     settings = Settings(1.0, 0.5, 3, 24.0)
@@ -139,7 +140,9 @@ def test_plans_do_not_depend_on_the_units_features_are_authored_in():
     for first, second in zip(plans, again, strict=True):
         for a, b in zip(first, second, strict=True):
             np.testing.assert_array_equal(a.frames, b.frames)
-    assert feature_spread(np.tile([0.3, 0, 0], (5, 1))) == 1.0  # features that never change
+    still = np.tile([0.3, 0.0, 0.0], (5, 1))
+    assert constraint_unit(still, still[:2]) == pytest.approx(0.003)
+    assert constraint_unit(still * 0, still[:2] * 0) == 1.0
 
 
 def _held(rng, length, hold):
@@ -543,24 +546,17 @@ def test_frames_whose_every_way_on_is_cut_by_a_hold_are_not_playable():
     assert edges.natural[4] == BLOCKED
 
 
-def test_a_later_group_pays_for_replaying_only_where_the_groups_before_it_replay():
+def test_a_group_pays_for_replaying_what_it_played_outside_the_window():
     from motiongraph.synthesis.synthesize import _plays_outside
 
     length, frames = 40, 50
     walk = np.arange(length)[None] % frames
-    lead = np.zeros((1, 1, length), dtype=np.int64)
-    lead[0, 0, :10] = 7  # the first group plays frame 7 at 0..9 ...
-    lead[0, 0, 30:] = 7  # ... and again inside the window [30, 40)
-    alone = _plays_outside(walk, lead[:0], 30, 40, frames, far=0)
-    # Alone, every frame played outside counts, for itself and the frames within 2 of it.
-    assert alone.shape == (1, 1, frames) and alone[0, 0, 5] == 5 and alone[0, 0, 31] == 1
-    penalty = _plays_outside(walk, lead, 30, 40, frames, far=0)
-    assert penalty.shape == (1, 10, frames)
-    # Replaying frames 0..9 (within 2) costs where the first group replays: everywhere inside.
-    assert penalty[0, 0, 4] == 5 and penalty[0, 0, 11] == 1 and penalty[0, 0, 12] == 0
-    lead[0, 0, 35:] = 20  # no longer a replay of the first group's frames from 35 on
-    penalty = _plays_outside(walk, lead, 30, 40, frames, far=0)
-    assert penalty[0, 4].any() and not penalty[0, 5:].any()
+    penalty = _plays_outside(walk, 30, 40, frames, far=0)
+    # Every frame played outside counts, for itself and the frames within 2 of it.
+    assert penalty.shape == (1, 1, frames) and penalty[0, 0, 5] == 5 and penalty[0, 0, 31] == 1
+    assert penalty[0, 0, 33] == 0 and penalty[0, 0, 40] == 0
+    far = _plays_outside(walk, 30, 40, frames, far=10)  # 20..29 are too near to count
+    assert far[0, 0, 17] == 5 and far[0, 0, 21] == 1 and far[0, 0, 22] == 0
 
 
 def test_an_output_shorter_than_the_smoothing_reach_plays_its_blends():
@@ -601,45 +597,58 @@ def test_method_parameters_are_checked_and_used():
     assert shortest_run(0.25) < min(round(2.0 * fps), 160 // 4)
 
 
-def bird(sample_stage):
-    """The bird sample's analysis, template, placed instances and settings."""
+def sample_template(sample_stage, name="bird", which=0):
+    """A sample stage's analysis, one template, its placed instances and the settings."""
     from motiongraph.compose.analyze_stage import analyze_templates
     from motiongraph.compose.validate import output_length
     from motiongraph.scene import design_scene
     from motiongraph.usd.read import open_stage, read_stage
 
-    stage = open_stage(str(sample_stage("bird")))
+    stage = open_stage(str(sample_stage(name)))
     data = read_stage(stage)
     layers, _ = analyze_templates(stage, data, lambda message: None, None)
     insts, _ = design_scene(data, output_length(data), data.start_time_code)
-    (path, tpl), fps = next(iter(data.templates.items())), data.time_codes_per_second
+    path, tpl = list(data.templates.items())[which]
+    insts = [inst for inst in insts if inst.template == path]
+    fps = data.time_codes_per_second
     settings = Settings(1.0, data.settings.transition_weight, data.settings.seed, fps)
     return layers[path], tpl, insts, settings
 
 
+def bird(sample_stage):
+    return sample_template(sample_stage)
+
+
 def test_replays_a_border_keeps_are_repaired_within_the_rate(sample_stage, monkeypatch):
-    """On the bird, whose wings' border holds them to the body, the first pass leaves
-    instances that replay 2 s stretches as a whole; the repair re-solves those frames of
-    every group, and no group runs over max_rate."""
-    from motiongraph.core.metrics import repeated_mask
+    """On the flag field's second flag, whose bands' borders hold them to each other, the
+    first pass leaves groups that replay their own 2 s stretches; the repair re-solves
+    those frames of every group, replays fewer vertex-frames, and no group runs over
+    max_rate."""
+    from motiongraph.core import metrics
     from motiongraph.synthesis import synthesize
 
-    layer, tpl, insts, settings = bird(sample_stage)
+    layer, tpl, insts, settings = sample_template(sample_stage, "flag_field", 1)
     fps = settings.fps
     stretch = int(SynthesisParams().repeat_seconds * fps)
+    weights = metrics.group_weights(tpl.points, layer.labels, layer.group_count)
 
     def replayed(planned):
-        return [
-            repeated_mask(np.stack([p.frames for p in plans], axis=1), stretch).mean()
-            for plans in planned
-        ]
+        return np.mean(
+            [
+                metrics.vertex_repeat_share(
+                    np.stack([p.frames for p in plans], axis=1), weights, stretch
+                )
+                for plans in planned
+            ]
+        )
 
     repaired = plan_template(layer, tpl, insts, settings)
-    assert max(replayed(repaired)) == 0
     assert max(_rate(repaired, fps, insts[0].constraint.shape[0])) <= 40.0
     with monkeypatch.context() as patch:
         patch.setattr(synthesize, "_repair_replays", lambda *args: args[-1])
-        assert max(replayed(plan_template(layer, tpl, insts, settings))) > 0.05
+        unrepaired = plan_template(layer, tpl, insts, settings)
+    assert replayed(repaired) < replayed(unrepaired)
+    assert replayed(unrepaired) > 0.01
 
 
 def test_an_edit_of_a_repaired_plan_keeps_every_frame_before_its_reach(sample_stage):
@@ -689,3 +698,86 @@ def test_repairs_are_taken_while_every_group_keeps_to_the_rate():
     # then 2 (+8, all in group 1: 99).
     assert [p[0].jumps.size for p in taken] == [40, 41, 38]
     assert [p[1].jumps.size for p in taken] == [30, 31, 38]
+
+
+def _figures(plans, tpl, layer, fps):
+    """Coverage, transitions a minute and vertex-weighted self-repetition of the plans."""
+    from motiongraph.core import metrics
+
+    walks = [np.stack([p.frames for p in groups], axis=1) for groups in plans]
+    weights = metrics.group_weights(tpl.points, layer.labels, layer.group_count)
+    stretch = int(2.0 * fps)
+    played = np.zeros(tpl.frame_count, bool)
+    for walk in walks:
+        played[walk.ravel()] = True
+    return {
+        "coverage": played.mean(),
+        "rate": np.mean(_rate(plans, fps, walks[0].shape[0])),
+        "repetition": np.mean([metrics.vertex_repeat_share(w, weights, stretch) for w in walks]),
+        "still": max(metrics.longest_still(w) for w in walks),
+    }
+
+
+@pytest.mark.parametrize("offset", [0.0, 0.1])
+def test_features_constant_up_to_rounding_plan_like_exactly_constant_ones(offset):
+    """Blender writes a constant as 0.39999998..0.40000004: a feature that is constant
+    but for float32 noise (1e-8 to 1e-6 of it) plans as the exactly constant one does,
+    whether the constraint is that constant or off it, and neither freezes."""
+    tpl, layer = sheet_layer()
+    fps, length = 24.0, 240
+    constant = np.tile(np.float32([0.4, 0.19, 0.0]), (tpl.frame_count, 1))
+    rng = np.random.default_rng(2)
+    noise = rng.uniform(-1, 1, constant.shape) * 10.0 ** rng.uniform(-8, -6, constant.shape)
+    noisy = (constant * (1 + noise)).astype(np.float32)
+    target = np.tile(constant[0] + np.float32([offset, 0, 0]), (length, 1))
+    settings = Settings(1.0, 0.5, 3, fps)
+    figures = []
+    for features in (constant, noisy):
+        tpl_f = type(tpl)(**{**tpl.__dict__, "features": features})
+        figures.append(
+            _figures(
+                plan_template(layer, tpl_f, instances(6, length, target), settings),
+                tpl_f,
+                layer,
+                fps,
+            )
+        )
+    exact, rounded = figures
+    assert exact["still"] == rounded["still"] == 1
+    assert exact["coverage"] >= 0.3 and abs(exact["coverage"] - rounded["coverage"]) <= 0.05
+    assert abs(exact["repetition"] - rounded["repetition"]) <= 0.03
+    assert abs(exact["rate"] - rounded["rate"]) <= 0.1 * exact["rate"] + 1
+    assert exact["rate"] <= 40.0
+
+
+@pytest.mark.parametrize("scale", [1e-3, 1e3])
+def test_features_far_from_the_constraints_scale_still_move_and_vary(scale):
+    """Features a thousandth or a thousand times the constraint's size (authored in other
+    units): every walk moves, covers the clip and keeps to the rate."""
+    tpl, layer = sheet_layer()
+    fps, length = 24.0, 240
+    tpl = type(tpl)(**{**tpl.__dict__, "features": _features(160) * scale})
+    target = _features(160)[np.r_[np.arange(120, 0, -1), np.arange(0, 120)]]
+    plans = plan_template(layer, tpl, instances(6, length, target), Settings(1.0, 0.5, 3, fps))
+    figures = _figures(plans, tpl, layer, fps)
+    assert figures["still"] == 1 and figures["coverage"] >= 0.3
+    assert figures["rate"] <= 40.0 and figures["repetition"] <= 0.1
+
+
+def test_a_plan_that_would_freeze_a_moving_group_stops_with_one_line():
+    from motiongraph.core.errors import PlanError
+    from motiongraph.synthesis.synthesize import check_plans
+
+    tpl, layer = sheet_layer()
+    insts = instances(2, 50, np.tile(_features(160)[0], (50, 1)))
+    moving = [GroupPlan(np.arange(50) + 3, np.zeros(0, int), np.zeros(0, int))] * len(layer.groups)
+    check_plans(layer, tpl, insts, [moving, moving])  # plays on: fine
+    frozen = np.r_[np.arange(10), np.full(40, 9)]
+    held = [dataclasses.replace(moving[0], frames=frozen)] + moving[1:]
+    with pytest.raises(PlanError, match=r"^/T: vertex group 0 of S_0001 holds template frame 9 "):
+        check_plans(layer, tpl, insts, [moving, held])
+    lost = np.arange(50) + 200  # past the clip
+    with pytest.raises(PlanError, match="plays a frame its graph does not keep"):
+        check_plans(
+            layer, tpl, insts, [[dataclasses.replace(moving[0], frames=lost)] + moving[1:]] * 2
+        )

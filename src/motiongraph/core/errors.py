@@ -25,6 +25,12 @@ class AnalysisError(MotionGraphError):
     """A template whose motion cannot be made into a motion graph."""
 
 
+class PlanError(MotionGraphError):
+    """A plan that breaks what every output keeps (a moving template frozen on one frame),
+    stopped before anything is written: a fault of motiongraph's, said in one line that
+    names the template and the vertex group."""
+
+
 class ClusterError(MotionGraphError):
     """A Dask cluster that cannot be reached or used: no scheduler at the address, no
     workers, workers that do not share the input's and the output's folders."""

@@ -13,6 +13,8 @@ from motiongraph.core.kernels import replayed_frames
 POP_FACTOR = 1.5  # a pop: a vertex accelerating more than 1.5x the clip's largest
 CRACK_SLACK = 0.05  # a crack: an edge 5% outside the range of lengths it has in the clip
 NEAR_FRAMES = 2  # "the same frame": within two frames
+STILL_SHARE = 1e-4  # a vertex ranging less than this share of the clip's size stays still:
+# a constant exported as floats varies by rounding (1e-7 of its size), never by this much
 
 
 def lengths(vectors: np.ndarray) -> np.ndarray:
@@ -96,8 +98,50 @@ def repeated_mask(frames: np.ndarray, stretch: int) -> np.ndarray:
 
 
 def repeat_share(frames: np.ndarray, stretch: int) -> float:
-    """Share of output frames in a repeat of an earlier `stretch`-long run (repeated_mask)."""
+    """Share of output frames in a repeat of an earlier `stretch`-long run (repeated_mask)
+    of every group at once: the instance as a whole replays (whole-instance replays)."""
     return float(repeated_mask(frames, stretch).mean())
+
+
+def moving_vertices(points: np.ndarray) -> np.ndarray:
+    """(V,) bool: the vertices of a clip (F, V, 3) whose positions range more than
+    STILL_SHARE of the clip's size (rounding noise of a pinned vertex is not motion)."""
+    reach = np.ptp(points, axis=0).max(axis=1)
+    size = float(np.ptp(points.reshape(-1, 3), axis=0).max()) if points.size else 0.0
+    return reach > STILL_SHARE * size
+
+
+def group_weights(points: np.ndarray, labels: np.ndarray, groups: int) -> np.ndarray:
+    """(G,) each vertex group's share of the clip's moving vertices (labels (V,): the group
+    whose frames a vertex follows); all 0 where nothing moves."""
+    moving = moving_vertices(points)
+    counts = np.bincount(labels[moving], minlength=groups)[:groups].astype(np.float64)
+    return counts / max(counts.sum(), 1.0)
+
+
+def group_repeated(frames: np.ndarray, stretch: int) -> np.ndarray:
+    """(L, G) each group's own replays: where its frames over a `stretch`-long run replay,
+    within NEAR_FRAMES, a run that group played earlier (repeated_mask, group by group)."""
+    frames = np.atleast_2d(np.asarray(frames).T).T
+    return np.stack([repeated_mask(column, stretch) for column in frames.T], axis=1)
+
+
+def vertex_repeat_share(frames: np.ndarray, weights: np.ndarray, stretch: int) -> float:
+    """Share of moving vertex-frames in a replay of their own group's earlier
+    `stretch`-long run: each group's replayed frames weighted by its moving vertices, so a
+    small group playing something else cannot hide the rest of the mesh replaying."""
+    return float(group_repeated(frames, stretch).mean(axis=0) @ weights)
+
+
+def longest_still(frames: np.ndarray) -> int:
+    """The most output frames in a row on which one group plays one template frame (1 for
+    every walk that moves: playing on and jumping both change the frame)."""
+    frames = np.atleast_2d(np.asarray(frames).T).T
+    longest = 1 if len(frames) else 0
+    for column in frames.T:
+        change = np.flatnonzero(np.r_[True, column[1:] != column[:-1], True])
+        longest = max(longest, int(np.diff(change).max()))
+    return longest
 
 
 def constraint_error(features: np.ndarray, frames: np.ndarray, constraint: np.ndarray) -> float:
@@ -116,6 +160,18 @@ def loop_error(features: np.ndarray, constraint: np.ndarray, offsets: np.ndarray
             ]
         )
     )
+
+
+GAP_FLOOR = 1e-3  # a gap from the loop to the best under this share of the loop's error is
+# rounding (constraints every frame meets): nothing to close
+
+
+def gap_closed(loop: float, best: float, ours: float) -> float | None:
+    """The share of the way from the loop's constraint error to the best frame-by-frame
+    one that `ours` goes; None where there is no gap to close."""
+    if loop - best <= GAP_FLOOR * loop:
+        return None
+    return (loop - ours) / (loop - best)
 
 
 def best_error(features: np.ndarray, constraint: np.ndarray) -> float:

@@ -24,9 +24,15 @@ Figures, per template and overall (the mean over instances, unless said otherwis
 - overlap: share of frames in which an instance and one of its 4 nearest duplicates of the
   same template play the same frames (every group within 2) for half a second or more,
   averaged over those pairs (metrics.overlap_share);
-- repetition: share of frames that lie in a replay, frame for frame, of an earlier 2-second
-  stretch of the same instance, whether or not the two playings overlap
-  (metrics.repeat_share);
+- repetition: share of moving vertex-frames in a replay of their own group: where the
+  group's source frames over 2 seconds equal (every frame within 2) a 2-second stretch
+  the same group played earlier, whether or not the two playings overlap, each group
+  weighted by the vertices it holds that move in the clip (metrics.vertex_repeat_share):
+  a group of a few vertices playing something else cannot hide the rest replaying;
+- wholeReplays: share of frames in which every group at once replays an earlier 2-second
+  stretch (metrics.repeat_share), the figure repetition was before;
+- longestStill: the most output frames in a row that one group of one instance plays a
+  single template frame (1 is a walk that always moves), the largest over the instances;
 - asSource: share of vertex-frames that show a source frame as it is, not a blend or a
   correction (metrics.source_share): every crossfade softens the source's detail.
 
@@ -82,6 +88,8 @@ FIGURES = (
     ("coverage", "coverage of the clip", "higher", "{:.1%}"),
     ("overlap", "neighbour overlap", "lower", "{:.2%}"),
     ("repetition", "self-repetition", "lower", "{:.2%}"),
+    ("wholeReplays", "whole-instance replays", "lower", "{:.2%}"),
+    ("longestStill", "longest still (frames)", "lower", "{:.0f}"),
     ("asSource", "source frames as they are", "higher", "{:.1%}"),
 )
 PER_INSTANCE = (
@@ -91,8 +99,10 @@ PER_INSTANCE = (
     "transitionsPerMinute",
     "overlap",
     "repetition",
+    "wholeReplays",
     "asSource",
 )
+LARGEST = ("longestStill",)  # over the instances, the largest, not the mean
 RECORDED = ("seed", "frames", "constraintWeight", "transitionWeight")
 
 
@@ -115,9 +125,10 @@ class ComposeOutput:
 class Played:
     """What one variant plays for one instance: (L, G) 0-based template frames, and the
     pop, crack and as-source shares of its points (measured as they are made, then
-    dropped)."""
+    dropped), with each group's share of the moving vertices (which repetition weighs)."""
 
     frames: np.ndarray
+    weights: np.ndarray
     pops: float
     cracks: float
     as_source: float
@@ -167,8 +178,10 @@ def evaluate(output: str | os.PathLike | ComposeOutput) -> dict:
         if not members:
             continue
         offsets = rng.integers(0, template.frame_count, size=len(members))
+        layer = analyze(template)  # as compose made it: the groups' vertices
+        weights = metrics.group_weights(template.points, layer.labels, layer.group_count)
         played = {
-            "method": [_read_played(out, inst, template) for inst in members],
+            "method": [_read_played(out, inst, template, weights) for inst in members],
             "loop": _loop(template, offsets, out.frames),
             "oneGroup": _one_group(template, members, out.settings),
         }
@@ -218,7 +231,9 @@ def evaluate(output: str | os.PathLike | ComposeOutput) -> dict:
 # ---------------------------------------------------------------------------- variants
 
 
-def _read_played(out: ComposeOutput, inst: Instance, template: Template) -> Played:
+def _read_played(
+    out: ComposeOutput, inst: Instance, template: Template, weights: np.ndarray
+) -> Played:
     points, source = out.reader.samples(inst.name, out.times)
     frames = source.reshape(len(out.times), -1) - int(template.times[0])
     if points.shape[1:] != template.points.shape[1:]:
@@ -231,12 +246,24 @@ def _read_played(out: ComposeOutput, inst: Instance, template: Template) -> Play
             f"{out.file}: {inst.name} plays time codes outside {template.path}'s frames "
             f"{template.times[0]:g}..{template.times[-1]:g}"
         )
-    return _played(frames, points, template)
+    if frames.shape[1] != weights.size:
+        raise ContractError(
+            f"{out.file}: {inst.name} plays {frames.shape[1]} vertex groups but its template "
+            f"{template.path} is analysed into {weights.size}; the input changed since "
+            "compose: compose it again"
+        )
+    return _played(frames, points, template, weights)
 
 
-def _played(frames: np.ndarray, points: np.ndarray, template: Template) -> Played:
+def _played(
+    frames: np.ndarray, points: np.ndarray, template: Template, weights: np.ndarray | None = None
+) -> Played:
+    """weights: each group's share of the moving vertices (one group: all of them)."""
     edges = mesh_edges(template)
+    if weights is None:
+        weights = metrics.group_weights(template.points, np.zeros(template.vertex_count, int), 1)
     return Played(
+        weights=weights,
         frames=frames,
         pops=metrics.pop_share(points, template.points),
         cracks=metrics.crack_share(points, template.points, edges),
@@ -330,7 +357,9 @@ def _figures(
                 ),
                 "transitionsPerMinute": transitions_per_minute(run.frames, fps),
                 "overlap": float(np.mean(pairs)) if pairs else None,
-                "repetition": metrics.repeat_share(run.frames, repeat_frames),
+                "repetition": metrics.vertex_repeat_share(run.frames, run.weights, repeat_frames),
+                "wholeReplays": metrics.repeat_share(run.frames, repeat_frames),
+                "longestStill": metrics.longest_still(run.frames),
                 "asSource": run.as_source,
             }
         )
@@ -344,6 +373,8 @@ def _mean_rows(rows: list[dict]) -> dict:
     for key in PER_INSTANCE:
         values = [row[key] for row in rows if row[key] is not None]
         result[key] = float(np.mean(values)) if values else None
+    for key in LARGEST:
+        result[key] = max((row[key] for row in rows), default=None)
     return result
 
 
@@ -445,8 +476,8 @@ def format_table(report: dict) -> str:
 
 def _gap_line(entry: dict) -> str:
     best, loop = entry["bestConstraintError"], entry["loop"]["constraintError"]
-    ours = entry["method"]["constraintError"]
+    closed = metrics.gap_closed(loop, best, entry["method"]["constraintError"])
     line = f"  best frame-by-frame constraint error {best:.3f}"
-    if loop > best:
-        line += f"; the method closes {(loop - ours) / (loop - best):.0%} of the gap from the loop"
-    return line
+    if closed is None:
+        return line + "; every frame meets the constraint as well as the loop: no gap to close"
+    return line + f"; the method closes {closed:.0%} of the gap from the loop"

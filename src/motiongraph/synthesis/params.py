@@ -15,16 +15,17 @@ from motiongraph.core.params import check_non_negative
 class SynthesisParams:
     """How walks are planned (synthesis/synthesize.py)."""
 
-    start_tolerance: float = 1.0  # start frames within this many feature spreads of the best
+    start_tolerance: float = 1.0  # start frames within this many constraint units of the best
     blend_cost: float = 0.02  # per frame crossfaded: a blend softens the source's detail
     cost_spread: float = 0.3  # log-normal spread of each instance's transition costs
     neighbours: int = 4  # nearest duplicates of the same template compared
     neighbour_penalty: float = 0.6  # per output frame and neighbour playing the same frame
-    repeat_penalty: float = 0.2  # per output frame replaying a frame played before
-    lead_repeat: float = 0.0  # the share of repeat_penalty the first of several groups pays
+    repeat_penalty: float = 0.2  # per output frame a group replays a frame it played before
+    # (times its moving vertices over the largest group's)
     repeat_breaking: float = 3.0  # how much dearer a repeat is in the pass that breaks them up
-    repair_dearer: float = 4.0  # an instance's replays its groups' borders keep are re-solved
-    # with transitions this much dearer (the rate has little room for the ones they take)
+    repair_dearer: float = 1.0  # an instance's replays its groups' borders keep are re-solved
+    # with transitions this much dearer (4 cost dev_flags 3-9 points of its gap and bought
+    # under a point of repetition, now that every group pays for its own replays)
     repeat_seconds: float = 2.0  # a replayed stretch this long is visible
     horizon_seconds: float = 20.0  # the first pass solves this far ahead, and keeps half
     play_seconds: float = 0.75  # a walk plays on this long after each transition

@@ -20,9 +20,9 @@ For every group of a template, all its instances are solved together:
    cannot chase each other.
 
 Groups are planned in order. A later group also pays, per frame, for the mismatch along its
-border with the groups planned before it, and it pays for replaying only where those groups
-replay too: the first of several groups follows its constraint freely, and the later ones
-keep the instance as a whole from repeating (playback bends the groups into each other).
+border with the groups planned before it (playback bends the groups into each other). Every
+group pays for replaying its own frames, in proportion to the moving vertices it holds: a
+viewer sees each region of the mesh replay its own motion, whatever the others play.
 
 Random streams are seeded from the scene seed and the instance's name, so results do not
 depend on order or on the number of workers.
@@ -41,8 +41,17 @@ from scipy.spatial import cKDTree
 
 from motiongraph.analysis import GroupGraph, MotionGraphLayer
 from motiongraph.analysis.segment import border_mismatch
+from motiongraph.core.errors import PlanError
 from motiongraph.core.mesh_edges import mesh_edges
-from motiongraph.core.metrics import NEAR_FRAMES, lengths, long_runs, repeated_mask
+from motiongraph.core.metrics import (
+    NEAR_FRAMES,
+    group_repeated,
+    group_weights,
+    lengths,
+    long_runs,
+    moving_vertices,
+    repeated_mask,
+)
 from motiongraph.core.stage_data import Template
 from motiongraph.scene.instance import Instance
 from motiongraph.synthesis.params import SynthesisParams
@@ -56,6 +65,11 @@ MAX_RATE_STEPS = 80  # at most 2^10 times
 BISECTIONS = 2  # tries back toward a step that ran over, where one landed well under
 RATE_REPLANS = 8  # plans again at most this often to keep to the rate (a few instances
 # make a coarse, uneven rate: four took up to 7 solves)
+FRAME_COST_CAP = 1e3  # a frame costing more is as bad as any: a walk's cost stays under
+# BLOCKED (up to 10,000 output frames), however large a stage's units make its costs
+UNIT_FLOOR = 0.01  # the unit of constraint cost is at least this share of the size of the
+# features and constraints: features constant up to float rounding (1e-7 of their size)
+# then cost alike on every frame, as exactly constant ones do
 
 
 @dataclass(frozen=True)
@@ -118,7 +132,36 @@ def plan_template(
     plans: list[list[GroupPlan]] = [[] for _ in instances]
     for n, plan in zip(order, planned, strict=True):
         plans[n] = plan
+    check_plans(layer, template, instances, plans)
     return plans
+
+
+def check_plans(layer, template: Template, instances: list[Instance], plans) -> None:
+    """Stop on a plan that would freeze a moving group: one that plays a frame its graph
+    does not keep, or one frame on two output frames in a row (a walk plays on or jumps,
+    and either changes the frame). Not a setting: a frozen background is never wanted."""
+    if not moving_vertices(template.points).any():
+        return
+    for g, group in enumerate(layer.groups):
+        if group.static:
+            continue
+        for inst, groups in zip(instances, plans, strict=True):
+            frames = groups[g].frames
+            held = np.flatnonzero(frames[1:] == frames[:-1])
+            lost = np.flatnonzero(~group.kept[np.clip(frames, 0, group.kept.size - 1)])
+            if held.size or lost.size or frames.min(initial=0) < 0:
+                what = (
+                    f"holds template frame {int(frames[held[0]])} from output frame "
+                    f"{int(held[0])} on"
+                    if held.size
+                    else f"plays a frame its graph does not keep at output frame "
+                    f"{int(lost[0]) if lost.size else int(np.argmin(frames))}"
+                )
+                raise PlanError(
+                    f"{template.path}: vertex group {g} of {inst.name} {what}, which would "
+                    "freeze a moving template; nothing was written (please report this "
+                    "stage: no setting of it should plan that)"
+                )
 
 
 @dataclass(frozen=True)
@@ -137,19 +180,18 @@ def _plan_by_name(layer, template, instances, settings, earlier) -> list[list[Gr
     rngs = [instance_rng(settings.seed, inst.name) for inst in instances]
     draws = [[rng.spawn(1)[0] for _ in layer.groups] for rng in rngs]
     planning = _Planning(layer, template, instances, settings, draws)
-    plans = _plan_groups(planning, earlier, lead_pays=False)
+    plans = _plan_groups(planning, earlier)
     if layer.group_count < 2:
         return plans
     return _repair_replays(planning, earlier, plans)
 
 
 def _repair_replays(planning: _Planning, earlier, plans) -> list[list[GroupPlan]]:
-    """The first of several groups may replay: the later ones pay for replaying only where
-    it does. Where a later group's border holds it to the first too tightly to break what
-    the instance as a whole replays, those frames are re-solved as an edit of every group,
-    with the first paying for replays too and transitions repair_dearer times dearer, since
-    the rate has little room for the ones breaking a replay takes. In an edit, only replays
-    in the frames it planned anew are repaired, and only by changing those frames."""
+    """Where a group's border holds it to the groups planned before it too tightly to break
+    the replays of its own frames, those frames are re-solved as an edit of every group,
+    with transitions repair_dearer times dearer, since the rate has little room for the
+    ones breaking a replay takes. In an edit, only replays in the frames it planned anew
+    are repaired, and only by changing those frames."""
     settings = planning.settings
     stretch = int(settings.params.repeat_seconds * settings.fps)
     earlier = earlier or [None] * len(plans)
@@ -157,8 +199,12 @@ def _repair_replays(planning: _Planning, earlier, plans) -> list[list[GroupPlan]
         np.ones(len(groups[0].frames), bool) if e is None else _moved(groups, e.plans)
         for groups, e in zip(plans, earlier, strict=True)
     ]
+    paying = _repeat_weights(planning.template, planning.layer) > 0
     replayed = [
-        repeated_mask(np.stack([plan.frames for plan in groups], axis=1), stretch) & anew
+        group_repeated(np.stack([plan.frames for plan in groups], axis=1), stretch)[:, paying].any(
+            axis=1
+        )
+        & anew
         for groups, anew in zip(plans, moved, strict=True)
     ]
     if not any(mask.any() for mask in replayed):
@@ -168,7 +214,7 @@ def _repair_replays(planning: _Planning, earlier, plans) -> list[list[GroupPlan]
         Earlier([dataclasses.replace(p, dearer=p.dearer * factor) for p in groups], mask)
         for groups, mask in zip(plans, replayed, strict=True)
     ]
-    repaired = _plan_groups(planning, repair, lead_pays=True)
+    repaired = _plan_groups(planning, repair)
     repaired = [  # an edit later re-solves with the costs the rate asked for
         [dataclasses.replace(p, dearer=old.dearer) for p, old in zip(new, groups, strict=True)]
         if not (_moved(new, groups) & ~anew).any()
@@ -199,10 +245,17 @@ def _moved(plans: list[GroupPlan], others: list[GroupPlan]) -> np.ndarray:
     return np.any([p.frames != o.frames for p, o in zip(plans, others, strict=True)], axis=0)
 
 
-def _plan_groups(planning: _Planning, earlier, lead_pays: bool) -> list[list[GroupPlan]]:
+def _repeat_weights(template: Template, layer: MotionGraphLayer) -> np.ndarray:
+    """(G,) the share of repeat_penalty each group pays for replaying its own frames: its
+    moving vertices over the largest group's (so a group as large pays what one group of
+    the whole mesh would, and a corner of a few vertices little)."""
+    weights = group_weights(template.points, layer.labels, layer.group_count)
+    return weights / weights.max() if weights.max() > 0 else weights
+
+
+def _plan_groups(planning: _Planning, earlier) -> list[list[GroupPlan]]:
     """Every group's plans, in group order (each later group follows its borders with the
-    ones before it); the first of several pays lead_repeat of the repeat penalty unless
-    lead_pays."""
+    ones before it)."""
     layer, template, instances = planning.layer, planning.template, planning.instances
     settings = planning.settings
     constraint = np.stack([inst.constraint for inst in instances])  # (N, L, 3)
@@ -214,8 +267,8 @@ def _plan_groups(planning: _Planning, earlier, lead_pays: bool) -> list[list[Gro
     active = _dilate(changed, _margin(settings))  # widened in place where needed
     neighbours = _neighbours(instances, settings.params.neighbours)
     borders = border_costs(template, layer, settings.params.coupling_weight)
-    spread = feature_spread(template.features)
-    lead_share = 1.0 if lead_pays or layer.group_count < 2 else settings.params.lead_repeat
+    unit = constraint_unit(template.features, constraint)
+    repeats = settings.params.repeat_penalty * _repeat_weights(template, layer)
     walks: list[np.ndarray] = []
     per_group = []
     for g, group in enumerate(layer.groups):
@@ -223,10 +276,9 @@ def _plan_groups(planning: _Planning, earlier, lead_pays: bool) -> list[list[Gro
             constraint,
             template.features,
             group.kept,
-            settings.constraint_weight / spread,
-            spread,
+            settings.constraint_weight / unit,
+            unit,
             [(borders[g, h][0], walks[h]) for h in range(g) if (g, h) in borders],
-            np.stack(walks) if walks else np.zeros((0, *constraint.shape[:2]), np.int64),
         )
         task = _GroupTask(
             group_edges(group, settings),
@@ -236,7 +288,7 @@ def _plan_groups(planning: _Planning, earlier, lead_pays: bool) -> list[list[Gro
             [None if e is None else e.plans[g] for e in earlier],
             changed,
             active,
-            settings.params.repeat_penalty * (lead_share if g == 0 else 1.0),
+            float(repeats[g]),
         )
         plans = _plan_group(task, [d[g] for d in planning.draws])
         walks.append(np.stack([plan.frames for plan in plans]))
@@ -263,24 +315,24 @@ def border_costs(
 class FrameCosts:
     """A group's per-frame costs, made where a search needs them (the whole (N, L, F) cube
     would hold a float for every instance, output frame and template frame at once):
-    alpha x the feature distance to the constraint in units of the template's feature
-    spread (so that alpha trades constraint against transitions alike on every template,
-    whatever units its features are authored in), plus the mismatch along the group's
-    borders with what the groups planned before it play (BLOCKED on frames not kept)."""
+    alpha x the feature distance to the constraint in units of constraint_unit (so that
+    alpha trades constraint against transitions alike on every template, whatever units
+    its features are authored in), plus the mismatch along the group's borders with what
+    the groups planned before it play (BLOCKED on frames not kept)."""
 
     constraint: np.ndarray  # (N, L, 3)
     features: np.ndarray  # (F, 3)
     kept: np.ndarray  # (F,)
-    alpha: float  # the constraint weight over the spread
-    spread: float  # feature_spread of the features
+    alpha: float  # the constraint weight over the unit
+    unit: float  # constraint_unit of the features and constraints
     borders: list[tuple[np.ndarray, np.ndarray]]  # ((F, F) cost of f against f', (N, L) f')
-    lead: np.ndarray  # (G', N, L) the walks of the groups planned before
 
     def __call__(self, chunk: np.ndarray, a: int, b: int) -> np.ndarray:
         """(C, b - a, F) costs of these instances at output frames [a, b)."""
         costs = self.alpha * feature_distance(self.constraint[chunk, a:b], self.features)
         for matrix, played in self.borders:
             costs += np.moveaxis(matrix[:, played[chunk, a:b]], 0, -1)
+        np.minimum(costs, FRAME_COST_CAP, out=costs)
         costs[:, :, ~self.kept] = BLOCKED
         return costs
 
@@ -514,7 +566,7 @@ def group_edges(group: GroupGraph, settings: Settings) -> Edges:
 
 def _starts(costs: FrameCosts, edges: Edges, rngs, tolerance: float):
     """(N, F) start costs of each walk, and (N, F) every frame it may start on: the frames
-    within `tolerance` feature spreads of the best feature at the first output frame. The
+    within `tolerance` units (constraint_unit) of the best feature at the first output frame. The
     first group draws its start among them; later ones start where their border agrees."""
     count, frames = costs.constraint.shape[0], costs.features.shape[0]
     first = feature_distance(costs.constraint[:, :1], costs.features)[:, 0]  # (N, F)
@@ -523,7 +575,7 @@ def _starts(costs: FrameCosts, edges: Edges, rngs, tolerance: float):
     open_starts = np.full((count, frames), BLOCKED)
     coupled = costs.coupled
     for n, rng in enumerate(rngs):
-        allowed = np.flatnonzero(first[n] <= first[n].min() + tolerance * costs.spread)
+        allowed = np.flatnonzero(first[n] <= first[n].min() + tolerance * costs.unit)
         open_starts[n, allowed] = 0.0
         starts[n, allowed if coupled else rng.choice(allowed)] = 0.0
     return starts, open_starts
@@ -547,7 +599,7 @@ def _resolve_edits(walks, jumps, problem: _Problem, task: _GroupTask, edited) ->
                 _replace(walks, jumps, part, lo, hi, problem)
         retry &= (not costs.coupled) & (
             _mean(costs.distance_played(walks), judged)
-            > _mean(best + 0.5 * (before - best), judged) + 1e-6
+            > _mean(best + 0.5 * (before - best), judged) + 1e-3 * costs.unit
         )
         if widened == params.widenings or not retry.any():
             break
@@ -564,11 +616,11 @@ def _global_pass(walks, jumps, problem: _Problem) -> None:
     each replay left on its own (its first playing stays outside the window, where playing
     it again costs), with repeats dearer."""
     settings, free, neighbours = problem.settings, problem.free, problem.neighbours
-    params, lead = settings.params, problem.costs.lead
+    params = settings.params
     window = max(int(params.window_seconds * settings.fps), 2 * problem.edges.hold + 1)
     overlap = int(params.overlap_seconds * settings.fps)
     stretch = int(params.repeat_seconds * settings.fps)
-    conflicts = _replayed(walks, lead, stretch, problem.repeat)
+    conflicts = _replayed(walks, stretch, problem.repeat)
     if neighbours.shape[1]:
         same = np.abs(walks[:, None, :] - walks[neighbours]) <= NEAR_FRAMES  # (N, K, L)
         conflicts |= long_runs(same, overlap).any(axis=1)
@@ -577,7 +629,7 @@ def _global_pass(walks, jumps, problem: _Problem) -> None:
         moving = np.flatnonzero(conflicts[:, clo:chi].any(axis=1))
         for members in _colour_classes(neighbours, moving):
             _replace(walks, jumps, members, lo, hi, problem)
-    repeats = _replayed(walks, lead, stretch, problem.repeat) & free
+    repeats = _replayed(walks, stretch, problem.repeat) & free
     for lo, hi, members in _stretches(repeats, repeats.any(axis=1)):
         for part in _colour_classes(neighbours, members):
             _replace(walks, jumps, part, lo, hi, problem, params.repeat_breaking, far=0)
@@ -724,9 +776,8 @@ def _replace(
         costs += _neighbour_penalty(walks, chunk, problem, a, b, frames)
         reach = int(problem.settings.params.repeat_seconds * problem.settings.fps)
         reach = reach if far is None else far
-        lead = problem.costs.lead[:, chunk]
         weight = repeat_weight * problem.repeat
-        costs += weight * _plays_outside(walks[chunk], lead, a, b, frames, reach)
+        costs += weight * _plays_outside(walks[chunk], a, b, frames, reach)
         # Pin the walk where it may not change: only its own frame is playable there.
         # (A frame not solved yet, past an earlier output's end, is free wherever it is.)
         pinned = ~(inside[None] & problem.free[chunk, a:b]) & (walks[chunk, a:b] >= 0)
@@ -740,10 +791,11 @@ def _replace(
         else:
             starts = np.full((chunk.size, frames), BLOCKED)
             starts[np.arange(chunk.size), walks[chunk, a]] = 0.0
-        new, new_jumps = best_walks(costs, edges, starts, problem.jump_costs[chunk])
+        feasible: list = []
+        new, new_jumps = best_walks(costs, edges, starts, problem.jump_costs[chunk], feasible)
         for i, n in enumerate(chunk):
-            if (new[i, pinned[i]] != walks[n, a:b][pinned[i]]).any():
-                continue  # could not rejoin the pinned walk: keep the old one
+            if not feasible[0][i] or (new[i, pinned[i]] != walks[n, a:b][pinned[i]]).any():
+                continue  # no walk fits, or none rejoins the pinned walk: keep the old one
             walks[n, a:b] = new[i]
             kept = jumps[n][(jumps[n] <= a) | (jumps[n] >= b)]  # (no new one at a)
             jumps[n] = np.sort(np.r_[kept, new_jumps[i] + a])
@@ -773,7 +825,7 @@ def _first_pass(walks, jumps, members, problem: _Problem, starts: np.ndarray) ->
         walks[stuck] = UNSOLVED
         for n in stuck:
             jumps[n] = np.zeros(0, dtype=np.int64)
-        _horizon(walks, jumps, stuck, problem, starts, 0, length, length)
+        _horizon(walks, jumps, stuck, problem, problem.open_starts, 0, length, length)
 
 
 def _horizon(walks, jumps, members, problem: _Problem, starts, a: int, b: int, keep: int):
@@ -791,16 +843,15 @@ def _horizon(walks, jumps, members, problem: _Problem, starts, a: int, b: int, k
         if a == 0:
             first = starts[chunk]
         else:
-            lead = problem.costs.lead[:, chunk]
-            costs += problem.repeat * _plays_outside(walks[chunk], lead, lo, b, frames, 0)
+            costs += problem.repeat * _plays_outside(walks[chunk], lo, b, frames, 0)
             _pin(costs, walks[chunk, lo:a])
             first = np.full((chunk.size, frames), BLOCKED)
             first[np.arange(chunk.size), walks[chunk, lo]] = 0.0
         feasible: list = []
         new, new_jumps = best_walks(costs, edges, first, problem.jump_costs[chunk], feasible)
         for i, n in enumerate(chunk):
-            if not feasible[0][i] and b - a < walks.shape[1]:
-                stuck.append(int(n))
+            if not feasible[0][i] and (b - a < walks.shape[1] or starts is not problem.open_starts):
+                stuck.append(int(n))  # (then solved over the whole output, from any start)
                 continue
             walks[n, a:keep] = new[i, a - lo : keep - lo]
             times = new_jumps[i] + lo
@@ -824,17 +875,27 @@ def _search_end(jumps, members, b: int, hold: int, length: int) -> int:
     return min(length, int(across.max()) + hold if across.size else b)
 
 
-def feature_spread(features: np.ndarray) -> float:
-    """The root mean square distance of a template's features from their mean: the unit of
-    constraint cost (1 for features that never change, which cost alike on every frame)."""
+def constraint_unit(features: np.ndarray, constraint: np.ndarray) -> float:
+    """The unit of constraint cost: the root mean square distance of a template's features
+    from their mean, but at least UNIT_FLOOR of the root mean square size of its features
+    and constraints together. Features that vary by rounding alone then cost alike on
+    every frame (however the rounding falls), and so do features far from every
+    constraint; 1 where features and constraints are all zero."""
+    features = np.asarray(features, np.float64)
+    constraint = np.asarray(constraint, np.float64).reshape(-1, 3)
     spread = float(np.sqrt(((features - features.mean(axis=0)) ** 2).sum(axis=1).mean()))
-    return spread if spread > 1e-9 else 1.0
+    size = np.sqrt(((features**2).sum(axis=1).mean() + (constraint**2).sum(axis=1).mean()) / 2)
+    unit = max(spread, UNIT_FLOOR * float(size))
+    return unit if unit > 0 else 1.0
 
 
 def feature_distance(constraint: np.ndarray, features: np.ndarray) -> np.ndarray:
-    """|feature(f) - c(u)| for every instance, output frame and template frame: (N, L, F)."""
-    c = constraint.astype(np.float32)
-    f = features.astype(np.float32)
+    """|feature(f) - c(u)| for every instance, output frame and template frame: (N, L, F).
+    In float32 about the features' mean, so that its rounding is a share of the distances
+    themselves, not of the features' size (features alike to the last digits stay alike)."""
+    centre = np.asarray(features, np.float64).mean(axis=0)
+    c = (constraint - centre).astype(np.float32)
+    f = (features - centre).astype(np.float32)
     squared = (c * c).sum(axis=2)[:, :, None] + (f * f).sum(axis=1)[None, None]
     squared -= 2 * (c.reshape(-1, 3) @ f.T).reshape(squared.shape)  # one BLAS product
     return np.sqrt(np.maximum(squared, 0.0))
@@ -855,48 +916,30 @@ def _neighbour_penalty(walks, chunk, problem: _Problem, a, b, frames) -> np.ndar
     return penalty
 
 
-def _replayed(walks: np.ndarray, lead: np.ndarray, stretch: int, weight: float) -> np.ndarray:
-    """(N, L) the frames where an instance, this group with the ones planned before it,
-    replays a stretch (none where replaying costs nothing: nothing to re-solve)."""
+def _replayed(walks: np.ndarray, stretch: int, weight: float) -> np.ndarray:
+    """(N, L) the frames where a walk replays a stretch of its own (none where replaying
+    costs nothing: nothing to re-solve)."""
     if weight == 0:
         return np.zeros(walks.shape, dtype=bool)
-    return np.stack(
-        [
-            repeated_mask(np.stack([*lead[:, n], walk], axis=1), stretch)
-            for n, walk in enumerate(walks)
-        ]
-    )
+    return np.stack([repeated_mask(walk, stretch) for walk in walks])
 
 
-def _plays_outside(
-    walks: np.ndarray, lead: np.ndarray, a: int, b: int, frames: int, far: int
-) -> np.ndarray:
+def _plays_outside(walks: np.ndarray, a: int, b: int, frames: int, far: int) -> np.ndarray:
     """How often playing frame f inside [a, b) replays, within NEAR_FRAMES, what the walk
     plays at least `far` output frames outside it (where it stays as it is): (C, 1, F),
-    the same for every frame inside. With the walks of groups planned before (lead,
-    (G', C, L)), only the outside frames where those groups play what they play inside
-    count, (C, b - a, F): the instance as a whole replays only where every group does."""
+    the same for every frame inside."""
     count, length = walks.shape
     outside = np.ones(length, dtype=bool)
     outside[max(0, a - far) : b + far] = False
     out = np.flatnonzero(outside)
-    if lead.shape[0] == 0:
-        rows = np.repeat(np.arange(count), out.size)
-        times = np.zeros_like(rows)
-        played = walks[:, out].ravel()
-        width = 1
-    else:
-        inside = lead[:, :, a:b]  # (G', C, W)
-        same = (np.abs(inside[..., :, None] - lead[:, :, None, out]) <= NEAR_FRAMES).all(axis=0)
-        rows, times, at = np.nonzero(same)  # (C, W, O): instance, frame inside, outside
-        played = walks[rows, out[at]]
-        width = b - a
+    rows = np.repeat(np.arange(count), out.size)
+    played = walks[:, out].ravel()
     solved = played >= 0  # frames an extended output has not solved yet play nothing
-    flat = (rows[solved] * width + times[solved]) * frames + played[solved]
-    counts = np.bincount(flat, minlength=count * width * frames).astype(np.float32)
-    counts = counts.reshape(count, width, frames)
+    flat = rows[solved] * frames + played[solved]
+    counts = np.bincount(flat, minlength=count * frames).astype(np.float32)
+    counts = counts.reshape(count, 1, frames)
     # Spread over the frames within NEAR_FRAMES: a replay a frame off is still a replay.
-    sums = np.concatenate([np.zeros((count, width, 1), np.float32), counts.cumsum(2)], 2)
+    sums = np.concatenate([np.zeros((count, 1, 1), np.float32), counts.cumsum(2)], 2)
     hi = np.minimum(np.arange(frames) + NEAR_FRAMES + 1, frames)
     lo = np.maximum(np.arange(frames) - NEAR_FRAMES, 0)
     return sums[:, :, hi] - sums[:, :, lo]
@@ -931,4 +974,12 @@ def _colour_classes(neighbours: np.ndarray, members: np.ndarray) -> list[np.ndar
     return [np.array([n for n in sorted(inside) if colour[n] == c]) for c in range(count)]
 
 
-__all__ = ["Earlier", "GroupPlan", "Settings", "group_edges", "instance_rng", "plan_template"]
+__all__ = [
+    "Earlier",
+    "GroupPlan",
+    "Settings",
+    "check_plans",
+    "group_edges",
+    "instance_rng",
+    "plan_template",
+]
