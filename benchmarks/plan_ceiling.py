@@ -9,8 +9,9 @@ single walk the group's graph allows with the same transition costs and hold but
 neighbours, no repeats and no border to follow (its ceiling); the group's own
 self-repetition (replays of its own 2-second stretches) in both; and the planned walks'
 transitions per minute. Transitions are as dear in both: the plans make them dearer than
-the scene's weight to keep to SynthesisParams.max_rate. The gap is quality_compose's: the share of the way from a loop from a
-random offset (evaluate's offsets) to the best frame at every output frame. Where the
+the scene's weight to keep to SynthesisParams.max_rate. The gap is quality_compose's: the
+share of the way from a loop from a random offset (evaluate's offsets) to the best frame at
+every output frame. Where the
 ceiling itself is under a bar, the clip and the hold, not the search, hold the figure back.
 """
 
