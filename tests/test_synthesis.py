@@ -559,6 +559,31 @@ def test_a_group_pays_for_replaying_what_it_played_outside_the_window():
     assert far[0, 0, 17] == 5 and far[0, 0, 21] == 1 and far[0, 0, 22] == 0
 
 
+def test_only_frames_that_keep_a_replay_in_step_cost():
+    """A walk replaying 0..59 at output 60..119 pays, inside the window, for the frames in
+    step with the first playing (at shifts 58..62, each within 2: 4 frames either side of
+    the one 60 frames before) and for nothing else; a walk that comes back to
+    the same frames in pieces shorter than the stretch pays nothing."""
+    from motiongraph.synthesis.synthesize import _aligned_plays
+
+    frames, stretch = 200, 48
+    walk = np.r_[np.arange(60), np.arange(60), np.arange(100, 160)][None]
+    penalty = _aligned_plays(walk, 70, 80, frames, stretch)
+    assert penalty.shape == (1, 10, frames)
+    for k, u in enumerate(range(70, 80)):
+        keeps = np.zeros(frames, bool)
+        keeps[u - 64 : u - 55] = True
+        assert (penalty[0, k, keeps] > 0).all() and not penalty[0, k, ~keeps].any()
+    # The first playing is kept by the second as well: the earlier window pays too.
+    assert _aligned_plays(walk, 10, 20, frames, stretch).any()
+    pieces = np.r_[np.arange(60), np.arange(30, 60), np.arange(0, 30), np.arange(100, 160)]
+    assert not _aligned_plays(pieces[None], 60, 120, frames, stretch).any()
+    # whole_runs: the first playing is one run of 60 frames, so any frame of it (within 2)
+    # keeps the walk in step with it at some shift: each costs, once.
+    whole = _aligned_plays(walk, 70, 80, frames, stretch, whole_runs=True)
+    assert (whole[0, :, :62] == 1).all() and not whole[0, :, 62:].any()
+
+
 def test_an_output_shorter_than_the_smoothing_reach_plays_its_blends():
 
     tpl, layer = sheet_layer()

@@ -183,6 +183,38 @@ def replayed_frames(frames: np.ndarray, stretch: int, near: int) -> np.ndarray:
     return out
 
 
+@njit(cache=True, nogil=True)
+def replay_ranges(
+    walk: np.ndarray,  # (L,) int64 template frames (negative: not solved)
+    stretch: int,
+    near: int,
+    a: int,  # the output frames [a, a + W) marked
+    low: np.ndarray,  # (L,) int64 first template frame marked for each output frame...
+    high: np.ndarray,  # (L,) int64 ...and last
+    diff: np.ndarray,  # (W, F + 1) float32 added to: +1 at a range's start, -1 past its end
+) -> None:
+    """For every pair of output frames (v, v - s) in step in a `stretch`-long replay (as
+    replayed_frames finds them, every shift s > near), mark at v the range of frames
+    low..high of v - s, and at v - s those of v: the frames that keep the replay in step
+    there. Ranges are clipped to the F frames; frames outside [a, a + W) are not marked."""
+    length, width, frames = walk.size, diff.shape[0], diff.shape[1] - 1
+    for shift in range(near + 1, length - stretch + 1):
+        run = 0
+        for u in range(shift, length):
+            earlier = walk[u - shift]
+            if walk[u] >= 0 and earlier >= 0 and abs(walk[u] - earlier) <= near:
+                run += 1
+            else:
+                run = 0
+            if run < stretch:
+                continue
+            for v in range(u - stretch + 1 if run == stretch else u, u + 1):
+                for t, other in ((v - a, v - shift), (v - shift - a, v)):
+                    if 0 <= t < width:
+                        diff[t, min(max(low[other], 0), frames)] += 1
+                        diff[t, min(max(high[other] + 1, 0), frames)] -= 1
+
+
 @njit(cache=True, nogil=True, parallel=True)
 def walk_values(
     frame_costs: np.ndarray,  # (N, L, F) cost of playing frame f at output frame u

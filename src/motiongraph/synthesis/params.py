@@ -20,9 +20,11 @@ class SynthesisParams:
     cost_spread: float = 0.3  # log-normal spread of each instance's transition costs
     neighbours: int = 4  # nearest duplicates of the same template compared
     neighbour_penalty: float = 0.6  # per output frame and neighbour playing the same frame
-    repeat_penalty: float = 0.2  # per output frame a group replays a frame it played before
+    repeat_penalty: float = 0.4  # per output frame a group plays in step with a replay
     # (times its moving vertices over the largest group's)
     repeat_breaking: float = 3.0  # how much dearer a repeat is in the pass that breaks them up
+    breaking_rounds: int = 3  # ...which runs again on what still replays, at most this often,
+    run_rounds: int = 1  # then this often against every frame of a long run it replays
     repair_dearer: float = 1.0  # an instance's replays its groups' borders keep are re-solved
     # with transitions this much dearer (4 cost dev_flags 3-9 points of its gap and bought
     # under a point of repetition, now that every group pays for its own replays)

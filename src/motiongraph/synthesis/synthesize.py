@@ -13,9 +13,9 @@ For every group of a template, all its instances are solved together:
    instance plays what a neighbour plays (within a couple of frames, for half a second or
    more) or replays a 2-second stretch of its own are re-solved, with everything outside
    pinned, adding penalties for playing what a neighbour plays at the same time and for
-   replaying a frame this instance already played more than a few seconds away; a last
-   pass re-solves each replay of a 2-second stretch in a window of its own, where playing
-   again any frame played outside it costs more. Instances are updated in
+   the frames that keep a replay in step (not for every frame played before: coming back
+   to frames that meet the constraint, out of step, is no replay); a last pass re-solves
+   each replay left in a window of its own, at a higher charge, in rounds. Instances are updated in
    colour classes of the neighbour graph, so neighbours never move at the same time and
    cannot chase each other.
 
@@ -42,6 +42,7 @@ from scipy.spatial import cKDTree
 from motiongraph.analysis import GroupGraph, MotionGraphLayer
 from motiongraph.analysis.segment import border_mismatch
 from motiongraph.core.errors import PlanError
+from motiongraph.core.kernels import replay_ranges
 from motiongraph.core.mesh_edges import mesh_edges
 from motiongraph.core.metrics import (
     NEAR_FRAMES,
@@ -629,10 +630,12 @@ def _global_pass(walks, jumps, problem: _Problem) -> None:
         moving = np.flatnonzero(conflicts[:, clo:chi].any(axis=1))
         for members in _colour_classes(neighbours, moving):
             _replace(walks, jumps, members, lo, hi, problem)
-    repeats = _replayed(walks, stretch, problem.repeat) & free
-    for lo, hi, members in _stretches(repeats, repeats.any(axis=1)):
-        for part in _colour_classes(neighbours, members):
-            _replace(walks, jumps, part, lo, hi, problem, params.repeat_breaking, far=0)
+    for r in range(params.breaking_rounds + params.run_rounds):
+        repeats = _replayed(walks, stretch, problem.repeat) & free
+        whole_runs = r >= params.breaking_rounds
+        for lo, hi, members in _stretches(repeats, repeats.any(axis=1)):
+            for part in _colour_classes(neighbours, members):
+                _replace(walks, jumps, part, lo, hi, problem, params.repeat_breaking, whole_runs)
 
 
 def _plans(walks, jumps, edges: Edges, earlier, free, dearer: float) -> list[GroupPlan]:
@@ -743,14 +746,13 @@ def _replace(
     hi,
     problem: _Problem,
     repeat_weight: float = 1.0,
-    far: int | None = None,
+    whole_runs: bool = False,
 ) -> None:
     """Re-solve output frames [lo, hi) of these instances with the rest of their walks
     pinned (and, inside the window, the frames that are not free), against what their
-    neighbours and their own walks play elsewhere (replaying a frame played more than `far`
-    frames outside the window costs repeat_weight; by default far is repeat_seconds). A
-    window at the start of the output may also move the walk's first frame, within
-    open_starts.
+    neighbours play and the replays their own walks make now (each frame that keeps one in
+    step costs repeat_weight x the group's repeat cost: _aligned_plays). A window at the
+    start of the output may also move the walk's first frame, within open_starts.
 
     A hold before the window keeps new transitions clear of the blends of old ones; two
     holds after it let the new walk rejoin through an old transition there, and the search
@@ -774,10 +776,9 @@ def _replace(
             continue
         costs = problem.costs(chunk, a, b)
         costs += _neighbour_penalty(walks, chunk, problem, a, b, frames)
-        reach = int(problem.settings.params.repeat_seconds * problem.settings.fps)
-        reach = reach if far is None else far
+        stretch = int(problem.settings.params.repeat_seconds * problem.settings.fps)
         weight = repeat_weight * problem.repeat
-        costs += weight * _plays_outside(walks[chunk], a, b, frames, reach)
+        costs += weight * _aligned_plays(walks[chunk], a, b, frames, stretch, whole_runs)
         # Pin the walk where it may not change: only its own frame is playable there.
         # (A frame not solved yet, past an earlier output's end, is free wherever it is.)
         pinned = ~(inside[None] & problem.free[chunk, a:b]) & (walks[chunk, a:b] >= 0)
@@ -922,6 +923,41 @@ def _replayed(walks: np.ndarray, stretch: int, weight: float) -> np.ndarray:
     if weight == 0:
         return np.zeros(walks.shape, dtype=bool)
     return np.stack([repeated_mask(walk, stretch) for walk in walks])
+
+
+def _aligned_plays(
+    walks: np.ndarray, a: int, b: int, frames: int, stretch: int, whole_runs: bool = False
+) -> np.ndarray:
+    """(C, b - a, F): at each output frame u inside [a, b), how many of the walk's replays
+    playing frame f there (within NEAR_FRAMES) keeps: for every shift s at which the walk
+    now replays a `stretch`-long run through u, the frame it plays at u - s (u in the later
+    playing) or at u + s (u in the earlier). Playing anything else at u breaks that replay,
+    so a walk may come back to frames it played, out of step with their first playing: a
+    replay is a run in step, not a frame played twice.
+
+    whole_runs: where that other playing lies in a run played on for `stretch` frames or
+    more, every frame of the run costs at u (once), not its own alone: playing in step with
+    such a run at any other shift replays it too, which stepping aside one shift at a time
+    only moves (a walk free of its constraint, on a steady wind, plays such runs)."""
+    penalty = np.zeros((walks.shape[0], b - a, frames), np.float32)
+    for n, walk in enumerate(walks):
+        low, high = _played_on_run(walk, stretch) if whole_runs else (walk, walk)
+        diff = np.zeros((b - a, frames + 1), np.float32)
+        replay_ranges(walk, stretch, NEAR_FRAMES, a, low - NEAR_FRAMES, high + NEAR_FRAMES, diff)
+        counts = np.cumsum(diff, axis=1)[:, :frames]
+        penalty[n] = np.minimum(counts, 1.0) if whole_runs else counts
+    return penalty
+
+
+def _played_on_run(walk: np.ndarray, stretch: int) -> tuple[np.ndarray, np.ndarray]:
+    """(L,) the first and last template frame of the run the walk plays on through each
+    output frame, where that run is at least `stretch` frames long (else the frame alone)."""
+    begins = np.r_[True, walk[1:] != walk[:-1] + 1]
+    run = np.cumsum(begins) - 1
+    first = walk[begins][run]
+    last = np.r_[walk[np.flatnonzero(begins)[1:] - 1], walk[-1]][run]
+    short = last - first + 1 < stretch
+    return np.where(short, walk, first), np.where(short, walk, last)
 
 
 def _plays_outside(walks: np.ndarray, a: int, b: int, frames: int, far: int) -> np.ndarray:
