@@ -806,3 +806,19 @@ def test_a_plan_that_would_freeze_a_moving_group_stops_with_one_line():
         check_plans(
             layer, tpl, insts, [[dataclasses.replace(moving[0], frames=lost)] + moving[1:]] * 2
         )
+
+
+def test_a_clip_too_short_for_the_rate_still_moves():
+    """30 frames played for 100 with blends held 15-17 frames: no walk keeps to 40
+    transitions a minute (each runs out of clip within 27 frames), so transitions get as
+    dear as they may, and no dearer: a jump that cost more than BLOCKED would leave no
+    walk at all, and the search's trace would hold frame 0 throughout."""
+    from motiongraph.core import metrics
+    from motiongraph.synthesis.synthesize import MAX_DEARER
+
+    tpl, layer = sheet_layer(frames=30)
+    insts = instances(4, 100, np.tile(_features(30)[5], (100, 1)))
+    plans = plan_template(layer, tpl, insts, Settings(1.0, 0.5, 0, 24.0))
+    for groups in plans:
+        assert metrics.longest_still(np.stack([p.frames for p in groups], axis=1)) == 1
+        assert all(p.dearer <= MAX_DEARER for p in groups)

@@ -50,7 +50,7 @@ def test_watch_recomposes_after_each_save_and_survives_a_broken_stage(tmp_path):
 
 
 def test_the_watch_list_holds_every_layer_the_stage_uses(tmp_path):
-    file = make_stage(tmp_path, frames=60)
+    file = make_stage(tmp_path, frames=30)
     over = tmp_path / "shot.usda"
     layer = Usd.Stage.CreateNew(str(over))
     layer.GetRootLayer().subLayerPaths.append("./scene.usda")
@@ -67,7 +67,7 @@ def test_ctrl_c_ends_the_watch_cleanly(tmp_path, monkeypatch, capsys):
         raise KeyboardInterrupt
 
     monkeypatch.setattr(motiongraph.cli.watch, "watch", interrupted)
-    file = make_stage(tmp_path, frames=60)
+    file = make_stage(tmp_path, frames=30)
     out = tmp_path / "out.usda"
     assert main(["compose", str(file), "-o", str(out), "--watch", "-q"]) == 0
     captured = capsys.readouterr()
@@ -76,7 +76,7 @@ def test_ctrl_c_ends_the_watch_cleanly(tmp_path, monkeypatch, capsys):
 
 
 def test_a_save_made_while_a_run_works_starts_another_run(tmp_path):
-    file = make_stage(tmp_path, frames=60)
+    file = make_stage(tmp_path, frames=30)
     good = file.read_text()
     runs: list[str] = []
 

@@ -63,6 +63,7 @@ MEMORY_ELEMENTS = 3_000_000  # instances solved per batch: about this many cost 
 RATE_SAMPLE = 8  # instances whose best walks set how dear a group's transitions are
 STEPS_PER_OCTAVE = 8  # a group's transitions cost 2^(k/8) times what they would
 MAX_RATE_STEPS = 80  # at most 2^10 times
+MAX_DEARER = 2.0 ** (MAX_RATE_STEPS / STEPS_PER_OCTAVE)
 BISECTIONS = 2  # tries back toward a step that ran over, where one landed well under
 RATE_REPLANS = 8  # plans again at most this often to keep to the rate (a few instances
 # make a coarse, uneven rate: four took up to 7 solves)
@@ -442,6 +443,9 @@ def _keep_to_rate(task: _GroupTask, draws, plans, dearer: float) -> list[GroupPl
         return again, sum(plan.jumps.size for plan in again)
 
     step, slope, last, over = 0, 0.5, None, None
+    # Transitions get at most MAX_RATE_STEPS steps dearer than the scene's, as rate_step
+    # has them: far dearer, a jump would cost more than BLOCKED and no walk could move.
+    highest = max(0, int(np.floor(STEPS_PER_OCTAVE * np.log2(MAX_DEARER / dearer))))
     total = sum(plan.jumps.size for plan in plans)
     for _ in range(RATE_REPLANS):
         moving = sum(int(active[n, plan.jumps].sum()) for n, plan in enumerate(plans))
@@ -449,6 +453,9 @@ def _keep_to_rate(task: _GroupTask, draws, plans, dearer: float) -> list[GroupPl
         if total <= cap or room <= 0:  # within the rate, or frozen frames alone run over
             break
         following, slope = _secant(step, moving, room, last, slope)
+        following = min(following, highest)
+        if following <= step:  # as dear as transitions get: a short clip needs this many
+            break
         last, over, step = (step, moving), step, following
         plans, total = solve(step)
     for _ in range(BISECTIONS):
