@@ -621,8 +621,8 @@ def _global_pass(walks, jumps, problem: _Problem) -> None:
     overlap_seconds, or replays a repeat_seconds stretch. (The first pass already avoids
     what neighbours solved before play, so one pass is enough: a second moved no figure
     past its bar and cost as much again.) Only free frames count and change. Then re-solve
-    each replay left on its own (its first playing stays outside the window, where playing
-    it again costs), with repeats dearer."""
+    each replay left in a window of its own, with repeats dearer, breaking_rounds times,
+    and run_rounds more against every frame of the long runs it replays."""
     settings, free, neighbours = problem.settings, problem.free, problem.neighbours
     params = settings.params
     window = max(int(params.window_seconds * settings.fps), 2 * problem.edges.hold + 1)
@@ -833,12 +833,15 @@ def _first_pass(walks, jumps, members, problem: _Problem, starts: np.ndarray) ->
         walks[stuck] = UNSOLVED
         for n in stuck:
             jumps[n] = np.zeros(0, dtype=np.int64)
-        _horizon(walks, jumps, stuck, problem, problem.open_starts, 0, length, length)
+        _horizon(walks, jumps, stuck, problem, problem.open_starts, 0, length, length, True)
 
 
-def _horizon(walks, jumps, members, problem: _Problem, starts, a: int, b: int, keep: int):
+def _horizon(
+    walks, jumps, members, problem: _Problem, starts, a: int, b: int, keep: int, last=False
+):
     """Solve output frames [a, b) of these walks from where they are (the hold before a
-    pinned) and keep [a, keep); returns the instances no walk could continue."""
+    pinned) and keep [a, keep); returns the instances no walk could continue (unless this
+    is the last try, whose walks are kept whatever they are: check_plans judges them)."""
     edges, frames = problem.edges, problem.costs.features.shape[0]
     lo = max(0, a - edges.hold)
     pieces = max(1, members.size * (b - lo) * frames // MEMORY_ELEMENTS + 1)
@@ -858,7 +861,7 @@ def _horizon(walks, jumps, members, problem: _Problem, starts, a: int, b: int, k
         feasible: list = []
         new, new_jumps = best_walks(costs, edges, first, problem.jump_costs[chunk], feasible)
         for i, n in enumerate(chunk):
-            if not feasible[0][i] and (b - a < walks.shape[1] or starts is not problem.open_starts):
+            if not feasible[0][i] and not last:
                 stuck.append(int(n))  # (then solved over the whole output, from any start)
                 continue
             walks[n, a:keep] = new[i, a - lo : keep - lo]
