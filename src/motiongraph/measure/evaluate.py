@@ -180,10 +180,11 @@ def evaluate(output: str | os.PathLike | ComposeOutput) -> dict:
         offsets = rng.integers(0, template.frame_count, size=len(members))
         layer = analyze(template)  # as compose made it: the groups' vertices
         weights = metrics.group_weights(template.points, layer.labels, layer.group_count)
+        whole = metrics.group_weights(template.points, np.zeros_like(layer.labels), 1)
         played = {
             "method": [_read_played(out, inst, template, weights) for inst in members],
-            "loop": _loop(template, offsets, out.frames),
-            "oneGroup": _one_group(template, members, out.settings),
+            "loop": _loop(template, offsets, out.frames, whole),
+            "oneGroup": _one_group(template, members, out.settings, whole),
         }
         entry = {
             "path": path,
@@ -256,12 +257,10 @@ def _read_played(
 
 
 def _played(
-    frames: np.ndarray, points: np.ndarray, template: Template, weights: np.ndarray | None = None
+    frames: np.ndarray, points: np.ndarray, template: Template, weights: np.ndarray
 ) -> Played:
-    """weights: each group's share of the moving vertices (one group: all of them)."""
+    """weights: each group's share of the moving vertices (made once per template)."""
     edges = mesh_edges(template)
-    if weights is None:
-        weights = metrics.group_weights(template.points, np.zeros(template.vertex_count, int), 1)
     return Played(
         weights=weights,
         frames=frames,
@@ -276,15 +275,17 @@ def loop_frames(offset: int, length: int, count: int) -> np.ndarray:
     return (np.arange(length) + int(offset)) % count
 
 
-def _loop(template: Template, offsets: np.ndarray, length: int) -> list[Played]:
+def _loop(template: Template, offsets: np.ndarray, length: int, whole: np.ndarray) -> list[Played]:
     runs = []
     for offset in offsets:
         frames = loop_frames(offset, length, template.frame_count)
-        runs.append(_played(frames[:, None], template.points[frames], template))
+        runs.append(_played(frames[:, None], template.points[frames], template, whole))
     return runs
 
 
-def _one_group(template: Template, members: list[Instance], settings: Settings) -> list[Played]:
+def _one_group(
+    template: Template, members: list[Instance], settings: Settings, whole: np.ndarray
+) -> list[Played]:
     single = dataclasses.replace(template, vertex_groups=1)
     layer = analyze(single)
     plans = plan_template(layer, single, members, settings)
@@ -293,7 +294,7 @@ def _one_group(template: Template, members: list[Instance], settings: Settings) 
     for inst, plan in zip(members, plans, strict=True):
         motion = play(inst.name, single, layer, plan, shared)
         frames = motion.source_frames.astype(np.int64) - int(template.times[0])
-        runs.append(_played(frames, motion.points, template))
+        runs.append(_played(frames, motion.points, template, whole))
     return runs
 
 
