@@ -27,14 +27,10 @@ from motiongraph.compose.validate import output_length
 from motiongraph.core import metrics
 from motiongraph.measure.evaluate import REPEAT_SECONDS, transitions_per_minute
 from motiongraph.scene import design_scene
+from motiongraph.synthesis.costs import constraint_unit, feature_distance
+from motiongraph.synthesis.plans import Settings
 from motiongraph.synthesis.search import BLOCKED, best_walks
-from motiongraph.synthesis.synthesize import (
-    Settings,
-    constraint_unit,
-    feature_distance,
-    group_edges,
-    plan_template,
-)
+from motiongraph.synthesis.synthesize import group_edges, plan_template
 from motiongraph.usd.read import open_stage, read_stage
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -9,16 +9,14 @@ from stages import grid_faces, template, wave_points
 
 from motiongraph.analysis import analyze
 from motiongraph.scene.instance import Instance
+from motiongraph.synthesis import rate, synthesize
+from motiongraph.synthesis.costs import aligned_plays, constraint_unit, plays_outside
 from motiongraph.synthesis.params import SynthesisParams
+from motiongraph.synthesis.passes import search_end
+from motiongraph.synthesis.plans import Earlier, GroupPlan, Settings
 from motiongraph.synthesis.playback import play, rig, timelines
 from motiongraph.synthesis.search import BLOCKED, best_walks, make_edges
-from motiongraph.synthesis.synthesize import (
-    Earlier,
-    GroupPlan,
-    Settings,
-    constraint_unit,
-    plan_template,
-)
+from motiongraph.synthesis.synthesize import plan_template
 
 
 def brute_force(frame_costs, edges, start):
@@ -178,62 +176,52 @@ def test_transitions_are_rationed_to_the_rate_where_cheap_ones_would_follow_ever
     assert {plan.dearer for p in edited for plan in p} == {3.5}
 
 
-def test_a_group_over_the_rate_plans_again_only_its_instances_over_the_aim(monkeypatch):
+def test_a_group_over_the_rate_plans_again_only_its_instances_over_the_aim():
     """Where a group's first plans run over max_rate (here: its transitions at half the
     cost its single walks ask, a gust every few frames), only the instances over the aim
     (39 a minute) are planned again from scratch, with dearer transitions; those that list
     one of them as a neighbour may move in the global pass, the rest keep their walks; the
     group ends within the rate, and its instances' random streams are not used up (the
     replay repair draws from them again)."""
-    from motiongraph.synthesis import synthesize
-
     tpl, layer = sheet_layer()
     length, fps, params = 240, 24.0, SynthesisParams()
-    target = _held(np.random.default_rng(5), length, 6)
-    calls, streams = [], []
-    solve, step, plan_group = synthesize._solve_group, synthesize.rate_step, synthesize._plan_group
+    settings = Settings(1.0, 0.01, 0, fps)
+    insts = instances(8, length, _held(np.random.default_rng(5), length, 6))
+    shared = synthesize.planning(layer, tpl, insts, settings)
+    everywhere = np.ones((len(insts), length), bool)
+    task = synthesize.group_task(shared, 0, [], [None] * len(insts), everywhere, everywhere)
+    calls = []
 
     def recorded(task, rngs, dearer):
-        calls.append((task, solve(task, rngs, dearer)))
+        calls.append((task, synthesize.solve_group(task, rngs, dearer)))
         return calls[-1][1]
 
-    def planned(task, rngs):
-        before = [rng.bit_generator.state for rng in rngs]
-        plans = plan_group(task, rngs)
-        streams.append(before == [rng.bit_generator.state for rng in rngs])
-        return plans
-
-    monkeypatch.setattr(synthesize, "rate_step", lambda *args: step(*args) - 8)
-    monkeypatch.setattr(synthesize, "_solve_group", recorded)
-    monkeypatch.setattr(synthesize, "_plan_group", planned)
-    insts = instances(8, length, target)
-    plans = plan_template(layer, tpl, insts, Settings(1.0, 0.01, 0, fps))
+    headroom = params.max_rate - params.rate_headroom
+    step = rate.rate_step(task.costs, task.edges, settings, headroom) - 8
+    rngs = [draws[0] for draws in shared.draws]
+    before = [rng.bit_generator.state for rng in rngs]
+    plans = synthesize.plan_group(task, rngs, recorded, step)
+    assert before == [rng.bit_generator.state for rng in rngs]
     aim = (params.max_rate - params.rate_headroom / 2) * length / fps / 60
-    first = calls[0][1]  # the first group's first plans
+    first = calls[0][1]  # the first plans
     over = np.array([plan.jumps.size > aim for plan in first])
-    assert over.any() and not over.all() and streams == [True]
+    assert over.any() and not over.all()
     again = calls[1][0]
     assert [plan is None for plan in again.earlier] == over.tolist()  # planned from scratch
-    near = over | over[synthesize._neighbours(insts, params.neighbours)].any(axis=1)
+    near = over | over[shared.neighbours].any(axis=1)
     assert (again.active.any(axis=1) == near).all() and (near & ~over).any()
-    for groups, before, anew, moves in zip(plans, first, over, near, strict=True):
+    for plan, earlier, anew, moves in zip(plans, first, over, near, strict=True):
         if anew:
-            assert groups[0].dearer > before.dearer
+            assert plan.dearer > earlier.dearer
         elif not moves:
-            np.testing.assert_array_equal(groups[0].frames, before.frames)
-    assert max(_rate(plans, fps, length)) <= params.max_rate
+            np.testing.assert_array_equal(plan.frames, earlier.frames)
+    assert rate.rate(plans, settings) <= params.max_rate
 
 
-def test_keeping_to_the_rate_steps_dearer_by_secant_and_bisects_back_from_well_under(
-    monkeypatch,
-):
+def test_keeping_to_the_rate_steps_dearer_by_secant_and_bisects_back_from_well_under():
     """Four walks over 10 s (max_rate 40: 26.7 transitions in all, the aim 26, well under
     25.3) making 40 transitions: the secant step from 0 lands at 10 (20, well under);
     halfway back, 5 runs over (28), and halfway again, 7 is within (25)."""
-    from types import SimpleNamespace
-
-    from motiongraph.synthesis import synthesize
-
     count, length, fps = 4, 240, 24.0
     curve = {10: 20, 5: 28, 7: 25}
     tried = []
@@ -244,19 +232,14 @@ def test_keeping_to_the_rate_steps_dearer_by_secant_and_bisects_back_from_well_u
             GroupPlan(np.zeros(length, int), part + 1, np.ones(part.size), dearer) for part in split
         ]
 
-    def solve(task, rngs, dearer):
+    def solve(dearer):
         step = int(round(8 * np.log2(dearer)))
         tried.append(step)
         return plans_making(curve[step], dearer)
 
-    monkeypatch.setattr(synthesize, "_solve_group", solve)
-    task = SimpleNamespace(
-        costs=SimpleNamespace(constraint=np.zeros((count, length, 3))),
-        settings=Settings(1.0, 0.01, 0, fps),
-        earlier=[None] * count,
-        active=np.ones((count, length), bool),
-    )
-    plans = synthesize._keep_to_rate(task, [], plans_making(40, 1.0), 1.0)
+    active = np.ones((count, length), bool)
+    settings = Settings(1.0, 0.01, 0, fps)
+    plans = rate.keep_to_rate(plans_making(40, 1.0), solve, 1.0, active, settings)
     assert tried == [10, 5, 7]
     assert sum(plan.jumps.size for plan in plans) == 25
 
@@ -280,8 +263,6 @@ def test_an_edit_that_runs_over_the_rate_re_solves_its_frames_with_dearer_transi
     half: with the costs the run planned with, the edit makes more transitions than the
     rate allows, so its frames are solved again with dearer ones; the frames before the
     re-solve's reach stay as they were."""
-    from motiongraph.synthesis import synthesize
-
     tpl, layer = sheet_layer()
     length, fps = 240, 24.0
     rng = np.random.default_rng(2)
@@ -300,7 +281,7 @@ def test_an_edit_that_runs_over_the_rate_re_solves_its_frames_with_dearer_transi
     for new, old in zip(again, plans, strict=True):
         np.testing.assert_array_equal(new[0].frames[:kept], old[0].frames[:kept])
     with monkeypatch.context() as patch:
-        patch.setattr(synthesize, "RATE_REPLANS", 0)  # the earlier costs only
+        patch.setattr(rate, "RATE_REPLANS", 0)  # the earlier costs only
         assert max(_rate(plan_template(layer, tpl, edited, settings, earlier), fps, length)) > 40
 
 
@@ -491,8 +472,6 @@ def test_a_span_plays_what_the_whole_output_plays():
 
 
 def test_a_search_window_ends_past_the_holds_it_would_cut():
-    from motiongraph.synthesis.synthesize import _search_end
-
     # A walk is only seen to arrive through a transition where its hold ends: a window
     # ending inside an old hold could never rejoin the walk pinned there.
     frames = 40
@@ -508,9 +487,9 @@ def test_a_search_window_ends_past_the_holds_it_would_cut():
 
     assert not rejoins(12) and rejoins(14)
     jumps = [np.array([9])]
-    assert _search_end(jumps, [0], 12, int(edges.holds[0]), old.size) == 14
-    assert _search_end(jumps, [0], 16, int(edges.holds[0]), old.size) == 16  # none cut
-    assert _search_end(jumps, [0], 12, int(edges.holds[0]), 13) == 13  # the output's end
+    assert search_end(jumps, [0], 12, int(edges.holds[0]), old.size) == 14
+    assert search_end(jumps, [0], 16, int(edges.holds[0]), old.size) == 16  # none cut
+    assert search_end(jumps, [0], 12, int(edges.holds[0]), 13) == 13  # the output's end
 
 
 def test_a_walk_plays_on_for_the_least_hold_after_every_jump():
@@ -547,15 +526,13 @@ def test_frames_whose_every_way_on_is_cut_by_a_hold_are_not_playable():
 
 
 def test_a_group_pays_for_replaying_what_it_played_outside_the_window():
-    from motiongraph.synthesis.synthesize import _plays_outside
-
     length, frames = 40, 50
     walk = np.arange(length)[None] % frames
-    penalty = _plays_outside(walk, 30, 40, frames, far=0)
+    penalty = plays_outside(walk, 30, 40, frames, far=0)
     # Every frame played outside counts, for itself and the frames within 2 of it.
     assert penalty.shape == (1, 1, frames) and penalty[0, 0, 5] == 5 and penalty[0, 0, 31] == 1
     assert penalty[0, 0, 33] == 0 and penalty[0, 0, 40] == 0
-    far = _plays_outside(walk, 30, 40, frames, far=10)  # 20..29 are too near to count
+    far = plays_outside(walk, 30, 40, frames, far=10)  # 20..29 are too near to count
     assert far[0, 0, 17] == 5 and far[0, 0, 21] == 1 and far[0, 0, 22] == 0
 
 
@@ -564,23 +541,21 @@ def test_only_frames_that_keep_a_replay_in_step_cost():
     step with the first playing (at shifts 58..62, each within 2: 4 frames either side of
     the one 60 frames before) and for nothing else; a walk that comes back to
     the same frames in pieces shorter than the stretch pays nothing."""
-    from motiongraph.synthesis.synthesize import _aligned_plays
-
     frames, stretch = 200, 48
     walk = np.r_[np.arange(60), np.arange(60), np.arange(100, 160)][None]
-    penalty = _aligned_plays(walk, 70, 80, frames, stretch)
+    penalty = aligned_plays(walk, 70, 80, frames, stretch)
     assert penalty.shape == (1, 10, frames)
     for k, u in enumerate(range(70, 80)):
         keeps = np.zeros(frames, bool)
         keeps[u - 64 : u - 55] = True
         assert (penalty[0, k, keeps] > 0).all() and not penalty[0, k, ~keeps].any()
     # The first playing is kept by the second as well: the earlier window pays too.
-    assert _aligned_plays(walk, 10, 20, frames, stretch).any()
+    assert aligned_plays(walk, 10, 20, frames, stretch).any()
     pieces = np.r_[np.arange(60), np.arange(30, 60), np.arange(0, 30), np.arange(100, 160)]
-    assert not _aligned_plays(pieces[None], 60, 120, frames, stretch).any()
+    assert not aligned_plays(pieces[None], 60, 120, frames, stretch).any()
     # whole_runs: the first playing is one run of 60 frames, so any frame of it (within 2)
     # keeps the walk in step with it at some shift: each costs, once.
-    whole = _aligned_plays(walk, 70, 80, frames, stretch, whole_runs=True)
+    whole = aligned_plays(walk, 70, 80, frames, stretch, whole_runs=True)
     assert (whole[0, :, :62] == 1).all() and not whole[0, :, 62:].any()
 
 
@@ -650,7 +625,6 @@ def test_replays_a_border_keeps_are_repaired_within_the_rate(sample_stage, monke
     those frames of every group, replays fewer vertex-frames, and no group runs over
     max_rate."""
     from motiongraph.core import metrics
-    from motiongraph.synthesis import synthesize
 
     layer, tpl, insts, settings = sample_template(sample_stage, "flag_field", 1)
     fps = settings.fps
@@ -708,7 +682,7 @@ def test_an_edit_of_a_repaired_plan_keeps_every_frame_before_its_reach(sample_st
 
 
 def test_repairs_are_taken_while_every_group_keeps_to_the_rate():
-    from motiongraph.synthesis.synthesize import GroupPlan, _within_rate
+    from motiongraph.synthesis.synthesize import _within_rate
 
     def plans(*counts):
         return [
@@ -791,7 +765,7 @@ def test_features_far_from_the_constraints_scale_still_move_and_vary(scale):
 
 def test_a_plan_that_would_freeze_a_moving_group_stops_with_one_line():
     from motiongraph.core.errors import PlanError
-    from motiongraph.synthesis.synthesize import check_plans
+    from motiongraph.synthesis.plans import check_plans
 
     tpl, layer = sheet_layer()
     insts = instances(2, 50, np.tile(_features(160)[0], (50, 1)))
@@ -814,7 +788,7 @@ def test_a_clip_too_short_for_the_rate_still_moves():
     dear as they may, and no dearer: a jump that cost more than BLOCKED would leave no
     walk at all, and the search's trace would hold frame 0 throughout."""
     from motiongraph.core import metrics
-    from motiongraph.synthesis.synthesize import MAX_DEARER
+    from motiongraph.synthesis.rate import MAX_DEARER
 
     tpl, layer = sheet_layer(frames=30)
     insts = instances(4, 100, np.tile(_features(30)[5], (100, 1)))

@@ -17,8 +17,8 @@ from motiongraph.analysis import MotionGraphLayer
 from motiongraph.compose.executor import Workers, task_threads, worker_cache
 from motiongraph.core.stage_data import Template
 from motiongraph.scene import Instance
+from motiongraph.synthesis.plans import GroupPlan
 from motiongraph.synthesis.playback import Rig, play
-from motiongraph.synthesis.synthesize import GroupPlan
 from motiongraph.usd.write import link_file, write_chunk
 
 CHUNK_INSTANCES = 25  # instances per chunk layer: the unit a worker writes

@@ -16,7 +16,7 @@ from motiongraph.compose.executor import Workers
 from motiongraph.compose.run_state import RunState
 from motiongraph.core.stage_data import StageData
 from motiongraph.scene import Instance
-from motiongraph.synthesis.synthesize import GroupPlan, Settings
+from motiongraph.synthesis.plans import GroupPlan, Settings
 
 if TYPE_CHECKING:
     from pxr import Usd

@@ -27,8 +27,8 @@ import numpy as np
 from motiongraph.compose.run_state import Record, RunState
 from motiongraph.core.stage_data import Template
 from motiongraph.scene.instance import Instance
+from motiongraph.synthesis.plans import UNSOLVED, Earlier, GroupPlan
 from motiongraph.synthesis.playback import timelines
-from motiongraph.synthesis.synthesize import UNSOLVED, Earlier, GroupPlan
 
 # What counts as changed: far below what playback can show, far above float rounding
 # (relative to values beyond 1; features are about 1, positions in scene units, degrees).

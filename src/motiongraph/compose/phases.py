@@ -29,7 +29,8 @@ from motiongraph.compose.validate import check_output_length, output_length
 from motiongraph.core.errors import ContractError, MotionGraphWarning
 from motiongraph.core.hashing import inputs_hash
 from motiongraph.scene import DefaultForceArrow, design_scene
-from motiongraph.synthesis.synthesize import GroupPlan, Settings, plan_template
+from motiongraph.synthesis.plans import GroupPlan, Settings
+from motiongraph.synthesis.synthesize import plan_template
 from motiongraph.usd.files import check_not_input
 from motiongraph.usd.read import open_stage, read_stage
 from motiongraph.usd.trusted_run import verify_written

@@ -21,7 +21,7 @@ import numpy as np
 from motiongraph.analysis import GroupGraph, MotionGraphLayer
 from motiongraph.core.atomic import atomic_file
 from motiongraph.scene.instance import Instance
-from motiongraph.synthesis.synthesize import GroupPlan
+from motiongraph.synthesis.plans import GroupPlan
 
 STATE_NAME = "state.npz"
 STATE_VERSION = 4

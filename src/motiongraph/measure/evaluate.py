@@ -65,8 +65,9 @@ from motiongraph.core.hashing import inputs_hash
 from motiongraph.core.mesh_edges import mesh_edges
 from motiongraph.core.stage_data import StageData, Template
 from motiongraph.scene import Instance, design_scene
+from motiongraph.synthesis.plans import Settings
 from motiongraph.synthesis.playback import play, rig
-from motiongraph.synthesis.synthesize import Settings, plan_template
+from motiongraph.synthesis.synthesize import plan_template
 from motiongraph.usd.output import OutputStage
 from motiongraph.usd.read import read_stage
 from motiongraph.usd.tokens import INSTANCES_SCOPE, ROOT_PRIM

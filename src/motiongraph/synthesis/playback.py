@@ -27,7 +27,7 @@ from motiongraph.core.metrics import largest_acceleration, lengths
 from motiongraph.core.stage_data import Template
 from motiongraph.synthesis.motion import Motion
 from motiongraph.synthesis.params import PlaybackParams
-from motiongraph.synthesis.synthesize import GroupPlan
+from motiongraph.synthesis.plans import GroupPlan
 
 KERNEL = np.array([1, 4, 6, 4, 1], dtype=np.float32) / 16
 POSE_OVERHEAD = 512  # bytes a kept pose takes beyond its points: array header, key, dict slot

@@ -1,0 +1,121 @@
+"""Keeping a group to max_rate transitions a minute: how much dearer its transitions are
+made, first from a few single walks, then by solving again with dearer ones."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from motiongraph.synthesis.costs import FrameCosts
+from motiongraph.synthesis.plans import GroupPlan, Settings
+from motiongraph.synthesis.search import BLOCKED, Edges, best_walks
+
+RATE_SAMPLE = 8  # instances whose best walks set how dear a group's transitions are
+STEPS_PER_OCTAVE = 8  # a group's transitions cost 2^(k/8) times what they would
+MAX_RATE_STEPS = 80  # at most 2^10 times
+MAX_DEARER = 2.0 ** (MAX_RATE_STEPS / STEPS_PER_OCTAVE)
+BISECTIONS = 2  # tries back toward a step that ran over, where one landed well under
+RATE_REPLANS = 8  # plans again at most this often to keep to the rate (a few instances
+# make a coarse, uneven rate: four took up to 7 solves)
+
+Solver = Callable[[float], list[GroupPlan]]  # a group's plans, its transitions this much dearer
+
+
+def rate_step(costs: FrameCosts, edges: Edges, settings: Settings, target: float) -> int:
+    """The least step k at which the best single walks of a few of the group's instances
+    (evenly spaced in name order), with every transition 2^(k/STEPS_PER_OCTAVE) times its
+    cost, make at most `target` transitions a minute. Dearer transitions are how a walk
+    spends them where the constraint needs them, which a longer hold is not: at one rate,
+    a short hold with the costs the rate asks for follows the constraint better than a
+    long hold with cheap transitions."""
+    count, length = costs.constraint.shape[:2]
+    chunk = np.unique(np.linspace(0, count - 1, min(count, RATE_SAMPLE)).round().astype(int))
+    frame_costs = costs(chunk, 0, length)
+    starts = np.zeros((chunk.size, frame_costs.shape[2]))
+    starts[:, ~edges.playable] = BLOCKED
+    cap = target * minutes(length, settings) * chunk.size
+    jump_costs = edges.costs[None] + settings.transition_weight
+
+    def fits(step: int) -> bool:
+        dearer = 2.0 ** (step / STEPS_PER_OCTAVE)
+        _, jumps = best_walks(frame_costs, edges, starts, jump_costs * dearer)
+        return sum(j.size for j in jumps) <= cap
+
+    if fits(0):
+        return 0
+    low, high = 0, STEPS_PER_OCTAVE  # fits(low) is False: find a high that fits, bisect
+    while high < MAX_RATE_STEPS and not fits(high):
+        low, high = high, high + STEPS_PER_OCTAVE
+    while high - low > 1:
+        middle = (low + high) // 2
+        low, high = (low, middle) if fits(middle) else (middle, high)
+    return high
+
+
+def keep_to_rate(
+    plans: list[GroupPlan], solve: Solver, dearer: float, active: np.ndarray, settings: Settings
+) -> list[GroupPlan]:
+    """The plans, or where they take the group over max_rate, the active frames (N, L)
+    solved again by `solve` with dearer transitions. The rest of every walk is frozen, so the steps
+    are secant steps on the transitions inside the active frames (log count against log
+    cost: the count falls about as cost^-slope; the first step guesses the slope), aimed
+    at what leaves the group rate_headroom / 2 under max_rate. Where the last step landed
+    well under the rate, it bisects back toward the one that ran over: every transition
+    the rate allows and a walk leaves unspent is constraint it does not follow."""
+    params = settings.params
+    scale = minutes(active.shape[1], settings) * active.shape[0]
+    cap, aim = params.max_rate * scale, (params.max_rate - params.rate_headroom / 2) * scale
+    under = (params.max_rate - params.rate_headroom) * scale
+
+    def solve_at(step: int) -> tuple[list[GroupPlan], int]:
+        again = solve(dearer * 2.0 ** (step / STEPS_PER_OCTAVE))
+        return again, sum(plan.jumps.size for plan in again)
+
+    step, slope, last, over = 0, 0.5, None, None
+    # Transitions get at most MAX_RATE_STEPS steps dearer than the scene's, as rate_step
+    # has them: far dearer, a jump would cost more than BLOCKED and no walk could move.
+    highest = max(0, int(np.floor(STEPS_PER_OCTAVE * np.log2(MAX_DEARER / dearer))))
+    total = sum(plan.jumps.size for plan in plans)
+    for _ in range(RATE_REPLANS):
+        moving = sum(int(active[n, plan.jumps].sum()) for n, plan in enumerate(plans))
+        room = aim - (total - moving)
+        if total <= cap or room <= 0:  # within the rate, or frozen frames alone run over
+            break
+        following, slope = secant(step, moving, room, last, slope)
+        following = min(following, highest)
+        if following <= step:  # as dear as transitions get: a short clip needs this many
+            break
+        last, over, step = (step, moving), step, following
+        plans, total = solve_at(step)
+    for _ in range(BISECTIONS):
+        if over is None or step - over <= 1 or total >= under:
+            break
+        middle = (over + step) // 2
+        closer, closer_total = solve_at(middle)
+        if closer_total <= cap:
+            plans, total, step = closer, closer_total, middle
+        else:
+            over = middle
+    return plans
+
+
+def secant(step: int, value: float, target: float, last, slope: float) -> tuple[int, float]:
+    """The next step toward `target` of a value (a rate, a count of transitions) that falls
+    about as cost^-slope, and the slope: measured from the last (step, value) where there
+    is one (0.2 to 1), else as guessed."""
+    if last is not None:
+        fall = np.log2(last[1] / value) / ((step - last[0]) / STEPS_PER_OCTAVE)
+        slope = float(np.clip(fall, 0.2, 1.0))
+    return step + max(1, int(np.ceil(STEPS_PER_OCTAVE * np.log2(value / target) / slope))), slope
+
+
+def rate(plans: list[GroupPlan], settings: Settings) -> float:
+    """The plans' transitions a minute, on average."""
+    length = plans[0].frames.size
+    return float(np.mean([plan.jumps.size for plan in plans])) / minutes(length, settings)
+
+
+def minutes(length: int, settings: Settings) -> float:
+    """The minutes `length` output frames last."""
+    return length / settings.fps / 60.0
