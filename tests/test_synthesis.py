@@ -181,8 +181,7 @@ def test_a_group_over_the_rate_plans_again_only_its_instances_over_the_aim():
     cost its single walks ask, a gust every few frames), only the instances over the aim
     (39 a minute) are planned again from scratch, with dearer transitions; those that list
     one of them as a neighbour may move in the global pass, the rest keep their walks; the
-    group ends within the rate, and its instances' random streams are not used up (the
-    replay repair draws from them again)."""
+    group ends within the rate."""
     tpl, layer = sheet_layer()
     length, fps, params = 240, 24.0, SynthesisParams()
     settings = Settings(1.0, 0.01, 0, fps)
@@ -192,16 +191,13 @@ def test_a_group_over_the_rate_plans_again_only_its_instances_over_the_aim():
     task = synthesize.group_task(shared, 0, [], [None] * len(insts), everywhere, everywhere)
     calls = []
 
-    def recorded(task, rngs, dearer):
-        calls.append((task, synthesize.solve_group(task, rngs, dearer)))
+    def recorded(task, dearer):
+        calls.append((task, synthesize.solve_group(task, dearer)))
         return calls[-1][1]
 
     headroom = params.max_rate - params.rate_headroom
     step = rate.rate_step(task.costs, task.edges, settings, headroom) - 8
-    rngs = [draws[0] for draws in shared.draws]
-    before = [rng.bit_generator.state for rng in rngs]
-    plans = synthesize.plan_group(task, rngs, recorded, step)
-    assert before == [rng.bit_generator.state for rng in rngs]
+    plans = synthesize.plan_group(task, recorded, step)
     aim = (params.max_rate - params.rate_headroom / 2) * length / fps / 60
     first = calls[0][1]  # the first plans
     over = np.array([plan.jumps.size > aim for plan in first])
@@ -216,6 +212,20 @@ def test_a_group_over_the_rate_plans_again_only_its_instances_over_the_aim():
         elif not moves:
             np.testing.assert_array_equal(plan.frames, earlier.frames)
     assert rate.rate(plans, settings) <= params.max_rate
+
+
+def test_a_try_at_a_rate_depends_on_its_inputs_alone():
+    """Solving a group twice with the same costs plans the same walks: its random numbers
+    are data drawn once, not streams each try would use up."""
+    tpl, layer = sheet_layer()
+    insts = instances(4, 120, _held(np.random.default_rng(3), 120, 12))
+    shared = synthesize.planning(layer, tpl, insts, Settings(1.0, 0.05, 0, 24.0))
+    everywhere = np.ones((len(insts), 120), bool)
+    task = synthesize.group_task(shared, 0, [], [None] * len(insts), everywhere, everywhere)
+    first, again = (synthesize.solve_group(task, 2.0) for _ in range(2))
+    for a, b in zip(first, again, strict=True):
+        np.testing.assert_array_equal(a.frames, b.frames)
+        np.testing.assert_array_equal(a.jumps, b.jumps)
 
 
 def test_keeping_to_the_rate_steps_dearer_by_secant_and_bisects_back_from_well_under():

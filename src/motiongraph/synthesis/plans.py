@@ -3,7 +3,6 @@ are planned with, and the check no plan may fail (a moving group never freezes).
 
 from __future__ import annotations
 
-import hashlib
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -43,11 +42,6 @@ class Earlier:
 
     plans: list[GroupPlan]  # one per group, over the new output length
     changed: np.ndarray  # (L,) bool: output frames whose constraint the edit changed
-
-
-def instance_rng(seed: int, name: str) -> np.random.Generator:
-    digest = hashlib.sha256(name.encode()).digest()
-    return np.random.default_rng([seed, int.from_bytes(digest[:8], "little")])
 
 
 def check_plans(

@@ -24,13 +24,13 @@ border with the groups planned before it (playback bends the groups into each ot
 group pays for replaying its own frames, in proportion to the moving vertices it holds: a
 viewer sees each region of the mesh replay its own motion, whatever the others play.
 
-Random streams are seeded from the scene seed and the instance's name, so results do not
-depend on order or on the number of workers.
+Random numbers are drawn once per instance and group (synthesis/draws.py), from streams
+seeded by the scene seed and the instance's name: results do not depend on order, on the
+number of workers, or on how many tries a group's rate takes.
 """
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 from dataclasses import dataclass
 from functools import cached_property
@@ -48,6 +48,7 @@ from motiongraph.synthesis.costs import (
     feature_distance,
     repeat_weights,
 )
+from motiongraph.synthesis.draws import Draws, draw, group_streams
 from motiongraph.synthesis.masks import dilate, free_frames
 from motiongraph.synthesis.neighbours import colour_classes, nearest
 from motiongraph.synthesis.passes import (
@@ -63,10 +64,9 @@ from motiongraph.synthesis.plans import (
     GroupPlan,
     Settings,
     check_plans,
-    instance_rng,
 )
 from motiongraph.synthesis.rate import STEPS_PER_OCTAVE, keep_to_rate, minutes, rate, rate_step
-from motiongraph.synthesis.search import BLOCKED, Edges, make_edges
+from motiongraph.synthesis.search import Edges, make_edges
 
 
 def plan_template(
@@ -109,7 +109,8 @@ class Planning:
     template: Template
     instances: list[Instance]  # in name order
     settings: Settings
-    draws: list[list[np.random.Generator]]  # each instance's random stream per group
+    edges: list[Edges]  # each group's graph as the search walks it
+    draws: list[Draws]  # each group's random numbers
     constraint: np.ndarray  # (N, L, 3)
     neighbours: np.ndarray  # (N, K)
     borders: dict[tuple[int, int], tuple[np.ndarray, int]]  # border_costs
@@ -119,21 +120,37 @@ class Planning:
 
 def planning(layer, template, instances: list[Instance], settings: Settings) -> Planning:
     """What planning these instances (in name order) shares."""
-    rngs = [instance_rng(settings.seed, inst.name) for inst in instances]
     constraint = np.stack([inst.constraint for inst in instances])
     params = settings.params
+    edges = [group_edges(group, settings) for group in layer.groups]
+    borders = border_costs(template, layer, params.coupling_weight)
+    unit = constraint_unit(template.features, constraint)
+    first = feature_distance(constraint[:, :1], template.features)[:, 0]  # (N, F)
+    streams = group_streams(settings.seed, [inst.name for inst in instances], len(edges))
+    draws = [
+        draw(streams[g], edges[g], first, params.start_tolerance * unit, coupled, params)
+        for g, coupled in enumerate(_coupled(borders, len(edges)))
+    ]
     return Planning(
         layer,
         template,
         instances,
         settings,
-        [[rng.spawn(1)[0] for _ in layer.groups] for rng in rngs],
+        edges,
+        draws,
         constraint,
         nearest(instances, params.neighbours),
-        border_costs(template, layer, params.coupling_weight),
-        constraint_unit(template.features, constraint),
+        borders,
+        unit,
         params.repeat_penalty * repeat_weights(template, layer),
     )
+
+
+def _coupled(borders, groups: int) -> list[bool]:
+    """Whether each group pays for its border with a group planned before it."""
+    return [
+        any(borders[g, h][0].any() for h in range(g) if (g, h) in borders) for g in range(groups)
+    ]
 
 
 def _plan_by_name(layer, template, instances, settings, earlier) -> list[list[GroupPlan]]:
@@ -218,7 +235,7 @@ def _plan_groups(planning: Planning, earlier) -> list[list[GroupPlan]]:
     for g in range(planning.layer.group_count):
         plans_before = [None if e is None else e.plans[g] for e in earlier]
         task = group_task(planning, g, walks, plans_before, changed, active)
-        plans = plan_group(task, [d[g] for d in planning.draws])
+        plans = plan_group(task)
         walks.append(np.stack([plan.frames for plan in plans]))
         per_group.append(plans)
     return [list(groups) for groups in zip(*per_group, strict=True)]
@@ -239,7 +256,8 @@ def group_task(
         [(borders[g, h][0], walks[h]) for h in range(g) if (g, h) in borders],
     )
     return GroupTask(
-        group_edges(group, settings),
+        planning.edges[g],
+        planning.draws[g],
         costs,
         planning.neighbours,
         settings,
@@ -256,6 +274,7 @@ class GroupTask:
     transitions cost."""
 
     edges: Edges
+    draws: Draws
     costs: FrameCosts
     neighbours: np.ndarray  # (N, K)
     settings: Settings
@@ -276,9 +295,7 @@ class GroupTask:
         return best
 
 
-def plan_group(
-    task: GroupTask, rngs: list[np.random.Generator], solve=None, step: int | None = None
-) -> list[GroupPlan]:
+def plan_group(task: GroupTask, solve=None, step: int | None = None) -> list[GroupPlan]:
     """One group's plans for every instance, with its transitions as much dearer than the
     scene's as keeping to max_rate transitions a minute asks (or 2^(step/8) times, to
     start with, where a step is given): solved by `solve` (solve_group)."""
@@ -286,13 +303,15 @@ def plan_group(
     planned_with = {plan.dearer for plan in task.earlier if plan is not None}
     if planned_with:  # an edit: from the costs the earlier run planned with (the dearest,
         # where an earlier edit made some dearer)
-        return _edit_within_rate(task, rngs, max(planned_with), solve)
+        dearer = max(planned_with)
+        plans = solve(task, dearer)
+        return keep_to_rate(plans, lambda d: solve(task, d), dearer, task.active, task.settings)
     costs, settings = task.costs, task.settings
     params = settings.params
     if step is None:
         step = rate_step(costs, task.edges, settings, params.max_rate - params.rate_headroom)
     dearer = 2.0 ** (step / STEPS_PER_OCTAVE)
-    plans = solve(task, copy.deepcopy(rngs), dearer)  # (each try draws as the first)
+    plans = solve(task, dearer)
     if rate(plans, settings) <= params.max_rate:
         return plans
     # Repeats and neighbours broken up in the global pass add transitions the single walks
@@ -310,32 +329,18 @@ def plan_group(
         changed=np.repeat(over[:, None], length, axis=1),
         active=np.repeat(near[:, None], length, axis=1),
     )
-    return keep_to_rate(
-        plans, lambda d: solve(again, copy.deepcopy(rngs), d), dearer, again.active, settings
-    )
+    return keep_to_rate(plans, lambda d: solve(again, d), dearer, again.active, settings)
 
 
-def _edit_within_rate(task: GroupTask, rngs, dearer: float, solve) -> list[GroupPlan]:
-    """An edit's plans with the earlier run's transition costs, kept to the rate."""
-    draws = copy.deepcopy(rngs)  # every try draws its spread of costs as the first did
-    plans = solve(task, rngs, dearer)
-    return keep_to_rate(
-        plans, lambda d: solve(task, copy.deepcopy(draws), d), dearer, task.active, task.settings
-    )
-
-
-def solve_group(task: GroupTask, rngs: list[np.random.Generator], dearer: float) -> list[GroupPlan]:
+def solve_group(task: GroupTask, dearer: float) -> list[GroupPlan]:
     """The plans with every transition `dearer` times its cost: a first pass for the new
     walks, re-solving the edited ones, the global pass against neighbours and replays, and
     a last pass that breaks up what replays remain."""
     edges, costs, neighbours, settings = task.edges, task.costs, task.neighbours, task.settings
     earlier, changed, active = task.earlier, task.changed, task.active
     count, length = costs.constraint.shape[:2]
-    spread = np.stack(
-        [np.exp(settings.params.cost_spread * r.standard_normal(edges.sources.size)) for r in rngs]
-    )
-    jump_costs = (edges.costs[None] * spread + settings.transition_weight) * dearer
-    starts, open_starts = _starts(costs, edges, rngs, settings.params.start_tolerance)
+    jump_costs = (edges.costs[None] * task.draws.spread + settings.transition_weight) * dearer
+    starts, open_starts = task.draws.starts, task.draws.open_starts
     unsolved = np.array([plan is None for plan in earlier])
     edited = ~unsolved & changed.any(axis=1)
     free = free_frames(active, edges.blend)
@@ -373,23 +378,6 @@ def group_edges(group: GroupGraph, settings: Settings) -> Edges:
         group.blends,
         _min_hold(settings, group.kept.size),
     )
-
-
-def _starts(costs: FrameCosts, edges: Edges, rngs, tolerance: float):
-    """(N, F) start costs of each walk, and (N, F) every frame it may start on: the frames
-    within `tolerance` units (constraint_unit) of the best feature at the first output frame. The
-    first group draws its start among them; later ones start where their border agrees."""
-    count, frames = costs.constraint.shape[0], costs.features.shape[0]
-    first = feature_distance(costs.constraint[:, :1], costs.features)[:, 0]  # (N, F)
-    first[:, ~edges.playable] = np.inf
-    starts = np.full((count, frames), BLOCKED)
-    open_starts = np.full((count, frames), BLOCKED)
-    coupled = costs.coupled
-    for n, rng in enumerate(rngs):
-        allowed = np.flatnonzero(first[n] <= first[n].min() + tolerance * costs.unit)
-        open_starts[n, allowed] = 0.0
-        starts[n, allowed if coupled else rng.choice(allowed)] = 0.0
-    return starts, open_starts
 
 
 def _plans(walks, jumps, edges: Edges, earlier, free, dearer: float) -> list[GroupPlan]:
