@@ -188,24 +188,25 @@ def test_a_group_over_the_rate_plans_again_only_its_instances_over_the_aim():
     insts = instances(8, length, _held(np.random.default_rng(5), length, 6))
     shared = synthesize.planning(layer, tpl, insts, settings)
     everywhere = np.ones((len(insts), length), bool)
-    task = synthesize.group_task(shared, 0, [], [None] * len(insts), everywhere, everywhere)
+    task = synthesize.group_task(shared, 0, [], [None] * len(insts), everywhere)
     calls = []
 
-    def recorded(task, dearer):
-        calls.append((task, synthesize.solve_group(task, dearer)))
-        return calls[-1][1]
+    def recorded(task, dearer, active):
+        calls.append((task, active, *synthesize.solve_group(task, dearer, active)))
+        return calls[-1][2:]
 
     headroom = params.max_rate - params.rate_headroom
     step = rate.rate_step(task.costs, task.edges, settings, headroom) - 8
-    plans = synthesize.plan_group(task, recorded, step)
+    plans, active = synthesize.plan_group(task, everywhere, recorded, step)
+    assert active is everywhere  # no edit widened it
     aim = (params.max_rate - params.rate_headroom / 2) * length / fps / 60
-    first = calls[0][1]  # the first plans
+    first = calls[0][2]  # the first plans
     over = np.array([plan.jumps.size > aim for plan in first])
     assert over.any() and not over.all()
-    again = calls[1][0]
+    again, frames = calls[1][:2]
     assert [plan is None for plan in again.earlier] == over.tolist()  # planned from scratch
     near = over | over[shared.neighbours].any(axis=1)
-    assert (again.active.any(axis=1) == near).all() and (near & ~over).any()
+    assert (frames.any(axis=1) == near).all() and (near & ~over).any()
     for plan, earlier, anew, moves in zip(plans, first, over, near, strict=True):
         if anew:
             assert plan.dearer > earlier.dearer
@@ -221,8 +222,8 @@ def test_a_try_at_a_rate_depends_on_its_inputs_alone():
     insts = instances(4, 120, _held(np.random.default_rng(3), 120, 12))
     shared = synthesize.planning(layer, tpl, insts, Settings(1.0, 0.05, 0, 24.0))
     everywhere = np.ones((len(insts), 120), bool)
-    task = synthesize.group_task(shared, 0, [], [None] * len(insts), everywhere, everywhere)
-    first, again = (synthesize.solve_group(task, 2.0) for _ in range(2))
+    task = synthesize.group_task(shared, 0, [], [None] * len(insts), everywhere)
+    first, again = (synthesize.solve_group(task, 2.0, everywhere)[0] for _ in range(2))
     for a, b in zip(first, again, strict=True):
         np.testing.assert_array_equal(a.frames, b.frames)
         np.testing.assert_array_equal(a.jumps, b.jumps)
@@ -242,14 +243,14 @@ def test_keeping_to_the_rate_steps_dearer_by_secant_and_bisects_back_from_well_u
             GroupPlan(np.zeros(length, int), part + 1, np.ones(part.size), dearer) for part in split
         ]
 
-    def solve(dearer):
+    def solve(dearer, active):
         step = int(round(8 * np.log2(dearer)))
         tried.append(step)
-        return plans_making(curve[step], dearer)
+        return plans_making(curve[step], dearer), active
 
     active = np.ones((count, length), bool)
     settings = Settings(1.0, 0.01, 0, fps)
-    plans = rate.keep_to_rate(plans_making(40, 1.0), solve, 1.0, active, settings)
+    plans, _ = rate.keep_to_rate(plans_making(40, 1.0), solve, 1.0, active, settings)
     assert tried == [10, 5, 7]
     assert sum(plan.jumps.size for plan in plans) == 25
 

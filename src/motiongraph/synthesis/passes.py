@@ -4,6 +4,7 @@ subsequence replacement (windows of a walk re-solved with the rest of it pinned)
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,8 +18,41 @@ from motiongraph.synthesis.costs import (
 )
 from motiongraph.synthesis.masks import dilate, free_frames, row_mean, stretches, windows
 from motiongraph.synthesis.neighbours import colour_classes, neighbour_penalty
-from motiongraph.synthesis.plans import UNSOLVED, Settings
+from motiongraph.synthesis.plans import UNSOLVED, GroupPlan, Settings
 from motiongraph.synthesis.search import BLOCKED, Edges, best_walks
+
+
+@dataclass(frozen=True)
+class Walks:
+    """Every instance's walk on one group's graph, while it is planned. Read-only: a pass
+    returns new walks, so what it changes shows in its signature."""
+
+    frames: np.ndarray  # (N, L) the template frame each plays (UNSOLVED: not solved yet)
+    jumps: tuple[np.ndarray, ...]  # (N,) the output frames where a transition's target plays
+
+    def __post_init__(self) -> None:
+        self.frames.flags.writeable = False
+
+    @staticmethod
+    def of(earlier: list[GroupPlan | None], length: int) -> Walks:
+        """The earlier plans' walks (UNSOLVED, with no jumps, where there is none)."""
+        frames = np.full((len(earlier), length), UNSOLVED, dtype=np.int64)
+        jumps = [np.zeros(0, dtype=np.int64)] * len(earlier)
+        for n, plan in enumerate(earlier):
+            if plan is not None:
+                frames[n], jumps[n] = plan.frames, plan.jumps
+        return Walks(frames, tuple(jumps))
+
+    def replace(self, rows, frames: np.ndarray, jumps: list[np.ndarray]) -> Walks:
+        """These walks with instances `rows` (R,) playing `frames` (R, L) with `jumps`."""
+        if len(rows) == 0:
+            return self
+        new = self.frames.copy()
+        new[rows] = frames
+        listed = list(self.jumps)
+        for n, times in zip(rows, jumps, strict=True):
+            listed[n] = times
+        return Walks(new, tuple(listed))
 
 
 @dataclass(frozen=True)
@@ -35,37 +69,41 @@ class Problem:
     repeat: float  # the cost of replaying a frame, per output frame
 
 
-def first_pass(walks, jumps, members, problem: Problem, starts: np.ndarray) -> None:
+def first_pass(walks: Walks, members, problem: Problem, starts: np.ndarray) -> Walks:
     """Walks for these unsolved instances, by a search over a receding horizon: each
     horizon_seconds window is solved from where the walk so far ends (its last hold
     pinned), against everything the walk already played (replaying a frame costs
     repeat_penalty, so no stretch is played twice where a fresh one serves), and its first
     half is kept. Looking a whole window ahead lets a walk set out for frames it needs."""
     edges, fps = problem.edges, problem.settings.fps
-    length = walks.shape[1]
+    length = walks.frames.shape[1]
     window = max(int(problem.settings.params.horizon_seconds * fps), 2 * edges.hold + 2)
     step = window // 2
     stuck = []  # walks a window could not continue (its holds would run past the end)
     for a in range(0, length, step):
         b = min(length, a + window)
         keep = length if b == length else a + step
-        stuck += list(horizon(walks, jumps, members, problem, starts, a, b, keep))
+        walks, more = horizon(walks, members, problem, starts, a, b, keep)
+        stuck += more
         members = np.setdiff1d(members, stuck)
         if keep == length:
             break
     # Those are solved over the whole output at once, as a search that sees the end does.
-    if stuck:
-        stuck = np.array(sorted(stuck))
-        walks[stuck] = UNSOLVED
-        for n in stuck:
-            jumps[n] = np.zeros(0, dtype=np.int64)
-        horizon(walks, jumps, stuck, problem, problem.open_starts, 0, length, length, True)
+    if not stuck:
+        return walks
+    stuck = np.array(sorted(stuck))
+    empty = [np.zeros(0, dtype=np.int64)] * stuck.size
+    walks = walks.replace(stuck, UNSOLVED, empty)
+    return horizon(walks, stuck, problem, problem.open_starts, 0, length, length, True)[0]
 
 
-def horizon(walks, jumps, members, problem: Problem, starts, a: int, b: int, keep: int, last=False):
+def horizon(
+    walks: Walks, members, problem: Problem, starts, a: int, b: int, keep: int, last=False
+) -> tuple[Walks, list[int]]:
     """Solve output frames [a, b) of these walks from where they are (the hold before a
-    pinned) and keep [a, keep); returns the instances no walk could continue (unless this
-    is the last try, whose walks are kept whatever they are: check_plans judges them)."""
+    pinned) and keep [a, keep); with the walks, the instances no walk could continue
+    (unless this is the last try, whose walks are kept whatever they are: check_plans
+    judges them)."""
     edges, frames = problem.edges, problem.costs.features.shape[0]
     lo = max(0, a - edges.hold)
     pieces = max(1, members.size * (b - lo) * frames // MEMORY_ELEMENTS + 1)
@@ -73,61 +111,74 @@ def horizon(walks, jumps, members, problem: Problem, starts, a: int, b: int, kee
     for chunk in np.array_split(members, pieces):
         if chunk.size == 0:
             continue
+        played = walks.frames[chunk]
         costs = problem.costs(chunk, lo, b)
         costs += _neighbour_penalty(walks, chunk, problem, lo, b)
         if a == 0:
             first = starts[chunk]
         else:
-            costs += problem.repeat * plays_outside(walks[chunk], lo, b, frames, 0)
-            pin(costs, walks[chunk, lo:a])
+            costs += problem.repeat * plays_outside(played, lo, b, frames, 0)
+            pin(costs, played[:, lo:a])
             first = np.full((chunk.size, frames), BLOCKED)
-            first[np.arange(chunk.size), walks[chunk, lo]] = 0.0
+            first[np.arange(chunk.size), played[:, lo]] = 0.0
         feasible: list = []
         new, new_jumps = best_walks(costs, edges, first, problem.jump_costs[chunk], feasible)
-        for i, n in enumerate(chunk):
-            if not feasible[0][i] and not last:
-                stuck.append(int(n))  # (then solved over the whole output, from any start)
-                continue
-            walks[n, a:keep] = new[i, a - lo : keep - lo]
-            times = new_jumps[i] + lo
-            jumps[n] = np.r_[jumps[n], times[(times >= a) & (times < keep)]]
-    return stuck
+        solved = feasible[0] | last
+        stuck += [int(n) for n in chunk[~solved]]  # (then solved over the whole output)
+        played[:, a:keep] = new[:, a - lo : keep - lo]
+        times = [new_jumps[i] + lo for i in range(chunk.size)]
+        jumps = [
+            np.r_[walks.jumps[n], t[(t >= a) & (t < keep)]]
+            for n, t in zip(chunk, times, strict=True)
+        ]
+        walks = walks.replace(chunk[solved], played[solved], list_of(jumps, solved))
+    return walks, stuck
 
 
 def pin(costs: np.ndarray, played: np.ndarray) -> None:
     """Make costs (C, W, F) allow only the frames `played` (C, P) on their first P frames."""
-    rows, times = np.indices(played.shape)
-    own = costs[rows, times, played]
-    costs[:, : played.shape[1]] += BLOCKED
-    costs[rows, times, played] = own
+    pin_where(costs, np.ones(played.shape, bool), played)
 
 
-def resolve_edits(walks, jumps, problem: Problem, changed, active, best, edited) -> None:
+def pin_where(costs: np.ndarray, pinned: np.ndarray, played: np.ndarray) -> None:
+    """Make costs (C, W, F) allow only the frame `played` (C, P) where `pinned` (C, P)."""
+    rows, times = np.nonzero(pinned)
+    chosen = played[rows, times]
+    own = costs[rows, times, chosen]
+    costs[rows, times] += BLOCKED
+    costs[rows, times, chosen] = own
+
+
+def resolve_edits(
+    walks: Walks, problem: Problem, changed, active, best, edited
+) -> tuple[Walks, np.ndarray]:
     """Re-solve each edited walk over each stretch of its free frames. Where it cannot
     close half the gap from its earlier walk to the best frames for its changed constraint
-    (its graph needs a longer run-up to get there), the margin is widened. (A later group
-    follows its border with the earlier ones more than the constraint.)"""
-    costs, free, neighbours = problem.costs, problem.free, problem.neighbours
+    (its graph needs a longer run-up to get there), the margin is widened: with the walks,
+    the active frames (N, L), widened there. (A later group follows its border with the
+    earlier ones more than the constraint.)"""
+    costs, neighbours = problem.costs, problem.neighbours
     params = problem.settings.params
-    before = costs.distance_played(walks)
-    judged = changed & (walks >= 0)  # frames past an earlier end have nothing to compare
+    before = costs.distance_played(walks.frames)
+    judged = changed & (walks.frames >= 0)  # frames past an earlier end: nothing to compare
     retry, margin = edited.copy(), edit_margin(problem.settings)
     for widened in range(params.widenings + 1):
-        for lo, hi, members in stretches(free, retry):
+        for lo, hi, members in stretches(problem.free, retry):
             for part in colour_classes(neighbours, members):
-                replace_window(walks, jumps, part, lo, hi, problem)
+                walks = replace_window(walks, part, lo, hi, problem)
         retry &= (not costs.coupled) & (
-            row_mean(costs.distance_played(walks), judged)
+            row_mean(costs.distance_played(walks.frames), judged)
             > row_mean(best + 0.5 * (before - best), judged) + 1e-3 * costs.unit
         )
         if widened == params.widenings or not retry.any():
             break
         margin *= params.widening
-        active[retry] = dilate(changed[retry], margin)
-        free[retry] = free_frames(active[retry], problem.edges.blend)
+        active = np.where(retry[:, None], dilate(changed, margin), active)
+        problem = dataclasses.replace(problem, free=free_frames(active, problem.edges.blend))
+    return walks, active
 
 
-def global_pass(walks, jumps, problem: Problem) -> None:
+def global_pass(walks: Walks, problem: Problem) -> Walks:
     """Re-solve the windows where an instance plays what a neighbour plays for more than
     overlap_seconds, or replays a repeat_seconds stretch. (The first pass already avoids
     what neighbours solved before play, so one pass is enough: a second moved no figure
@@ -139,35 +190,36 @@ def global_pass(walks, jumps, problem: Problem) -> None:
     window = max(int(params.window_seconds * settings.fps), 2 * problem.edges.hold + 1)
     overlap = int(params.overlap_seconds * settings.fps)
     stretch = int(params.repeat_seconds * settings.fps)
-    conflicts = replayed(walks, stretch, problem.repeat)
+    conflicts = replayed(walks.frames, stretch, problem.repeat)
     if neighbours.shape[1]:
-        same = np.abs(walks[:, None, :] - walks[neighbours]) <= NEAR_FRAMES  # (N, K, L)
+        played = walks.frames
+        same = np.abs(played[:, None, :] - played[neighbours]) <= NEAR_FRAMES  # (N, K, L)
         conflicts |= long_runs(same, overlap).any(axis=1)
     conflicts &= free
     for lo, hi, clo, chi in windows(free.any(axis=0), window):
         moving = np.flatnonzero(conflicts[:, clo:chi].any(axis=1))
         for members in colour_classes(neighbours, moving):
-            replace_window(walks, jumps, members, lo, hi, problem)
+            walks = replace_window(walks, members, lo, hi, problem)
     for r in range(params.breaking_rounds + params.run_rounds):
-        repeats = replayed(walks, stretch, problem.repeat) & free
+        repeats = replayed(walks.frames, stretch, problem.repeat) & free
         whole_runs = r >= params.breaking_rounds
         for lo, hi, members in stretches(repeats, repeats.any(axis=1)):
             for part in colour_classes(neighbours, members):
-                replace_window(
-                    walks, jumps, part, lo, hi, problem, params.repeat_breaking, whole_runs
+                walks = replace_window(
+                    walks, part, lo, hi, problem, params.repeat_breaking, whole_runs
                 )
+    return walks
 
 
 def replace_window(
-    walks,
-    jumps,
+    walks: Walks,
     members,
     lo,
     hi,
     problem: Problem,
     repeat_weight: float = 1.0,
     whole_runs: bool = False,
-) -> None:
+) -> Walks:
     """Re-solve output frames [lo, hi) of these instances with the rest of their walks
     pinned (and, inside the window, the frames that are not free), against what their
     neighbours play and the replays their own walks make now (each frame that keeps one in
@@ -179,14 +231,14 @@ def replace_window(
     ends past any old transition's hold it would cut (a walk can only be seen to arrive
     through a transition where its hold ends)."""
     edges = problem.edges
-    length = walks.shape[1]
+    length = walks.frames.shape[1]
     # Only the free frames in the window change: search from the first to the last of them.
     free = np.flatnonzero(problem.free[members, lo:hi].any(axis=0))
     if free.size == 0:
-        return
+        return walks
     lo, hi = lo + int(free[0]), lo + int(free[-1]) + 1
     a = max(0, lo - edges.hold)
-    b = search_end(jumps, members, hi + 2 * edges.hold, edges.hold, length)
+    b = search_end(walks.jumps, members, hi + 2 * edges.hold, edges.hold, length)
     frames = problem.costs.features.shape[0]
     pieces = max(1, members.size * (b - a) * frames // MEMORY_ELEMENTS + 1)
     inside = np.zeros(b - a, dtype=bool)
@@ -194,32 +246,33 @@ def replace_window(
     for chunk in np.array_split(members, pieces):
         if chunk.size == 0:
             continue
+        played = walks.frames[chunk]
         costs = problem.costs(chunk, a, b)
         costs += _neighbour_penalty(walks, chunk, problem, a, b)
         stretch = int(problem.settings.params.repeat_seconds * problem.settings.fps)
         weight = repeat_weight * problem.repeat
-        costs += weight * aligned_plays(walks[chunk], a, b, frames, stretch, whole_runs)
+        costs += weight * aligned_plays(played, a, b, frames, stretch, whole_runs)
         # Pin the walk where it may not change: only its own frame is playable there.
         # (A frame not solved yet, past an earlier output's end, is free wherever it is.)
-        pinned = ~(inside[None] & problem.free[chunk, a:b]) & (walks[chunk, a:b] >= 0)
-        rows, times = np.nonzero(pinned)
-        played = walks[chunk][rows, times + a]
-        own = costs[rows, times, played]
-        costs[rows, times] += BLOCKED
-        costs[rows, times, played] = own
+        pinned = ~(inside[None] & problem.free[chunk, a:b]) & (played[:, a:b] >= 0)
+        pin_where(costs, pinned, played[:, a:b])
         if a == 0:  # a window at the start may choose another start too
             starts = problem.open_starts[chunk]
         else:
             starts = np.full((chunk.size, frames), BLOCKED)
-            starts[np.arange(chunk.size), walks[chunk, a]] = 0.0
+            starts[np.arange(chunk.size), played[:, a]] = 0.0
         feasible: list = []
         new, new_jumps = best_walks(costs, edges, starts, problem.jump_costs[chunk], feasible)
-        for i, n in enumerate(chunk):
-            if not feasible[0][i] or (new[i, pinned[i]] != walks[n, a:b][pinned[i]]).any():
-                continue  # no walk fits, or none rejoins the pinned walk: keep the old one
-            walks[n, a:b] = new[i]
-            kept = jumps[n][(jumps[n] <= a) | (jumps[n] >= b)]  # (no new one at a)
-            jumps[n] = np.sort(np.r_[kept, new_jumps[i] + a])
+        # No walk fits, or none rejoins the pinned walk: that instance keeps its old one.
+        taken = feasible[0] & ~((new != played[:, a:b]) & pinned).any(axis=1)
+        played[:, a:b] = new
+        jumps = []
+        for n, times in zip(chunk, new_jumps, strict=True):
+            old = walks.jumps[n]
+            kept = old[(old <= a) | (old >= b)]  # (no new one at a)
+            jumps.append(np.sort(np.r_[kept, times + a]))
+        walks = walks.replace(chunk[taken], played[taken], list_of(jumps, taken))
+    return walks
 
 
 def search_end(jumps, members, b: int, hold: int, length: int) -> int:
@@ -238,12 +291,17 @@ def replayed(walks: np.ndarray, stretch: int, weight: float) -> np.ndarray:
     return np.stack([repeated_mask(walk, stretch) for walk in walks])
 
 
+def list_of(items: list, mask: np.ndarray) -> list:
+    """The items where mask is true."""
+    return [item for item, keep in zip(items, mask, strict=True) if keep]
+
+
 def edit_margin(settings: Settings) -> int:
     """Output frames an edit re-solves beyond each end of a change, at the least."""
     return max(1, int(round(settings.params.margin_seconds * settings.fps)))
 
 
-def _neighbour_penalty(walks, chunk, problem: Problem, a: int, b: int) -> np.ndarray:
+def _neighbour_penalty(walks: Walks, chunk, problem: Problem, a: int, b: int) -> np.ndarray:
     cost = problem.settings.params.neighbour_penalty
     frames = problem.costs.features.shape[0]
-    return neighbour_penalty(walks, problem.neighbours[chunk], cost, a, b, frames)
+    return neighbour_penalty(walks.frames, problem.neighbours[chunk], cost, a, b, frames)

@@ -19,7 +19,9 @@ BISECTIONS = 2  # tries back toward a step that ran over, where one landed well 
 RATE_REPLANS = 8  # plans again at most this often to keep to the rate (a few instances
 # make a coarse, uneven rate: four took up to 7 solves)
 
-Solver = Callable[[float], list[GroupPlan]]  # a group's plans, its transitions this much dearer
+# A group's plans with its transitions this much dearer, changing these frames (N, L) alone;
+# with them, those frames as an edit widened them.
+Solver = Callable[[float, np.ndarray], tuple[list[GroupPlan], np.ndarray]]
 
 
 def rate_step(costs: FrameCosts, edges: Edges, settings: Settings, target: float) -> int:
@@ -55,12 +57,15 @@ def rate_step(costs: FrameCosts, edges: Edges, settings: Settings, target: float
 
 def keep_to_rate(
     plans: list[GroupPlan], solve: Solver, dearer: float, active: np.ndarray, settings: Settings
-) -> list[GroupPlan]:
+) -> tuple[list[GroupPlan], np.ndarray]:
     """The plans, or where they take the group over max_rate, the active frames (N, L)
-    solved again by `solve` with dearer transitions. The rest of every walk is frozen, so the steps
-    are secant steps on the transitions inside the active frames (log count against log
-    cost: the count falls about as cost^-slope; the first step guesses the slope), aimed
-    at what leaves the group rate_headroom / 2 under max_rate. Where the last step landed
+    solved again by `solve` with dearer transitions; with them, the active frames as the
+    tries widened them (each try starts from those the tries before it opened).
+
+    The rest of every walk is frozen, so the steps are secant steps on the transitions
+    inside the active frames (log count against log cost: the count falls about as
+    cost^-slope; the first step guesses the slope), aimed at what leaves the group
+    rate_headroom / 2 under max_rate. Where the last step landed
     well under the rate, it bisects back toward the one that ran over: every transition
     the rate allows and a walk leaves unspent is constraint it does not follow."""
     params = settings.params
@@ -69,7 +74,8 @@ def keep_to_rate(
     under = (params.max_rate - params.rate_headroom) * scale
 
     def solve_at(step: int) -> tuple[list[GroupPlan], int]:
-        again = solve(dearer * 2.0 ** (step / STEPS_PER_OCTAVE))
+        nonlocal active
+        again, active = solve(dearer * 2.0 ** (step / STEPS_PER_OCTAVE), active)
         return again, sum(plan.jumps.size for plan in again)
 
     step, slope, last, over = 0, 0.5, None, None
@@ -97,7 +103,7 @@ def keep_to_rate(
             plans, total, step = closer, closer_total, middle
         else:
             over = middle
-    return plans
+    return plans, active
 
 
 def secant(step: int, value: float, target: float, last, slope: float) -> tuple[int, float]:

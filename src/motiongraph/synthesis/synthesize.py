@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, partial
 
 import numpy as np
 
@@ -53,13 +53,13 @@ from motiongraph.synthesis.masks import dilate, free_frames
 from motiongraph.synthesis.neighbours import colour_classes, nearest
 from motiongraph.synthesis.passes import (
     Problem,
+    Walks,
     edit_margin,
     first_pass,
     global_pass,
     resolve_edits,
 )
 from motiongraph.synthesis.plans import (
-    UNSOLVED,
     Earlier,
     GroupPlan,
     Settings,
@@ -229,21 +229,21 @@ def _plan_groups(planning: Planning, earlier) -> list[list[GroupPlan]]:
     changed = np.stack(
         [np.ones(length, bool) if e is None else np.asarray(e.changed, bool) for e in earlier]
     )
-    active = dilate(changed, edit_margin(planning.settings))  # widened in place where needed
+    # The frames that may change: an edit widens them where a group needs a longer run-up,
+    # and the groups after it may change there too (to follow it at their borders).
+    active = dilate(changed, edit_margin(planning.settings))
     walks: list[np.ndarray] = []
     per_group = []
     for g in range(planning.layer.group_count):
         plans_before = [None if e is None else e.plans[g] for e in earlier]
-        task = group_task(planning, g, walks, plans_before, changed, active)
-        plans = plan_group(task)
+        task = group_task(planning, g, walks, plans_before, changed)
+        plans, active = plan_group(task, active)
         walks.append(np.stack([plan.frames for plan in plans]))
         per_group.append(plans)
     return [list(groups) for groups in zip(*per_group, strict=True)]
 
 
-def group_task(
-    planning: Planning, g: int, walks: list[np.ndarray], earlier, changed, active
-) -> GroupTask:
+def group_task(planning: Planning, g: int, walks: list[np.ndarray], earlier, changed) -> GroupTask:
     """Group g's task, against the walks (N, L) of the groups planned before it."""
     settings, borders = planning.settings, planning.borders
     group = planning.layer.groups[g]
@@ -263,7 +263,6 @@ def group_task(
         settings,
         earlier,
         changed,
-        active,
         float(planning.repeats[g]),
     )
 
@@ -280,8 +279,6 @@ class GroupTask:
     settings: Settings
     earlier: list[GroupPlan | None]  # an edit's plans (None: an instance planned anew)
     changed: np.ndarray  # (N, L) bool: the frames whose constraint an edit changed
-    active: np.ndarray  # (N, L) bool: the frames that may change (an edit widens them in
-    # place): re-solved on walks planned anew or edited, else moved by the global pass alone
     repeat: float  # the cost of replaying a frame, per output frame
 
     @cached_property
@@ -295,31 +292,35 @@ class GroupTask:
         return best
 
 
-def plan_group(task: GroupTask, solve=None, step: int | None = None) -> list[GroupPlan]:
+def plan_group(
+    task: GroupTask, active: np.ndarray, solve=None, step: int | None = None
+) -> tuple[list[GroupPlan], np.ndarray]:
     """One group's plans for every instance, with its transitions as much dearer than the
     scene's as keeping to max_rate transitions a minute asks (or 2^(step/8) times, to
-    start with, where a step is given): solved by `solve` (solve_group)."""
+    start with, where a step is given), solved by `solve` (solve_group) over the active
+    frames (N, L); with them, the active frames as an edit widened them."""
     solve = solve or solve_group
     planned_with = {plan.dearer for plan in task.earlier if plan is not None}
+    settings = task.settings
     if planned_with:  # an edit: from the costs the earlier run planned with (the dearest,
-        # where an earlier edit made some dearer)
+        # where an earlier edit made some dearer); each try starts from the frames the
+        # tries before it opened
         dearer = max(planned_with)
-        plans = solve(task, dearer)
-        return keep_to_rate(plans, lambda d: solve(task, d), dearer, task.active, task.settings)
-    costs, settings = task.costs, task.settings
+        plans, active = solve(task, dearer, active)
+        return keep_to_rate(plans, partial(solve, task), dearer, active, settings)
     params = settings.params
     if step is None:
-        step = rate_step(costs, task.edges, settings, params.max_rate - params.rate_headroom)
+        step = rate_step(task.costs, task.edges, settings, params.max_rate - params.rate_headroom)
     dearer = 2.0 ** (step / STEPS_PER_OCTAVE)
-    plans = solve(task, dearer)
+    plans, active = solve(task, dearer, active)
     if rate(plans, settings) <= params.max_rate:
-        return plans
+        return plans, active
     # Repeats and neighbours broken up in the global pass add transitions the single walks
     # that set the step do not make: the instances over the aim are planned again, against
     # the others' walks, with dearer transitions (the fewer re-solved, the less it costs).
     # The global pass may also move those that count one of them as a neighbour: only they
     # see where it plays what they play.
-    length = costs.constraint.shape[1]
+    length = active.shape[1]
     aim = (params.max_rate - params.rate_headroom / 2) * minutes(length, settings)
     over = np.array([plan.jumps.size > aim for plan in plans])
     near = over | over[task.neighbours].any(axis=1)
@@ -327,40 +328,44 @@ def plan_group(task: GroupTask, solve=None, step: int | None = None) -> list[Gro
         task,
         earlier=[None if o else plan for o, plan in zip(over, plans, strict=True)],
         changed=np.repeat(over[:, None], length, axis=1),
-        active=np.repeat(near[:, None], length, axis=1),
     )
-    return keep_to_rate(plans, lambda d: solve(again, d), dearer, again.active, settings)
+    near_frames = np.repeat(near[:, None], length, axis=1)
+    plans, _ = keep_to_rate(plans, partial(solve, again), dearer, near_frames, settings)
+    return plans, active  # (no walk of a fresh plan is an edit's: none widened its frames)
 
 
-def solve_group(task: GroupTask, dearer: float) -> list[GroupPlan]:
-    """The plans with every transition `dearer` times its cost: a first pass for the new
-    walks, re-solving the edited ones, the global pass against neighbours and replays, and
-    a last pass that breaks up what replays remain."""
+def solve_group(
+    task: GroupTask, dearer: float, active: np.ndarray
+) -> tuple[list[GroupPlan], np.ndarray]:
+    """The plans with every transition `dearer` times its cost, changing the active frames
+    (N, L) alone: a first pass for the new walks, re-solving the edited ones, the global
+    pass against neighbours and replays, and a last pass that breaks up what replays
+    remain; with them, the active frames as an edit widened them."""
     edges, costs, neighbours, settings = task.edges, task.costs, task.neighbours, task.settings
-    earlier, changed, active = task.earlier, task.changed, task.active
-    count, length = costs.constraint.shape[:2]
+    earlier, changed = task.earlier, task.changed
     jump_costs = (edges.costs[None] * task.draws.spread + settings.transition_weight) * dearer
-    starts, open_starts = task.draws.starts, task.draws.open_starts
     unsolved = np.array([plan is None for plan in earlier])
     edited = ~unsolved & changed.any(axis=1)
-    free = free_frames(active, edges.blend)
-
-    walks = np.full((count, length), UNSOLVED, dtype=np.int64)
-    jumps: list[np.ndarray] = [np.zeros(0, dtype=np.int64)] * count
-    for n, plan in enumerate(earlier):
-        if plan is not None:
-            walks[n], jumps[n] = plan.frames, plan.jumps
+    walks = Walks.of(earlier, changed.shape[1])
     problem = Problem(
-        costs, edges, jump_costs, neighbours, settings, open_starts, free, task.repeat
+        costs,
+        edges,
+        jump_costs,
+        neighbours,
+        settings,
+        task.draws.open_starts,
+        free_frames(active, edges.blend),
+        task.repeat,
     )
     # First pass, one colour class after another: each class already avoids what the
     # neighbours solved before it play (an unsolved walk is far from every frame).
     for members in colour_classes(neighbours, np.flatnonzero(unsolved)):
-        first_pass(walks, jumps, members, problem, starts)
-    best = task.best if edited.any() else np.zeros(walks.shape)
-    resolve_edits(walks, jumps, problem, changed, active, best, edited)
-    global_pass(walks, jumps, problem)
-    return _plans(walks, jumps, edges, earlier, free, dearer)
+        walks = first_pass(walks, members, problem, task.draws.starts)
+    best = task.best if edited.any() else np.zeros(changed.shape)
+    walks, active = resolve_edits(walks, problem, changed, active, best, edited)
+    problem = dataclasses.replace(problem, free=free_frames(active, edges.blend))
+    walks = global_pass(walks, problem)
+    return _plans(walks, edges, earlier, problem.free, dearer), active
 
 
 def group_edges(group: GroupGraph, settings: Settings) -> Edges:
@@ -380,7 +385,7 @@ def group_edges(group: GroupGraph, settings: Settings) -> Edges:
     )
 
 
-def _plans(walks, jumps, edges: Edges, earlier, free, dearer: float) -> list[GroupPlan]:
+def _plans(walks: Walks, edges: Edges, earlier, free, dearer: float) -> list[GroupPlan]:
     """The walks as plans (an earlier plan none of whose frames was free, as it was)."""
     blend_of = {
         (int(a), int(b)): int(c)
@@ -390,15 +395,15 @@ def _plans(walks, jumps, edges: Edges, earlier, free, dearer: float) -> list[Gro
         plan
         if plan is not None and not free[n].any()
         else GroupPlan(
-            walks[n],
-            jumps[n],
+            walks.frames[n].copy(),
+            walks.jumps[n],
             np.array(
-                [blend_of[int(walks[n, u - 1]), int(walks[n, u])] for u in jumps[n]],
+                [blend_of[int(frames[u - 1]), int(frames[u])] for u in walks.jumps[n]],
                 dtype=np.int64,
             ),
             dearer,
         )
-        for n, plan in enumerate(earlier)
+        for n, (plan, frames) in enumerate(zip(earlier, walks.frames, strict=True))
     ]
 
 
