@@ -106,14 +106,10 @@ def horizon(
     judges them)."""
     edges, frames = problem.edges, problem.costs.features.shape[0]
     lo = max(0, a - edges.hold)
-    pieces = max(1, members.size * (b - lo) * frames // MEMORY_ELEMENTS + 1)
     stuck = []
-    for chunk in np.array_split(members, pieces):
-        if chunk.size == 0:
-            continue
+    for chunk in _batches(members, b - lo, frames):
         played = walks.frames[chunk]
-        costs = problem.costs(chunk, lo, b)
-        costs += _neighbour_penalty(walks, chunk, problem, lo, b)
+        costs = _window_costs(walks, chunk, problem, lo, b)
         if a == 0:
             first = starts[chunk]
         else:
@@ -240,15 +236,11 @@ def replace_window(
     a = max(0, lo - edges.hold)
     b = search_end(walks.jumps, members, hi + 2 * edges.hold, edges.hold, length)
     frames = problem.costs.features.shape[0]
-    pieces = max(1, members.size * (b - a) * frames // MEMORY_ELEMENTS + 1)
     inside = np.zeros(b - a, dtype=bool)
     inside[lo - a : hi - a] = True
-    for chunk in np.array_split(members, pieces):
-        if chunk.size == 0:
-            continue
+    for chunk in _batches(members, b - a, frames):
         played = walks.frames[chunk]
-        costs = problem.costs(chunk, a, b)
-        costs += _neighbour_penalty(walks, chunk, problem, a, b)
+        costs = _window_costs(walks, chunk, problem, a, b)
         stretch = int(problem.settings.params.repeat_seconds * problem.settings.fps)
         weight = repeat_weight * problem.repeat
         costs += weight * aligned_plays(played, a, b, frames, stretch, whole_runs)
@@ -301,7 +293,17 @@ def edit_margin(settings: Settings) -> int:
     return max(1, int(round(settings.params.margin_seconds * settings.fps)))
 
 
-def _neighbour_penalty(walks: Walks, chunk, problem: Problem, a: int, b: int) -> np.ndarray:
+def _batches(members: np.ndarray, width: int, frames: int) -> list[np.ndarray]:
+    """These instances in batches of about MEMORY_ELEMENTS costs over `width` output
+    frames each."""
+    pieces = max(1, members.size * width * frames // MEMORY_ELEMENTS + 1)
+    return [chunk for chunk in np.array_split(members, pieces) if chunk.size]
+
+
+def _window_costs(walks: Walks, chunk, problem: Problem, a: int, b: int) -> np.ndarray:
+    """(C, b - a, F) these instances' frame costs over output frames [a, b), and playing
+    what their neighbours play there."""
     cost = problem.settings.params.neighbour_penalty
     frames = problem.costs.features.shape[0]
-    return neighbour_penalty(walks.frames, problem.neighbours[chunk], cost, a, b, frames)
+    penalty = neighbour_penalty(walks.frames, problem.neighbours[chunk], cost, a, b, frames)
+    return problem.costs(chunk, a, b) + penalty
