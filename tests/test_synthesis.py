@@ -462,9 +462,11 @@ def test_cached_poses_play_the_same_points(groups, monkeypatch):
     assert not any(np.array_equal(a, b) for a, b in played)
 
 
-def test_a_span_plays_what_the_whole_output_plays():
+@pytest.mark.parametrize("blocks", [0, 40])
+def test_a_span_plays_what_the_whole_output_plays(blocks):
     """An edit replays only spans of an instance; with the pop guard working hard (a lower
-    limit than the default), every span still equals the whole playback there."""
+    limit than the default), every span still equals the whole playback there, whether
+    the output is played whole or in blocks (spans across their seams too)."""
     from motiongraph.synthesis.params import PlaybackParams
 
     tpl, layer = sheet_layer()
@@ -472,7 +474,7 @@ def test_a_span_plays_what_the_whole_output_plays():
     target = _features(160)[(np.abs(np.arange(length) * 3 % 240 - 120) + 20).astype(int)]
     insts = instances(2, length, target)
     plans = plan_template(layer, tpl, insts, Settings(1.0, 0.05, 1, 24.0))
-    shared = rig(tpl, layer, PlaybackParams(pop_guard=1.2))
+    shared = rig(tpl, layer, PlaybackParams(pop_guard=1.2, block_frames=blocks))
     for inst, plan in zip(insts, plans, strict=True):
         whole = play(inst.name, tpl, layer, plan, shared).points
         for lo in range(0, length - 10, 11):
@@ -480,6 +482,41 @@ def test_a_span_plays_what_the_whole_output_plays():
                 hi = min(length, lo + width)
                 part = play(inst.name, tpl, layer, plan, shared, (lo, hi)).points
                 np.testing.assert_array_equal(part, whole[lo:hi], err_msg=f"span {lo}-{hi}")
+
+
+def test_in_blocks_a_frame_depends_on_its_blocks_source_frames_alone():
+    """Two walks that part from output frame 200 on: played in blocks of 48 frames (8
+    played past either end), every frame before the first block played over frame 200
+    (from 184) is the same to the bit, and reach says so; played whole, the smoothing and
+    the pop guard reach span_margin frames back."""
+    from motiongraph.synthesis.params import PlaybackParams
+    from motiongraph.synthesis.playback import reach
+
+    tpl, layer = sheet_layer()
+    length = 300
+    target = _features(160)[(np.abs(np.arange(length) * 3 % 240 - 120) + 20).astype(int)]
+    insts = instances(1, length, target)
+    plans = plan_template(layer, tpl, insts, Settings(1.0, 0.05, 1, 24.0))[0]
+    parted = [
+        dataclasses.replace(p, frames=np.r_[p.frames[:200], p.frames[200:][::-1]]) for p in plans
+    ]
+    differs = np.zeros(length, bool)
+    differs[200:] = True
+    whole = PlaybackParams(block_frames=0)
+    blocks = PlaybackParams(block_frames=48, block_overlap=8)
+    for params, first in ((blocks, 184), (whole, None)):
+        shared = rig(tpl, layer, params)
+        a = play("S", tpl, layer, plans, shared).points
+        b = play("S", tpl, layer, parted, shared).points
+        changed = np.flatnonzero((a != b).any(axis=(1, 2)))[0]
+        lo, hi = reach(differs, params)
+        assert lo <= changed and hi == length
+        if first is not None:
+            assert lo == first and changed >= first
+        else:
+            assert lo == 200 - params.span_margin
+    with pytest.raises(ValueError, match="'block_overlap' parameter must be >= 1"):
+        PlaybackParams(block_frames=10, block_overlap=6)
 
 
 def test_a_search_window_ends_past_the_holds_it_would_cut():

@@ -27,8 +27,9 @@ import numpy as np
 from motiongraph.compose.run_state import Record, RunState
 from motiongraph.core.stage_data import Template
 from motiongraph.scene.instance import Instance
+from motiongraph.synthesis.params import PlaybackParams
 from motiongraph.synthesis.plans import UNSOLVED, Earlier, GroupPlan
-from motiongraph.synthesis.playback import timelines
+from motiongraph.synthesis.playback import reach, timelines
 
 # What counts as changed: far below what playback can show, far above float rounding
 # (relative to values beyond 1; features are about 1, positions in scene units, degrees).
@@ -68,19 +69,19 @@ class Edit:
         """Instances whose constraint or transform changed at some frames."""
         return [name for name, e in self.earlier.items() if e.changed.any()]
 
-    def replayed(self, name: str, plans: list[GroupPlan], margin: int) -> None:
+    def replayed(self, name: str, plans: list[GroupPlan], params: PlaybackParams) -> None:
         """Record the output frames an edited instance must play again: where its new
-        plans' timelines differ, and playback's `margin` around them (its pop guard and
-        smoothing reach across those frames, so they are played and written whole)."""
+        plans' timelines differ, and as far around them as playback reaches (its pop
+        guard and smoothing reach across those frames, so they are played and written
+        whole: playback.reach)."""
         earlier = self.earlier[name].plans
         differs = np.zeros(plans[0].frames.size, dtype=bool)
         for old, new in zip(earlier, plans, strict=True):
             for a, b in zip(timelines(old), timelines(new), strict=True):
                 differs |= a != b
-        if differs.any():
-            frames = np.flatnonzero(differs)
-            lo, hi = int(frames[0]) - margin, int(frames[-1]) + 1 + margin
-            self.spans[name] = (max(0, lo), min(differs.size, hi))
+        span = reach(differs, params)
+        if span is not None:
+            self.spans[name] = span
 
     def describe(self, start: float = 0.0) -> str:
         """One line of what the edit kept and redid; frames said as time codes, the

@@ -144,7 +144,7 @@ def plan(ctx: RunContext) -> dict[str, list[GroupPlan]]:
         if edit is not None:
             for inst in members:
                 if inst.name in edit.earlier:
-                    edit.replayed(inst.name, plans[inst.name], ctx.cache.params.span_margin)
+                    edit.replayed(inst.name, plans[inst.name], ctx.cache.params)
         ctx.progress(f"{template.path}: planned {len(members)} instances x {settled.length} frames")
     return plans
 

@@ -61,9 +61,17 @@ class PlaybackParams:
     correction_rounds: int = 4  # ...in this many rounds
     guard_rounds: int = 14  # ...in rounds of projection and pop smoothing, each on what still pops
     cached_poses_mb: float = 32.0  # projected mixed poses a rig keeps for its duplicates
+    block_frames: int = 0  # 0: the output is played whole; else in blocks of this many
+    # output frames, each alone, so that a frame depends on its block's source frames only
+    block_overlap: int = 12  # ...each played this many frames past either end, crossfaded
 
     def __post_init__(self) -> None:
         check_non_negative(self)
+        if self.block_frames and not 1 <= self.block_overlap <= self.block_frames // 2:
+            raise ValueError(
+                "The 'block_overlap' parameter must be >= 1 and at most half of "
+                f"'block_frames' ({self.block_frames}). Got {self.block_overlap!r} instead."
+            )
         if not 1 <= self.projection_relaxation < 2:  # over-relaxation diverges from 2 on
             raise ValueError(
                 "The 'projection_relaxation' parameter must be >= 1 and < 2. "

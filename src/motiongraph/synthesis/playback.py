@@ -25,6 +25,7 @@ from motiongraph.core.kernels import mix_into, project_frames, smooth_rows
 from motiongraph.core.mesh_edges import mesh_edges, vertex_adjacency
 from motiongraph.core.metrics import largest_acceleration, lengths
 from motiongraph.core.stage_data import Template
+from motiongraph.synthesis.masks import runs
 from motiongraph.synthesis.motion import Motion
 from motiongraph.synthesis.params import PlaybackParams
 from motiongraph.synthesis.plans import GroupPlan
@@ -175,6 +176,8 @@ def play(
     lo, hi = span or (0, total)
     if not 0 <= lo < hi <= total:
         raise ValueError(f"span {span} is not inside the {total} output frames")
+    if rig.params.block_frames:
+        return _play_blocks(name, template, layer, plans, rig, lo, hi)
     margin = rig.params.span_margin
     start, stop = max(0, lo - margin), min(total, hi + margin)
     lines = [tuple(line[start:stop] for line in timelines(plan)) for plan in plans]
@@ -191,8 +194,115 @@ def play(
     )
 
 
-def _play(name, template, layer, walks, lines, rig: Rig) -> Motion:
-    """play over the frames of the walks (G of (L,)) and their timelines."""
+def reach(differs: np.ndarray, params: PlaybackParams) -> tuple[int, int] | None:
+    """The output frames [lo, hi) whose points may change where an instance's timelines
+    differ (differs: (L,) bool), or None where they differ nowhere: span_margin around
+    them, or in blocks, every block played over one of them."""
+    frames = np.flatnonzero(differs)
+    if frames.size == 0:
+        return None
+    total = differs.size
+    if not params.block_frames:
+        margin = params.span_margin
+        return max(0, int(frames[0]) - margin), min(total, int(frames[-1]) + 1 + margin)
+    played = [(a, b) for _, a, b in _blocks(total, params) if differs[a:b].any()]
+    return played[0][0], played[-1][1]
+
+
+def _blocks(total: int, params: PlaybackParams) -> list[tuple[int, int, int]]:
+    """(first frame, first played, past the last played) of each block of the output."""
+    block, overlap = params.block_frames, params.block_overlap
+    return [
+        (k, max(0, k - overlap), min(total, k + block + overlap)) for k in range(0, total, block)
+    ]
+
+
+def _play_blocks(name, template, layer, plans, rig: Rig, lo: int, hi: int) -> Motion:
+    """play over output frames [lo, hi), in blocks: each block that reaches them is played
+    alone over its frames and block_overlap past either end; where two overlap they are
+    crossfaded with a smoothstep and settled (_settle)."""
+    total = plans[0].frames.size
+    blocks = [(k, a, b) for k, a, b in _blocks(total, rig.params) if a < hi and b > lo]
+    start, stop = blocks[0][1], blocks[-1][2]
+    lines = [timelines(plan) for plan in plans]
+    points = np.zeros((stop - start, template.vertex_count, 3))
+    weight = np.zeros(stop - start)
+    covered = np.zeros(stop - start, dtype=np.int64)
+    parts = []
+    for k, a, b in blocks:
+        cut = [tuple(line[a:b] for line in group) for group in lines]
+        ends = (a > 0, b < total)  # (a block's ends inside the output: corrections go on)
+        part = _play(name, template, layer, [p.frames[a:b] for p in plans], cut, rig, ends)
+        w = _seam_weights(k, a, b, total, rig.params)
+        points[a - start : b - start] += w[:, None, None] * part.points
+        weight[a - start : b - start] += w
+        covered[a - start : b - start] += 1
+        parts.append((a, part))
+    points = (points / weight[:, None, None]).astype(np.float32)
+    if rig.edges.size:
+        for lo_seam, hi_seam in runs(covered > 1):
+            points[lo_seam:hi_seam] = _settle(points[lo_seam:hi_seam], rig)
+    keep = slice(lo - start, hi - start)
+    # Per-point data and source frames are each frame's alone: the same in every block.
+    per_point = {
+        key: np.concatenate([part.per_point[key][: _own(a, part, parts)] for a, part in parts])
+        for key in parts[0][1].per_point
+    }
+    sources = np.concatenate([part.source_frames[: _own(a, part, parts)] for a, part in parts])
+    points = points[keep]
+    return Motion(
+        name,
+        points,
+        _extents(points),
+        {key: values[keep] for key, values in per_point.items()},
+        sources[keep],
+    )
+
+
+def _settle(seam: np.ndarray, rig: Rig) -> np.ndarray:
+    """A crossfade of two blocks' points (K, V, 3) can shorten an edge: pulled back within
+    crack_slack of its range (a strict projection of each frame alone would pop), and what
+    then pops smoothed, as the pop guard does; within the seam's frames."""
+    settled = project_edges(seam, rig, loose=True)
+    _guard_pops(settled, np.ones(len(settled), dtype=bool), rig)
+    return settled
+
+
+def _own(a: int, part: Motion, parts: list) -> int:
+    """How many of a block's played frames (from output frame a) come before the next
+    block's first played frame: the frames it gives per-point data for."""
+    later = [b for b, _ in parts if b > a]
+    return (later[0] - a) if later else len(part.points)
+
+
+def _seam_weights(k: int, a: int, b: int, total: int, params: PlaybackParams) -> np.ndarray:
+    """A block's crossfade weights over its played frames [a, b): rising over the 2 x
+    overlap frames around its first frame k, falling around its last, a smoothstep."""
+    block, overlap = params.block_frames, params.block_overlap
+    u = np.arange(a, b) + 0.5
+    rise = np.clip((u - (k - overlap)) / (2 * overlap), 0, 1) if k else np.ones(b - a)
+    end = k + block
+    fall = np.clip(((end + overlap) - u) / (2 * overlap), 0, 1) if end < total else 1.0
+    x = np.minimum(rise, fall)
+    return x * x * (3 - 2 * x)
+
+
+def _extents(points: np.ndarray) -> np.ndarray:
+    """(L, 2, 3) the min and max corner of the points (L, V, 3) of each frame."""
+    # Per axis: numpy reduces the middle axis of (L, V, 3) several times slower.
+    return np.stack(
+        [
+            np.stack([points[:, :, c].min(axis=1) for c in range(3)], axis=1),
+            np.stack([points[:, :, c].max(axis=1) for c in range(3)], axis=1),
+        ],
+        axis=1,
+    )
+
+
+def _play(name, template, layer, walks, lines, rig: Rig, open_ends=(False, False)) -> Motion:
+    """play over the frames of the walks (G of (L,)) and their timelines; open_ends: at
+    which ends the output goes on (there, corrections are smoothed as if they went on as
+    they are, not faded out)."""
     weights, params = rig.weights, rig.params
     length = walks[0].size
     element_vertex = {
@@ -236,20 +346,13 @@ def _play(name, template, layer, walks, lines, rig: Rig) -> Motion:
         )  # (a filter: convolve's "same" outgrows short outputs)
         mixed = ndimage.maximum_filter1d(mixed.astype(np.uint8), reach, mode="constant") > 0
         for _ in range(params.correction_rounds):
-            points[:] = before + smooth_in_time(points - before, params.correction_passes)
+            fixes = smooth_in_time(points - before, params.correction_passes, open_ends)
+            points[:] = before + fixes
             before[mixed] = points[mixed]
             points[mixed] = project_edges(points[mixed], rig)
     if mixed.any():
         _guard_pops(points, mixed, rig)
-    # Per axis: numpy reduces the middle axis of (L, V, 3) several times slower.
-    extents = np.stack(
-        [
-            np.stack([points[:, :, c].min(axis=1) for c in range(3)], axis=1),
-            np.stack([points[:, :, c].max(axis=1) for c in range(3)], axis=1),
-        ],
-        axis=1,
-    )
-    return Motion(name, points, extents, extra, source_frames)
+    return Motion(name, points, _extents(points), extra, source_frames)
 
 
 def _guard_pops(points: np.ndarray, mixed: np.ndarray, rig: Rig) -> None:
@@ -349,11 +452,19 @@ def project_edges(points: np.ndarray, rig: Rig, loose: bool = False) -> np.ndarr
     return out
 
 
-def smooth_in_time(values: np.ndarray, passes: int) -> np.ndarray:
+def smooth_in_time(values: np.ndarray, passes: int, open_ends=(False, False)) -> np.ndarray:
     """values (L, ...) float32 filtered along time by the binomial KERNEL `passes` times
-    (zero beyond the ends: a correction fades in and out)."""
+    (zero beyond the ends: a correction fades in and out; beyond an open end, as the
+    values are at that end)."""
+    reach = 2 * passes  # (the kernel's reach: past it, what lies beyond an end is unseen)
+    lo, hi = (reach if open_ends[0] else 0), (reach if open_ends[1] else 0)
+    if lo or hi:
+        values = np.concatenate(
+            [np.repeat(values[:1], lo, axis=0), values, np.repeat(values[-1:], hi, axis=0)]
+        )
     flat = np.ascontiguousarray(values, dtype=np.float32).reshape(len(values), -1)
-    return smooth_rows(flat, passes).reshape(values.shape)
+    smoothed = smooth_rows(flat, passes).reshape(values.shape)
+    return smoothed[lo : len(smoothed) - hi]
 
 
 def smooth_pops(points: np.ndarray, rig: Rig, frames: np.ndarray | None = None):
