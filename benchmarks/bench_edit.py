@@ -16,7 +16,8 @@ composed, then `motiongraph arrow set` keys SeaBreeze's force at 400 to its valu
 at 480 to (0.3, -0.4, 0), in a layer over the stage (the curve changes after frame 400
 only), and that layer is composed incrementally into the same output and afresh into
 another; then the first time code whose points the edit changed is found per instance,
-against a fresh compose of the unedited stage.
+against a fresh compose of the unedited stage, with how many output frames each instance
+replayed and how many play other source frames.
 """
 
 from __future__ import annotations
@@ -89,6 +90,15 @@ def real_case(rounds: int) -> None:
             f"first changed output frame per instance: earliest {min(first.values())}; "
             f"{sum(f <= 480 for f in first.values())} of {len(first)} instances change"
         )
+        replayed = [hi - lo for lo, hi in result.replayed.values()]
+        sources = sources_changed(base, out)
+        print(
+            "output frames each instance replays: median "
+            f"{statistics.median(replayed):g} (min {min(replayed)}, max {max(replayed)}), "
+            f"{sum(replayed)} in all; frames whose source frames changed: median "
+            f"{statistics.median(sources.values()):g} (min {min(sources.values())}, "
+            f"max {max(sources.values())}), {sum(sources.values())} in all"
+        )
 
 
 def changed_from(before: Path, after: Path) -> dict[str, float]:
@@ -107,6 +117,23 @@ def changed_from(before: Path, after: Path) -> dict[str, float]:
             float("inf"),
         )
     return first
+
+
+def sources_changed(before: Path, after: Path) -> dict[str, int]:
+    """Per instance, how many output frames play other source frames (any group) in the two
+    outputs."""
+    old, new = Usd.Stage.Open(str(before)), Usd.Stage.Open(str(after))
+    counts = {}
+    for prim in new.GetPrimAtPath("/MotionGraph/Instances").GetChildren():
+        a = prim.GetAttribute("motionGraph:sourceFrames")
+        b = old.GetPrimAtPath(prim.GetPath()).GetAttribute("motionGraph:sourceFrames")
+        if not a or not b:
+            continue
+        counts[prim.GetName()] = sum(
+            np.asarray(a.Get(t)).tobytes() != np.asarray(b.Get(t)).tobytes()
+            for t in a.GetTimeSamples()
+        )
+    return counts
 
 
 def main() -> None:
