@@ -16,7 +16,8 @@ from motiongraph.scene.instance import Instance
 from motiongraph.synthesis.motion import Motion
 from motiongraph.usd import write
 from motiongraph.usd.read import read_stage
-from motiongraph.usd.write import OutputFiles, data_folder, instance_path, write_root
+from motiongraph.usd.run_folder import OutputFiles, data_folder
+from motiongraph.usd.write import instance_path, write_root
 
 TEMPLATE = "/Templates/Sheet"
 TIMES = np.arange(1.0, 21.0)  # 20 output frames

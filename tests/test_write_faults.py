@@ -26,7 +26,7 @@ from stages import make_stage, points_of
 from motiongraph.cli import main
 from motiongraph.compose import chunks as compose_module
 from motiongraph.compose.compose_stage import compose_stage
-from motiongraph.usd import write
+from motiongraph.usd import run_folder
 
 LIMITED = """
 import resource, signal, sys
@@ -186,7 +186,7 @@ def test_an_old_run_folder_that_cannot_be_removed_is_one_warning(tmp_path, monke
     def refuse(folder, *args, **kwargs):
         raise PermissionError(1, "Operation not permitted", folder)
 
-    monkeypatch.setattr(write.shutil, "rmtree", refuse)
+    monkeypatch.setattr(run_folder.shutil, "rmtree", refuse)
     capfd.readouterr()
     assert main(["compose", str(file), "-o", str(out), "-q", "--fresh", "--seed", "3"]) == 0
     err = capfd.readouterr().err.splitlines()

@@ -19,7 +19,8 @@ from motiongraph.core.stage_data import Template
 from motiongraph.scene import Instance
 from motiongraph.synthesis.plans import GroupPlan
 from motiongraph.synthesis.playback import Rig, play
-from motiongraph.usd.write import link_file, write_chunk
+from motiongraph.usd.run_folder import link_file
+from motiongraph.usd.write import write_chunk
 
 CHUNK_INSTANCES = 25  # instances per chunk layer: the unit a worker writes
 

@@ -28,8 +28,8 @@ from motiongraph.compose.run_state import STATE_NAME, load_state
 from motiongraph.core.atomic import atomic_file
 from motiongraph.core.errors import ParameterError
 from motiongraph.measure.evaluate import FIGURES, VARIANTS, evaluate, read_output, sections
+from motiongraph.usd.run_folder import earlier_run
 from motiongraph.usd.scene_geometry import fan_triangles
-from motiongraph.usd.write import earlier_run
 from motiongraph.viz import render
 from motiongraph.viz.pillow import pillow_image
 from motiongraph.viz.preview import render_frames
