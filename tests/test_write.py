@@ -11,9 +11,9 @@ from pxr import Gf, Sdf, Usd, UsdGeom, Vt
 from stages import make_stage
 
 from motiongraph.core.errors import StageFileError
+from motiongraph.core.motion import Motion
 from motiongraph.core.stage_data import ForceArrow, Keys
 from motiongraph.scene.instance import Instance
-from motiongraph.synthesis.motion import Motion
 from motiongraph.usd import write
 from motiongraph.usd.read import read_stage
 from motiongraph.usd.run_folder import OutputFiles, data_folder

@@ -24,9 +24,9 @@ from motiongraph.analysis import MotionGraphLayer
 from motiongraph.core.kernels import mix_into, project_frames, smooth_rows
 from motiongraph.core.mesh_edges import mesh_edges, vertex_adjacency
 from motiongraph.core.metrics import largest_acceleration, lengths
+from motiongraph.core.motion import Motion
 from motiongraph.core.stage_data import Template
 from motiongraph.synthesis.masks import runs
-from motiongraph.synthesis.motion import Motion
 from motiongraph.synthesis.params import PlaybackParams
 from motiongraph.synthesis.plans import GroupPlan
 

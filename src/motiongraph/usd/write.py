@@ -76,9 +76,9 @@ from motiongraph.usd.tokens import (
 )
 
 if TYPE_CHECKING:  # plain data classes; only their attributes are used here
+    from motiongraph.core.motion import Motion
     from motiongraph.core.stage_data import ForceArrow, Keys, StageData, Template
     from motiongraph.scene.instance import Instance
-    from motiongraph.synthesis.motion import Motion
 
 ROTATE_OPS = {"Y": "xformOp:rotateY", "Z": "xformOp:rotateZ"}
 TRANSLATE_OP = "xformOp:translate"

@@ -1,4 +1,5 @@
-"""What synthesis gives the writer for one instance: its frames, ready to author."""
+"""What synthesis gives the writer for one instance: its frames, ready to author (in core,
+so that usd and synthesis stay siblings)."""
 
 from __future__ import annotations
 
