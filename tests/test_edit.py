@@ -385,6 +385,23 @@ def test_a_result_of_other_code_composes_afresh(tmp_path, monkeypatch):
     assert "4 kept" in compose_stage(file, out).redone
 
 
+def test_a_result_played_with_other_playback_parameters_composes_afresh(tmp_path):
+    """Played whole, then in blocks: an edit would keep frames the other playback played,
+    so the second run plays every frame anew (and the third, alike, keeps them)."""
+    from motiongraph.compose.cache import PlaybackCache
+    from motiongraph.synthesis.params import PlaybackParams
+
+    file = make_stage(tmp_path, frames=90)
+    out = tmp_path / "out.usda"
+    compose_stage(file, out)
+    blocks = PlaybackParams(block_frames=30)
+    redone = compose_stage(file, out, cache=PlaybackCache(blocks)).redone
+    assert redone == (
+        "composed afresh (the earlier result was played with other playback parameters)"
+    )
+    assert "4 kept" in compose_stage(file, out, cache=PlaybackCache(blocks)).redone
+
+
 def test_the_method_hash_follows_the_code_that_decides_outputs(tmp_path, monkeypatch):
     package = tmp_path / "motiongraph"
     shutil.copytree(method.PACKAGE, package)

@@ -41,6 +41,7 @@ YAW_TOLERANCE = 1e-6
 GLOBAL_SETTINGS = (
     "version",
     "method",
+    "playback",
     "seed",
     "constraintWeight",
     "transitionWeight",
@@ -107,6 +108,8 @@ def fresh_reason(state: RunState | None, settings: dict) -> str | None:
         if state.settings.get(key) != settings.get(key):
             if key == "method":  # (a hash means nothing to a reader)
                 return "the earlier result was made by other motiongraph code"
+            if key == "playback":
+                return "the earlier result was played with other playback parameters"
             return f"{key} changed ({state.settings.get(key)} -> {settings.get(key)})"
     return None
 

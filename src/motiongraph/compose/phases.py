@@ -97,6 +97,7 @@ def settle(ctx: RunContext) -> Settled:
         **used,
         "version": __version__,
         "method": method_hash(),
+        "playback": repr(ctx.cache.params),  # (a run played otherwise plays every frame anew)
         "timeCodesPerSecond": settings.fps,
         "start": float(data.start_time_code),
         "upAxis": data.up_axis,
