@@ -2,7 +2,8 @@
 same edited stage, in the same run.
 
     python benchmarks/bench_edit.py [--flags 100] [--frames 480] [--rounds 3]
-    python benchmarks/bench_edit.py --realclips [--rounds 1]
+    python benchmarks/bench_edit.py --realclips [--rounds 1] [--blocks 48]
+    python benchmarks/bench_edit.py --meadow [--rounds 1] [--blocks 48]
 
 The field is bench_compose's (the sample flag field enlarged). Its wind arrow gets a key at
 3/4 of the output holding the value it has there, so that changing its last key changes
@@ -17,7 +18,9 @@ at 480 to (0.3, -0.4, 0), in a layer over the stage (the curve changes after fra
 only), and that layer is composed incrementally into the same output and afresh into
 another; then the first time code whose points the edit changed is found per instance,
 against a fresh compose of the unedited stage, with how many output frames each instance
-replayed and how many play other source frames.
+replayed and how many play other source frames. --meadow does the same for issue 29's
+meadow edit: BreezeWest's force keyed at 250 to (-0.6, 0.4, 0). --blocks plays every
+compose in blocks of that many frames (PlaybackParams.block_frames).
 """
 
 from __future__ import annotations
@@ -35,9 +38,11 @@ from pxr import Gf, Usd
 from motiongraph.cli.main import main as motiongraph
 from motiongraph.compose.cache import PlaybackCache
 from motiongraph.compose.compose_stage import compose_stage
+from motiongraph.synthesis.params import PlaybackParams
 
 ARROW = "/World/WindWest"
 DEV_FLAGS = Path(__file__).resolve().parent.parent.parent / "shared/realclips/dev_flags.usda"
+MEADOW = Path(__file__).resolve().parent.parent / "sample_stages/meadow/meadow.usda"
 
 
 def set_last_key(file: Path, value: Gf.Vec3f) -> None:
@@ -62,33 +67,43 @@ def timed(**kwargs):
     return time.perf_counter() - start, result
 
 
-def real_case(rounds: int) -> None:
-    """The dev_flags edit, `rounds` times: incremental and fresh, each with a cold cache."""
+# The edits of --realclips and --meadow: a stage, an arrow, and its keys (time, force).
+CASES = {
+    "realclips": (DEV_FLAGS, "/World/SeaBreeze", ((400, (-0.15, 0.5, 0)), (480, (0.3, -0.4, 0)))),
+    "meadow": (MEADOW, "/World/BreezeWest", ((250, (-0.6, 0.4, 0)),)),
+}
+
+
+def real_case(rounds: int, case: str, blocks: int) -> None:
+    """An edit of CASES, `rounds` times: incremental and fresh, each with a cold cache
+    (played in blocks of `blocks` frames, or whole where 0)."""
+    stage, arrow, keys = CASES[case]
+    params = PlaybackParams(block_frames=blocks)
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         layer = folder / "edit.usda"
-        for time_code, force in ((400, ("-0.15", "0.5", "0")), (480, ("0.3", "-0.4", "0"))):
-            where = ["-o", str(layer)] + ([] if time_code == 400 else ["--in-place"])
-            source = DEV_FLAGS if time_code == 400 else layer
-            args = ["arrow", "set", str(source), "/World/SeaBreeze", *where]
-            assert motiongraph([*args, "--time", str(time_code), "--force", *force]) == 0
-        out, fresh = folder / "out" / "flags.usda", folder / "fresh" / "flags.usda"
+        for k, (time_code, force) in enumerate(keys):
+            where = ["-o", str(layer)] + (["--in-place"] if k else [])
+            source = layer if k else stage
+            args = ["arrow", "set", str(source), arrow, *where, "--time", str(time_code)]
+            assert motiongraph([*args, "--force", *map(str, force)]) == 0
+        out, fresh = folder / "out" / "edited.usda", folder / "fresh" / "edited.usda"
         ratios = []
         for _ in range(rounds):
-            compose_stage(file=DEV_FLAGS, output=out, fresh=True)
-            incremental, result = timed(file=layer, output=out)
-            whole, anew = timed(file=layer, output=fresh, fresh=True)
+            compose_stage(file=stage, output=out, fresh=True, cache=PlaybackCache(params))
+            incremental, result = timed(file=layer, output=out, cache=PlaybackCache(params))
+            whole, anew = timed(file=layer, output=fresh, fresh=True, cache=PlaybackCache(params))
             ratios.append(incremental / whole)
             print(f"incremental {incremental:.2f} s, fresh {whole:.2f} s: {result.redone}")
             for name, run in (("incremental", result), ("fresh", anew)):
                 print(f"  {name}: " + ", ".join(f"{k} {v:.2f} s" for k, v in run.seconds.items()))
         print(f"incremental / fresh: {statistics.median(ratios):.2f} (median of {rounds})")
-        base = folder / "base" / "flags.usda"
-        compose_stage(file=DEV_FLAGS, output=base, fresh=True)
+        base = folder / "base" / "edited.usda"
+        compose_stage(file=stage, output=base, fresh=True, cache=PlaybackCache(params))
         first = changed_from(base, out)
         print(
             f"first changed output frame per instance: earliest {min(first.values())}; "
-            f"{sum(f <= 480 for f in first.values())} of {len(first)} instances change"
+            f"{sum(np.isfinite(f) for f in first.values())} of {len(first)} instances change"
         )
         replayed = [hi - lo for lo, hi in result.replayed.values()]
         sources = sources_changed(base, out)
@@ -142,9 +157,11 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=480)
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--realclips", action="store_true", help="the dev_flags edit instead")
+    parser.add_argument("--meadow", action="store_true", help="the sample meadow's edit instead")
+    parser.add_argument("--blocks", type=int, default=0, help="PlaybackParams.block_frames")
     args = parser.parse_args()
-    if args.realclips:
-        real_case(args.rounds)
+    if args.realclips or args.meadow:
+        real_case(args.rounds, "meadow" if args.meadow else "realclips", args.blocks)
         return
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
