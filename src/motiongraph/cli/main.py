@@ -213,7 +213,7 @@ def compose_command(
             overwrite=overwrite,
             scheduler=scheduler,
         )
-        return _compose_summary(output, result)
+        return result.summary(output)
 
     if not watch:
         click.echo(run())
@@ -232,16 +232,6 @@ def compose_command(
         watch_stage(stage, lambda: run(False), click.echo)
     except KeyboardInterrupt:
         click.echo("stopped watching", err=True)
-
-
-def _compose_summary(output: str, result) -> str:
-    phases = ", ".join(f"{name} {value:.2f} s" for name, value in result.seconds.items())
-    return (
-        f"wrote {output}: {result.instances} instances x {result.frames} frames (time codes "
-        f"{result.start:g}-{result.start + result.frames - 1:g}) in "
-        f"{result.layers} layers, {result.bytes_written / 1e6:.1f} MB ({phases}); "
-        f"{result.redone}"
-    )
 
 
 @cli.command("evaluate")
@@ -432,6 +422,57 @@ def arrow_remove_command(stage: str, prim_path: str, layer: str, in_place: bool,
     from motiongraph.usd.arrow_keys import remove_arrow
 
     click.echo(f"wrote {layer}: {remove_arrow(stage, prim_path, layer, time, in_place=in_place)}")
+
+
+@cli.command("edit")
+@click.argument("stage", type=click.Path(dir_okay=False))
+@click.option(
+    "-o",
+    "--output",
+    type=click.Path(dir_okay=False),
+    help="The output to compose into and show. Default: STAGE's name + .edited.usda, in the "
+    "current folder.",
+)
+@click.option(
+    "--layer",
+    type=click.Path(dir_okay=False),
+    help="The edit layer over STAGE that every edit goes into (made when missing; STAGE is "
+    "never written). Default: STAGE's name + .edits.usda, in the current folder.",
+)
+@click.option("--port", type=click.IntRange(1, 65535), default=8080, show_default=True)
+@click.option(
+    "--host",
+    default="127.0.0.1",
+    show_default=True,
+    help="The address to serve on; 0.0.0.0 serves every machine that can reach this one.",
+)
+@click.option("--no-browser", is_flag=True, help="Print the page's address; open no browser.")
+@click.option("--frames", type=int, help="As for compose.")
+@click.option("--seed", type=int, help="As for compose.")
+def edit_command(
+    stage: str, output, layer, port: int, host: str, no_browser: bool, frames, seed
+) -> None:
+    """Edit STAGE in the browser: draw force arrows on keyframes with the pen and watch the
+    field answer. Every edit goes into LAYER through the same checks as `motiongraph arrow`,
+    and the output is recomposed incrementally after each. Ctrl-C stops."""
+    from motiongraph.edit.serve import default_files, serve
+
+    try:
+        serve(
+            stage,
+            output=output,
+            layer=layer,
+            host=host,
+            port=port,
+            open_browser=not no_browser,
+            frames=frames,
+            seed=seed,
+            say=click.echo,
+        )
+    except KeyboardInterrupt:
+        click.echo(
+            f"stopped editing; the edits are in {layer or default_files(stage)[0]}", err=True
+        )
 
 
 @cli.command("plugin-path")

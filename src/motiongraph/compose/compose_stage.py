@@ -44,6 +44,15 @@ class ComposeResult:
     replayed: dict[str, tuple[int, int]] = field(default_factory=dict)  # edited: frames
     start: float = 0.0  # the time code of the first output frame
 
+    def summary(self, output: str | os.PathLike) -> str:
+        """The line compose prints: what it wrote, how long each phase took, what it redid."""
+        phases = ", ".join(f"{name} {value:.2f} s" for name, value in self.seconds.items())
+        return (
+            f"wrote {os.fspath(output)}: {self.instances} instances x {self.frames} frames "
+            f"(time codes {self.start:g}-{self.start + self.frames - 1:g}) in {self.layers} "
+            f"layers, {self.bytes_written / 1e6:.1f} MB ({phases}); {self.redone}"
+        )
+
 
 def compose_stage(
     file: str | os.PathLike,

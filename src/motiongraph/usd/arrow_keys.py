@@ -131,6 +131,15 @@ def remove_arrow(
 # ---------------------------------------------------------------------------- the edit layer
 
 
+def ensure_edit_layer(stage_file: str | os.PathLike, layer_file: str | os.PathLike) -> None:
+    """Make layer_file an empty edit layer over the stage when it is missing; else check that
+    it is one (it sublayers the stage)."""
+    stage = _edit_stage(os.fspath(stage_file), os.fspath(layer_file), in_place=False)
+    if not os.path.exists(layer_file):
+        with atomic_file(layer_file) as temporary:
+            export_quietly(stage.GetRootLayer(), temporary, os.fspath(layer_file))
+
+
 @contextlib.contextmanager
 def _editing(
     stage_file: str | os.PathLike, layer_file: str | os.PathLike, in_place: bool, path: Sdf.Path

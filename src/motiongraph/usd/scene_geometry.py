@@ -121,6 +121,20 @@ class SceneGeometry:
                 with contextlib.suppress(ContractError):  # broken scenery is not drawn
                     self._scenery.append(self._mesh(prim))
 
+    @property
+    def instance_meshes(self) -> list[_Mesh]:
+        return list(self._meshes)
+
+    @property
+    def scenery_meshes(self) -> list[_Mesh]:
+        """The stage's other meshes that are visible at the first time code."""
+        return [
+            mesh
+            for mesh in self._scenery
+            if UsdGeom.Imageable(mesh.prim).ComputeVisibility(self.start)
+            != UsdGeom.Tokens.invisible
+        ]
+
     # ------------------------------------------------------------------------ instances
 
     def _mesh(self, prim: Usd.Prim) -> _Mesh:
@@ -270,28 +284,13 @@ class SceneGeometry:
             segments.append(arrows)
             colours.append(np.tile(ARROW_COLOUR, (len(arrows), 1)))
         for prim in self._paths:
-            route = self._route(prim, cache)
+            route = route_points(self._stage, prim)
             if route is not None and len(route) >= 2:
                 segments.append(np.stack([route[:-1], route[1:]], axis=1))
                 colours.append(np.tile(ROUTE_COLOUR, (len(route) - 1, 1)))
         if not segments:
             return np.zeros((0, 2, 3)), np.zeros((0, 3))
         return np.concatenate(segments), np.concatenate(colours).astype(np.float32)
-
-    def _route(self, prim: Usd.Prim, cache: UsdGeom.XformCache) -> np.ndarray | None:
-        rel = prim.GetRelationship(CURVE)
-        targets = rel.GetForwardedTargets() if rel else []
-        curve = self._stage.GetPrimAtPath(targets[0]) if targets else None
-        if not curve or not curve.IsA(UsdGeom.BasisCurves):
-            return None
-        curves = UsdGeom.BasisCurves(curve)
-        first = Usd.TimeCode.EarliestTime()  # the route compose followed (read._read_path)
-        counts = np.asarray(curves.GetCurveVertexCountsAttr().Get(first) or [], dtype=np.int64)
-        points = np.asarray(curves.GetPointsAttr().Get(first) or [], dtype=np.float64)
-        if not counts.size or points.shape[0] < counts[0]:
-            return None
-        matrix = _matrix(curves.ComputeLocalToWorldTransform(first))
-        return points[: counts[0]].reshape(-1, 3) @ matrix[:3, :3] + matrix[3, :3]
 
     # ------------------------------------------------------------------------ camera
 
@@ -349,6 +348,24 @@ def arrow_segments(origins: np.ndarray, vectors: np.ndarray, up: np.ndarray) -> 
     left = np.stack([tip, back + spread], axis=1)
     right = np.stack([tip, back - spread], axis=1)
     return np.concatenate([shaft, left, right])
+
+
+def route_points(stage: Usd.Stage, prim: Usd.Prim) -> np.ndarray | None:
+    """(P, 3) world points of the first curve of a MotionGraphPath's curve (the route compose
+    followed: read._read_path), or None when it has none of at least 2 points."""
+    rel = prim.GetRelationship(CURVE)
+    targets = rel.GetForwardedTargets() if rel else []
+    curve = stage.GetPrimAtPath(targets[0]) if targets else None
+    if not curve or not curve.IsA(UsdGeom.BasisCurves):
+        return None
+    curves = UsdGeom.BasisCurves(curve)
+    first = Usd.TimeCode.EarliestTime()
+    counts = np.asarray(curves.GetCurveVertexCountsAttr().Get(first) or [], dtype=np.int64)
+    points = np.asarray(curves.GetPointsAttr().Get(first) or [], dtype=np.float64)
+    if not counts.size or counts[0] < 2 or points.shape[0] < counts[0]:
+        return None
+    matrix = _matrix(curves.ComputeLocalToWorldTransform(first))
+    return points[: counts[0]].reshape(-1, 3) @ matrix[:3, :3] + matrix[3, :3]
 
 
 def _up(axis: str) -> np.ndarray:

@@ -1,0 +1,1 @@
+"""`motiongraph edit`: the scene-design editor in the browser (the paper's interactive tool)."""

@@ -1,0 +1,120 @@
+"""`motiongraph edit` without a browser: the pen's geometry, undo and redo of the edit layer,
+and a session's checked edits and recomposes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pxr import Usd
+from stages import make_stage
+
+from motiongraph.edit import pen
+from motiongraph.edit.history import LayerHistory
+from motiongraph.edit.session import EditSession
+
+UP = np.array([0.0, 1.0, 0.0])
+
+
+def test_a_drag_meets_the_ground_along_the_camera_ray():
+    camera = np.array([0.0, 10.0, 10.0])
+    hit = pen.on_plane(camera, np.array([0.0, 5.0, 5.0]), 0.0, UP)
+    np.testing.assert_allclose(hit, [0.0, 0.0, 0.0], atol=1e-12)
+    assert pen.on_plane(camera, camera + [1.0, 0.0, 0.0], 0.0, UP) is None  # parallel
+    assert pen.on_plane(camera, camera + [0.0, 1.0, 0.0], 0.0, UP) is None  # behind
+
+
+def test_a_drag_draws_a_horizontal_force_of_at_most_strength_one():
+    force = pen.drawn_force([0, 0, 0], [1.0, 3.0, 0.0], 2.0, UP)
+    np.testing.assert_allclose(force, [0.5, 0.0, 0.0])
+    long = pen.drawn_force([0, 0, 0], [0.0, 0.0, 10.0], 2.0, UP)
+    np.testing.assert_allclose(long, [0.0, 0.0, 1.0])
+
+
+def test_a_ring_lies_at_its_radius_about_the_arrow():
+    ring = pen.ring_segments(np.array([1.0, 2.0, 3.0]), 4.0, UP)
+    offsets = ring.reshape(-1, 3) - [1.0, 2.0, 3.0]
+    np.testing.assert_allclose(np.linalg.norm(offsets, axis=1), 4.0)
+    np.testing.assert_allclose(offsets[:, 1], 0.0, atol=1e-12)
+
+
+def test_undo_and_redo_restore_the_layer_byte_for_byte(tmp_path):
+    file = tmp_path / "edits.usda"
+    history = LayerHistory(file)
+    states = [b"#usda 1.0\n", b"#usda 1.0\n(doc = 'one')\n", b"#usda 1.0\n(doc = 'two')\n"]
+    file.write_bytes(states[0])
+    for n, state in enumerate(states[1:], 1):
+        before = history.state()
+        file.write_bytes(state)
+        history.done(before, f"edit {n}")
+    assert history.undo() == "edit 2" and file.read_bytes() == states[1]
+    assert history.undo() == "edit 1" and file.read_bytes() == states[0]
+    assert not history.can_undo
+    assert history.redo() == "edit 1" and file.read_bytes() == states[1]
+    before = history.state()
+    file.write_bytes(b"#usda 1.0\n(doc = 'three')\n")
+    history.done(before, "edit 3")
+    assert not history.can_redo  # a new edit ends the redo list
+
+
+@pytest.fixture
+def session(tmp_path):
+    stage = make_stage(tmp_path, frames=40)
+    original = stage.read_bytes()
+    session = EditSession(stage, tmp_path / "edits.usda", tmp_path / "out.usda")
+    session.start()
+    assert session.wait_idle(240), session.status
+    yield session
+    session.close()
+    assert stage.read_bytes() == original  # STAGE is never written
+
+
+_stages = []  # the stages whose prims a test holds
+
+
+def _arrow(layer, path):
+    _stages.append(Usd.Stage.Open(str(layer)))
+    return _stages[-1].GetPrimAtPath(path)
+
+
+def test_a_pen_arrow_is_keyed_in_the_layer_recomposed_and_undone(session):
+    assert session.view is not None and len(session.view.instances) == 4
+    first = session.view
+    x, _, z = np.round(first.instances[0].points[0].mean(axis=0), 1)  # on the ground by one
+    said = session.new_arrow([x, 0.0, z], [0.0, 0.0, 0.9], 20.0, 5.0)
+    assert "/Arrows/Pen1 added" in said
+    arrow = _arrow(session.layer, "/Arrows/Pen1")
+    assert arrow.GetTypeName() == "MotionGraphForceArrow"
+    assert arrow.GetAttribute("motionGraph:force").GetTimeSamples() == [20.0]
+    np.testing.assert_allclose(arrow.GetAttribute("xformOp:translate").Get(20), (x, 0, z))
+    assert arrow.GetAttribute("motionGraph:radius").Get() == 5.0
+    assert [a.path for a in session.guides.arrows] == ["/World/Wind", "/Arrows/Pen1"]
+    assert session.wait_idle(240), session.status
+    assert "edited" in session.status, session.status
+    assert session.view is not first
+    moved = [
+        not np.array_equal(a.points, b.points)
+        for a, b in zip(first.instances, session.view.instances, strict=True)
+    ]
+    assert moved[0]  # the crowd answers the new wind where it blows
+
+    session.key_force("/Arrows/Pen1", [0.3, 0.0, 0.0], 30.0)
+    keys = _arrow(session.layer, "/Arrows/Pen1").GetAttribute("motionGraph:force")
+    assert keys.GetTimeSamples() == [20.0, 30.0]
+    assert session.undo().startswith("undid: /Arrows/Pen1")
+    keys = _arrow(session.layer, "/Arrows/Pen1").GetAttribute("motionGraph:force")
+    assert keys.GetTimeSamples() == [20.0]
+    session.undo()
+    assert not _arrow(session.layer, "/Arrows/Pen1")
+    assert session.undo() == "nothing to undo"
+    session.redo()
+    assert _arrow(session.layer, "/Arrows/Pen1")
+    assert session.wait_idle(240), session.status
+
+
+def test_a_refused_edit_is_one_line_and_changes_nothing(session):
+    before = session.history.state()
+    said = session.key_force("/World/Nothing", [0.1, 0.0, 0.0], 10.0)
+    assert said.startswith("error: /World/Nothing: no such prim") and "\n" not in said
+    assert session.history.state() == before and not session.history.can_undo
+    said = session.delete_key("/World/Wind", 7.0)
+    assert said.startswith("error: /World/Wind: has no key at time 7")
