@@ -11,6 +11,7 @@ from stages import make_stage
 from motiongraph.edit import pen
 from motiongraph.edit.history import LayerHistory
 from motiongraph.edit.session import EditSession
+from motiongraph.usd.view_data import read_output_view
 
 UP = np.array([0.0, 1.0, 0.0])
 
@@ -96,6 +97,9 @@ def test_a_pen_arrow_is_keyed_in_the_layer_recomposed_and_undone(session):
         for a, b in zip(first.instances, session.view.instances, strict=True)
     ]
     assert moved[0]  # the crowd answers the new wind where it blows
+    whole = read_output_view(session.output)  # the view keeps what the edit did not replay
+    for kept, read in zip(session.view.instances, whole.instances, strict=True):
+        assert kept.name == read.name and np.array_equal(kept.points, read.points)
 
     session.key_force("/Arrows/Pen1", [0.3, 0.0, 0.0], 30.0)
     keys = _arrow(session.layer, "/Arrows/Pen1").GetAttribute("motionGraph:force")

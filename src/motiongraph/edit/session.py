@@ -38,7 +38,8 @@ from motiongraph.usd.view_data import (
 
 def _compose_worker(connection) -> None:
     """The worker process: recompose each (layer, output, frames, seed, command) it is sent
-    and send back the summary line, or the error line prefixed with 'error: '. It keeps its
+    and send back the summary line (or the error line, prefixed with 'error: ') and the
+    names of the instances an edit replayed (None after a fresh compose). It keeps its
     playback cache between runs, and ends on None, on a closed pipe or on SIGINT (a compose
     it interrupts cleans up after itself, as compose does on Ctrl-C)."""
     from motiongraph.compose.cache import PlaybackCache
@@ -58,11 +59,13 @@ def _compose_worker(connection) -> None:
                 result = compose_stage(
                     layer, output, frames=frames, seed=seed, command=command, cache=cache
                 )
-                connection.send(result.summary(output))
+                # For an edit, the instances it replayed: the rest of the view still holds.
+                fresh = result.redone.startswith("composed afresh")
+                connection.send((result.summary(output), None if fresh else set(result.replayed)))
             except MotionGraphError as error:
-                connection.send(f"error: {error}")
+                connection.send((f"error: {error}", None))
             except Exception as error:  # not the user's: say so, and keep editing
-                connection.send(f"error: unexpected {type(error).__name__}: {error}")
+                connection.send((f"error: unexpected {type(error).__name__}: {error}", None))
     except (KeyboardInterrupt, EOFError, OSError):
         return
 
@@ -147,7 +150,7 @@ class EditSession:
                         f"motiongraph edit {self.stage}",
                     )
                 )
-                summary = self._connection.recv()
+                summary, replayed = self._connection.recv()
             except (EOFError, OSError):  # the worker ended: stopped, or it died
                 if self._stopped.is_set():
                     return
@@ -158,7 +161,11 @@ class EditSession:
             if not summary.startswith("error:"):
                 with self._usd:
                     reload_layers(watched_files(self.output))
-                    self.view = read_output_view(self.output)
+                    self.view = read_output_view(
+                        self.output,
+                        None if replayed is None else self.view,
+                        frozenset(replayed or ()),
+                    )
                     self.guides = self._read_guides()
             self.status = f"{time.strftime('%H:%M:%S')} {summary} ({seconds:.1f} s)"
             self.busy = False

@@ -52,11 +52,25 @@ class OutputView:
         return self.instances[0].points.shape[0] if self.instances else 1
 
 
-def read_output_view(output: str | os.PathLike) -> OutputView:
-    """An output of compose, as the editor's viewport plays it."""
+def read_output_view(
+    output: str | os.PathLike,
+    earlier: OutputView | None = None,
+    changed: frozenset[str] = frozenset(),
+) -> OutputView:
+    """An output of compose, as the editor's viewport plays it. The instances of `earlier`
+    (a view of the same output before an edit) are kept but for those named in `changed`:
+    reading the points of a field of flags takes longer than an edit's recompose."""
     geometry = SceneGeometry(output)
     times = np.arange(geometry.start, geometry.end + 1.0)
-    instances = tuple(_mesh_view(mesh, times) for mesh in geometry.instance_meshes)
+    kept = {}
+    if earlier is not None and earlier.frames == len(times) and earlier.start == times[0]:
+        kept = {mesh.name: mesh for mesh in earlier.instances}
+    instances = tuple(
+        kept[mesh.prim.GetName()]
+        if mesh.prim.GetName() in kept and mesh.prim.GetName() not in changed
+        else _mesh_view(mesh, times)
+        for mesh in geometry.instance_meshes
+    )
     scenery = tuple(_mesh_view(mesh, times[:1]) for mesh in geometry.scenery_meshes)
     return OutputView(
         start=geometry.start,
