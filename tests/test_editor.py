@@ -8,6 +8,7 @@ import pytest
 from pxr import Usd
 from stages import make_stage
 
+from motiongraph.compose.compose_stage import compose_stage
 from motiongraph.edit import pen
 from motiongraph.edit.history import LayerHistory
 from motiongraph.edit.session import EditSession
@@ -122,3 +123,19 @@ def test_a_refused_edit_is_one_line_and_changes_nothing(session):
     assert session.history.state() == before and not session.history.can_undo
     said = session.delete_key("/World/Wind", 7.0)
     assert said.startswith("error: /World/Wind: has no key at time 7")
+
+
+def test_a_drawn_path_is_a_route_that_a_dynamic_template_walks(sample_stage, tmp_path):
+    session = EditSession(
+        sample_stage("bird"), tmp_path / "edits.usda", tmp_path / "out.usda", frames=48
+    )
+    assert session.info.walkers == ("/Templates/Bird",)
+    points = [[0.0, 3.0, 0.0], [4.0, 3.0, 1.0], [8.0, 3.0, 0.0]]
+    said = session.new_path(points, "/Templates/Bird", 1.0)
+    assert said.startswith("/World/Paths/Pen1 added: a route of 3 points"), said
+    assert len(session.guides.routes) == 2
+    np.testing.assert_allclose(session.guides.routes[1], points)
+    result = compose_stage(session.layer, session.output, frames=48)
+    assert result.instances == 6  # the sample's five birds and the new path's one
+    said = session.new_path(points[:1], "/Templates/Bird", 1.0)
+    assert said.startswith("error: /World/Paths/Pen2: a route needs at least 2 points")

@@ -25,6 +25,7 @@ from motiongraph.core.errors import MotionGraphError
 from motiongraph.edit.history import LayerHistory
 from motiongraph.usd import arrow_keys
 from motiongraph.usd.dependencies import reload_layers, watched_files
+from motiongraph.usd.path_edits import add_path
 from motiongraph.usd.view_data import (
     ArrowView,
     OutputView,
@@ -241,6 +242,19 @@ class EditSession:
 
     def delete_arrow(self, path: str) -> str:
         return self._edit(lambda: arrow_keys.remove_arrow(self.stage, path, self.layer))
+
+    def new_path(self, points, template: str, time: float) -> str:
+        """A new path along the world polyline `points`, walked by one `template`."""
+        path = free_prim_path(self.layer, f"{self.info.path_parent}/Pen")
+        return self._edit(
+            lambda: add_path(
+                self.stage,
+                path,
+                self.layer,
+                [_vector(to_parent_space(self.layer, path, np.asarray(p), time)) for p in points],
+                template,
+            )
+        )
 
     def undo(self) -> str:
         return self._step(self.history.undo, self.history.can_undo, "undid", "undo")

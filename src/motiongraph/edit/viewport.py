@@ -57,6 +57,8 @@ class Viewport:
         self._arrow_nodes: list = []
         self._shown_guides = None
         self._preview = None
+        self._route: list[np.ndarray] | None = None  # the path being drawn
+        self._route_node = None
         server.scene.set_up_direction("+z" if info.up_axis == "Z" else "+y")
         self._place_camera(lo, hi)
         self._build_panel()
@@ -99,6 +101,18 @@ class Viewport:
             delete_key.on_click(lambda _: self._on_selected(self.session.delete_key, True))
             delete_arrow = gui.add_button("Delete arrow")
             delete_arrow.on_click(lambda _: self._on_selected(self.session.delete_arrow, False))
+        walkers = self.session.info.walkers
+        if walkers:
+            with gui.add_folder("Paths"):
+                gui.add_markdown(
+                    "Draw a path: click points on the ground, then Finish. One instance of "
+                    "the template below walks it."
+                )
+                self.walker = gui.add_dropdown("Template", walkers, walkers[0])
+                self.drawing = gui.add_button("Draw a path")
+                self.drawing.on_click(lambda _: self._start_path())
+                finish = gui.add_button("Finish path")
+                finish.on_click(lambda _: self._finish_path())
 
     def _build_scenery(self) -> None:
         # The ground takes the pen's drags; the stage's other meshes come with the output.
@@ -122,6 +136,8 @@ class Viewport:
             side="double",
         )
         ground.on_drag(self._on_ground_drag)
+        ground.on_click(self._on_ground_click)
+        self._surface_height = float(np.dot(lo, self.up))
 
     # ------------------------------------------------------------------------ clock
 
@@ -315,6 +331,44 @@ class Viewport:
                     thickness=LINE_PIXELS,
                     thickness_units="screen",
                 )
+
+    def _on_ground_click(self, event) -> None:
+        if self._route is None:
+            return
+        origin = np.asarray(event.ray_origin)
+        point = pen.on_plane(origin, origin + event.ray_direction, self._surface_height, self.up)
+        if point is None:
+            return
+        with self._lock:
+            self._route.append(point)
+            if self._route_node is not None:
+                self._route_node.remove()
+                self._route_node = None
+            if len(self._route) >= 2:
+                route = np.array(self._route, dtype=np.float32)
+                self._route_node = self.server.scene.add_line_segments(
+                    "/pen/route",
+                    np.stack([route[:-1], route[1:]], axis=1),
+                    SELECTED_COLOUR,
+                    thickness=LINE_PIXELS,
+                    thickness_units="screen",
+                )
+        self.session.status = f"path: {len(self._route)} points; Finish path ends it"
+
+    def _start_path(self) -> None:
+        self._route = []
+        self.session.status = "path: click points on the ground, then Finish path"
+
+    def _finish_path(self) -> None:
+        route, self._route = self._route, None
+        with self._lock:
+            if self._route_node is not None:
+                self._route_node.remove()
+                self._route_node = None
+        if route is None or len(route) < 2:
+            self.session.status = "a path needs at least 2 points: Draw a path, then click"
+            return
+        self.session.new_path(route, self.walker.value, self._time())
 
     def _arrow_drag(self, path: str, part: str):
         def on_drag(event) -> None:

@@ -43,14 +43,14 @@ def add_arrow(
     `time` (or as default values without it); what is not given gets its fallback."""
     path = _prim_path(prim_path)
     _check_values(time, position, force, radius)
-    with _editing(stage_file, layer_file, in_place, path) as stage:
+    with editing(stage_file, layer_file, in_place, path) as stage:
         existing = stage.GetPrimAtPath(path)
         if existing:
             raise ContractError(
                 f"{path}: already exists ({_kind(existing)}); `motiongraph arrow set` edits "
                 "an arrow"
             )
-        _define_parents(stage, path)
+        define_parents(stage, path)
         prim = stage.DefinePrim(path, ARROW_TYPE)
         translate = UsdGeom.Xformable(prim).AddTranslateOp().GetAttr()
         for attr, value in ((translate, position), (prim.GetAttribute(FORCE), force)):
@@ -77,7 +77,7 @@ def set_arrow(
     keyed."""
     path = _prim_path(prim_path)
     _check_values(time, position, force, radius)
-    with _editing(stage_file, layer_file, in_place, path) as stage:
+    with editing(stage_file, layer_file, in_place, path) as stage:
         prim = _arrow(stage, path)
         edits = []
         if position is not None:
@@ -114,7 +114,7 @@ def remove_arrow(
     deactivate the arrow so that it no longer counts."""
     path = _prim_path(prim_path)
     _check_time(time)
-    with _editing(stage_file, layer_file, in_place, path) as stage:
+    with editing(stage_file, layer_file, in_place, path) as stage:
         prim = _arrow(stage, path)
         if time is None:
             prim.SetActive(False)
@@ -141,12 +141,12 @@ def ensure_edit_layer(stage_file: str | os.PathLike, layer_file: str | os.PathLi
 
 
 @contextlib.contextmanager
-def _editing(
+def editing(
     stage_file: str | os.PathLike, layer_file: str | os.PathLike, in_place: bool, path: Sdf.Path
 ) -> Iterator[Usd.Stage]:
     """The stage to edit, whose root layer is the edit layer; the layer is written to
-    layer_file when the block completes with the arrow at `path` as the contract allows
-    (and not at all on an error)."""
+    layer_file when the block completes with the arrow (or path) at `path` as the contract
+    allows, and not at all on an error."""
     stage = _edit_stage(os.fspath(stage_file), os.fspath(layer_file), in_place)
     yield stage
     arrow = stage.GetPrimAtPath(path)
@@ -215,13 +215,13 @@ def _arrow(stage: Usd.Stage, path: Sdf.Path) -> Usd.Prim:
     return prim
 
 
-def _define_parents(stage: Usd.Stage, path: Sdf.Path) -> None:
+def define_parents(stage: Usd.Stage, path: Sdf.Path) -> None:
     """Missing parents become Scopes; existing ones get only the overs DefinePrim makes."""
     for prefix in path.GetParentPath().GetPrefixes():
         parent = stage.GetPrimAtPath(prefix)
         if parent and not parent.IsActive():
             raise ContractError(
-                f"{path}: its parent {prefix} is inactive, so the arrow would not count; "
+                f"{path}: its parent {prefix} is inactive, so the prim would not count; "
                 "choose another path"
             )
         if not (parent and parent.IsDefined()):

@@ -17,9 +17,10 @@ from pxr import Sdf, Usd, UsdGeom
 
 from motiongraph.usd.read import open_stage
 from motiongraph.usd.scene_geometry import SceneGeometry, route_points
-from motiongraph.usd.tokens import ARROW_TYPE, FORCE, PATH_TYPE, RADIUS
+from motiongraph.usd.tokens import ARROW_TYPE, FORCE, NS, PATH_TYPE, RADIUS
 
 TRANSLATE = "xformOp:translate"
+MOTION_TYPE = NS + "motionType"
 
 
 @dataclass(frozen=True)
@@ -145,7 +146,9 @@ class StageInfo:
     start: float
     end: float
     arrow_parent: str  # where the editor puts new arrows: under the default prim
+    path_parent: str  # and new paths
     ground: tuple[np.ndarray, np.ndarray] | None  # the world box (lo, hi) of its meshes
+    walkers: tuple[str, ...]  # the dynamic templates, which a drawn path can take
 
 
 def read_stage_info(stage_file: str | os.PathLike) -> StageInfo:
@@ -162,7 +165,13 @@ def read_stage_info(stage_file: str | os.PathLike) -> StageInfo:
         start=float(stage.GetStartTimeCode()),
         end=float(stage.GetEndTimeCode()),
         arrow_parent=f"{default.GetPath() if default else ''}/Arrows",
+        path_parent=f"{default.GetPath() if default else ''}/Paths",
         ground=None if box.IsEmpty() else (np.array(box.GetMin()), np.array(box.GetMax())),
+        walkers=tuple(
+            str(prim.GetPath())
+            for prim in stage.Traverse()
+            if prim.HasAttribute(MOTION_TYPE) and prim.GetAttribute(MOTION_TYPE).Get() == "dynamic"
+        ),
     )
 
 
