@@ -70,7 +70,7 @@ class Viewport:
         centre = (np.asarray(lo) + np.asarray(hi)) / 2
         size = pen.horizontal_diagonal(lo, hi, self.up)
         front = np.array([0.0, -1.0, 0.0]) if self.up[2] else np.array([0.0, 0.0, 1.0])
-        position = centre + size * (0.8 * front + 0.55 * self.up)
+        position = centre + size * (0.55 * front + 0.4 * self.up)
         camera = self.server.initial_camera
         camera.position = tuple(position)
         camera.look_at = tuple(centre)
