@@ -1,14 +1,14 @@
 """Time `motiongraph edit` on a field of many flags (bench_compose's field): how long a frame
 of playback takes to send, and how long an arrow drawn with the pen takes to show.
 
-    python benchmarks/bench_editor.py [--flags 100] [--frames 480] [--edits 3]
+    python benchmarks/bench_editor.py [--flags 100] [--frames 480] [--edits 3] [--radius R]
 
 It composes the field through an edit session, then prints
 - the median time to send one frame of every flag's points to the page (viser, no browser
   connected: what the server spends), and the frame rate that allows;
 - for each of --edits pen edits (a new arrow over the field's middle, then keys of its
-  force), the time from the edit (the pen's mouse-up) to the new result in the view, and
-  the median.
+  force), the time from the edit (the pen's mouse-up) to its first answer in the view (the
+  new walks without seam correction) and to the full result, and their medians.
 """
 
 from __future__ import annotations
@@ -33,6 +33,11 @@ def main() -> None:
     parser.add_argument("--flags", type=int, default=100)
     parser.add_argument("--frames", type=int, default=480)
     parser.add_argument("--edits", type=int, default=3)
+    parser.add_argument(
+        "--radius",
+        type=float,
+        help="The new arrow's radius (0: it reaches everywhere). Default: the pen's.",
+    )
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as folder:
         file = make_field(Path(folder), args.flags, args.frames)
@@ -59,24 +64,32 @@ def main() -> None:
             )
             lo, hi = session.info.ground
             centre = (lo + hi) / 2
-            times = []
+            times, firsts = [], []
             for n in range(args.edits):
                 shown = session.view
                 start = time.perf_counter()
                 if n == 0:
-                    session.new_arrow(centre, [0.0, 0.0, 0.9], 240.0, viewport.new_radius)
+                    radius = viewport.new_radius if args.radius is None else args.radius
+                    session.new_arrow(centre, [0.0, 0.0, 0.9], 240.0, radius)
                 else:
                     session.key_force(
                         "/World/Arrows/Pen1", [0.9 * (-1) ** n, 0.0, 0.3], 120.0 + 60 * n
                     )
+                first = None
                 while (session.view is shown or session.busy) and "error" not in session.status:
-                    time.sleep(0.01)
+                    if first is None and session.view is not shown:
+                        first = time.perf_counter() - start
+                    time.sleep(0.005)
                 times.append(time.perf_counter() - start)
+                firsts.append(times[-1] if first is None else first)
                 print(
-                    f"edit {n + 1}: the full result shows after {times[-1]:.2f} s "
-                    f"({session.status})"
+                    f"edit {n + 1}: the first answer shows after {firsts[-1]:.2f} s, the full "
+                    f"result after {times[-1]:.2f} s ({session.status})"
                 )
-            print(f"edit to full result: median {np.median(times):.2f} s of {len(times)}")
+            print(
+                f"edit to first answer: median {np.median(firsts):.2f} s; to full result: "
+                f"median {np.median(times):.2f} s, of {len(times)} edits"
+            )
         finally:
             server.stop()
             session.close()

@@ -12,6 +12,7 @@ from motiongraph.compose.compose_stage import compose_stage
 from motiongraph.edit import pen
 from motiongraph.edit.history import LayerHistory
 from motiongraph.edit.session import EditSession
+from motiongraph.usd.arrow_keys import add_arrow
 from motiongraph.usd.view_data import read_output_view
 
 UP = np.array([0.0, 1.0, 0.0])
@@ -139,3 +140,32 @@ def test_a_drawn_path_is_a_route_that_a_dynamic_template_walks(sample_stage, tmp
     assert result.instances == 6  # the sample's five birds and the new path's one
     said = session.new_path(points[:1], "/Templates/Bird", 1.0)
     assert said.startswith("error: /World/Paths/Pen2: a route needs at least 2 points")
+
+
+def test_an_edits_first_answer_is_its_replayed_walks_where_the_output_puts_them(tmp_path):
+    stage = make_stage(tmp_path, frames=40)
+    out = tmp_path / "out.usda"
+    compose_stage(stage, out)
+    before = read_output_view(out)
+    layer = tmp_path / "edits.usda"
+    centre = before.instances[0].points[0].mean(axis=0)
+    add_arrow(
+        stage,
+        "/World/Gust",
+        layer,
+        time=30.0,
+        position=tuple(map(float, centre)),
+        force=(0.0, 0.0, -0.9),
+        radius=6.0,
+    )
+    answers = []
+    result = compose_stage(layer, out, first_answer=answers.append)
+    assert len(answers) == 1 and set(answers[0]) == set(result.replayed) != set()
+    after = {mesh.name: mesh for mesh in read_output_view(out).instances}
+    for name, (first, rough) in answers[0].items():
+        lo, hi = result.replayed[name]
+        assert first == lo and rough.shape == (hi - lo, *after[name].points.shape[1:])
+        played = after[name].points[lo:hi]
+        size = np.ptp(played.reshape(-1, 3), axis=0).max()
+        # The same walks: only crossfades and seam correction tell them apart.
+        assert np.median(np.linalg.norm(rough - played, axis=2)) < 0.05 * size

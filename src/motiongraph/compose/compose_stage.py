@@ -20,6 +20,8 @@ from collections.abc import Callable
 from concurrent.futures import Executor
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from motiongraph.compose import phases
 from motiongraph.compose.cache import PlaybackCache
 from motiongraph.compose.cluster import check_scheduler, cluster_workers
@@ -67,6 +69,7 @@ def compose_stage(
     cache: PlaybackCache | None = None,
     overwrite: bool = False,
     scheduler: str | None = None,
+    first_answer: Callable[[dict[str, tuple[int, np.ndarray]]], None] | None = None,
 ) -> ComposeResult:
     """Compose the output stage of `file` into `output` (a .usda root over .usdc chunks).
 
@@ -77,7 +80,9 @@ def compose_stage(
     `executor` when given (any concurrent.futures.Executor; the caller owns it); the result
     is the same, as it is on the Dask cluster whose scheduler is at `scheduler`
     (tcp://HOST:PORT; see cluster.py). `cache` keeps rigs and their projected poses between
-    runs in this process."""
+    runs in this process. For an edit, `first_answer` is called once planning is done with
+    what each replayed instance plays, the quick way (phases.rough_answer: name -> (first
+    frame, world points)), before playback proper and the write."""
     request = _request(file, output, frames, seed, workers, fresh, command, overwrite)
     if scheduler is not None:
         check_scheduler(scheduler)
@@ -91,7 +96,7 @@ def compose_stage(
         output_lock(request.output),
         _workers(request, workers, executor, scheduler, progress) as pool,
     ):
-        ctx = RunContext(request, pool, cache or PlaybackCache(), progress)
+        ctx = RunContext(request, pool, cache or PlaybackCache(), progress, first_answer)
         return _compose(ctx)
 
 
@@ -131,6 +136,8 @@ def _compose(ctx: RunContext) -> ComposeResult:
     ctx.lap("scene")
     ctx.plans = phases.plan(ctx)
     ctx.lap("synthesize")
+    if ctx.first_answer is not None:
+        ctx.first_answer(phases.rough_answer(ctx))
     jobs, total = phases.write_output(ctx)
     ctx.lap("write")
     redone, spans = phases.summarize(ctx, jobs)

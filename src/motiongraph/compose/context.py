@@ -72,6 +72,8 @@ class RunContext:
     workers: Workers
     cache: PlaybackCache
     progress: Callable[[str], None]
+    # Given, it is sent an edit's first answer once planning is done (phases.rough_answer).
+    first_answer: Callable[[dict[str, tuple[int, np.ndarray]]], None] | None = None
     stage: Usd.Stage | None = None
     data: StageData | None = None
     earlier: EarlierRun | None = None

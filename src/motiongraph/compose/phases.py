@@ -30,6 +30,7 @@ from motiongraph.core.errors import ContractError, MotionGraphWarning
 from motiongraph.core.hashing import inputs_hash
 from motiongraph.scene import DefaultForceArrow, design_scene
 from motiongraph.synthesis.plans import GroupPlan, Settings
+from motiongraph.synthesis.rough import rough_points
 from motiongraph.synthesis.synthesize import plan_template
 from motiongraph.usd.files import check_not_input
 from motiongraph.usd.read import open_stage, read_stage
@@ -149,6 +150,23 @@ def plan(ctx: RunContext) -> dict[str, list[GroupPlan]]:
                     edit.replayed(inst.name, plans[inst.name], ctx.cache.params)
         ctx.progress(f"{template.path}: planned {len(members)} instances x {settled.length} frames")
     return plans
+
+
+def rough_answer(ctx: RunContext) -> dict[str, tuple[int, np.ndarray]]:
+    """For an edit: each replayed instance's first replayed frame and its new walks there,
+    played the quick way (synthesis/rough.py), in world space."""
+    edit, data = ctx.placed.edit, ctx.data
+    if edit is None:
+        return {}
+    answer = {}
+    for inst in ctx.placed.instances:
+        span = edit.spans.get(inst.name)
+        if span is not None:
+            template = data.templates[inst.template]
+            labels = ctx.layers[inst.template].labels
+            points = rough_points(inst, template, labels, ctx.plans[inst.name], span, data.up_axis)
+            answer[inst.name] = (span[0], points)
+    return answer
 
 
 def _plan_tasks(ctx: RunContext, tasks: list[tuple]):

@@ -11,6 +11,7 @@ callbacks come from several threads.
 
 from __future__ import annotations
 
+import dataclasses
 import multiprocessing
 import os
 import signal
@@ -38,11 +39,12 @@ from motiongraph.usd.view_data import (
 
 
 def _compose_worker(connection) -> None:
-    """The worker process: recompose each (layer, output, frames, seed, command) it is sent
-    and send back the summary line (or the error line, prefixed with 'error: ') and the
-    names of the instances an edit replayed (None after a fresh compose). It keeps its
-    playback cache between runs, and ends on None, on a closed pipe or on SIGINT (a compose
-    it interrupts cleans up after itself, as compose does on Ctrl-C)."""
+    """The worker process: recompose each (layer, output, frames, seed, command) it is sent.
+    For an edit it first sends ("first", the edit's first answer: compose_stage's
+    first_answer), then always ("done", the summary line or the error line prefixed with
+    'error: ', the names of the instances an edit replayed or None after a fresh compose).
+    It keeps its playback cache between runs, and ends on None, on a closed pipe or on
+    SIGINT (a compose it interrupts cleans up after itself, as compose does on Ctrl-C)."""
     from motiongraph.compose.cache import PlaybackCache
     from motiongraph.compose.compose_stage import compose_stage
 
@@ -58,15 +60,22 @@ def _compose_worker(connection) -> None:
             try:
                 reload_layers(watched_files(layer))  # the editor wrote them since the last run
                 result = compose_stage(
-                    layer, output, frames=frames, seed=seed, command=command, cache=cache
+                    layer,
+                    output,
+                    frames=frames,
+                    seed=seed,
+                    command=command,
+                    cache=cache,
+                    first_answer=lambda answer: connection.send(("first", answer)),
                 )
-                # For an edit, the instances it replayed: the rest of the view still holds.
                 fresh = result.redone.startswith("composed afresh")
-                connection.send((result.summary(output), None if fresh else set(result.replayed)))
+                replayed = None if fresh else set(result.replayed)
+                connection.send(("done", result.summary(output), replayed))
             except MotionGraphError as error:
-                connection.send((f"error: {error}", None))
+                connection.send(("done", f"error: {error}", None))
             except Exception as error:  # not the user's: say so, and keep editing
-                connection.send((f"error: unexpected {type(error).__name__}: {error}", None))
+                message = f"error: unexpected {type(error).__name__}: {error}"
+                connection.send(("done", message, None))
     except (KeyboardInterrupt, EOFError, OSError):
         return
 
@@ -151,7 +160,9 @@ class EditSession:
                         f"motiongraph edit {self.stage}",
                     )
                 )
-                summary, replayed = self._connection.recv()
+                while (reply := self._connection.recv())[0] == "first":
+                    self._show_first_answer(reply[1], began)
+                _, summary, replayed = reply
             except (EOFError, OSError):  # the worker ended: stopped, or it died
                 if self._stopped.is_set():
                     return
@@ -170,6 +181,26 @@ class EditSession:
                     self.guides = self._read_guides()
             self.status = f"{time.strftime('%H:%M:%S')} {summary} ({seconds:.1f} s)"
             self.busy = False
+
+    def _show_first_answer(self, answer: dict, began: float) -> None:
+        """The replayed instances' new walks without seam correction, in the view until the
+        full result replaces them."""
+        view = self.view
+        if view is None or not answer:
+            return
+        instances = []
+        for mesh in view.instances:
+            if mesh.name in answer:
+                first, rough = answer[mesh.name]
+                points = mesh.points.copy()
+                points[first : first + len(rough)] = rough
+                mesh = dataclasses.replace(mesh, points=points)
+            instances.append(mesh)
+        self.view = dataclasses.replace(view, instances=tuple(instances))
+        self.status = (
+            f"first answer after {time.perf_counter() - began:.1f} s: {len(answer)} instances' "
+            "new walks without seam correction; the full result follows"
+        )
 
     # ------------------------------------------------------------------------ edits
 
