@@ -3,9 +3,12 @@ and a session's checked edits and recomposes."""
 
 from __future__ import annotations
 
+import socket
+import sys
+
 import numpy as np
 import pytest
-from pxr import Usd
+from pxr import Sdf, Usd
 from stages import make_stage
 
 from motiongraph.compose.compose_stage import compose_stage
@@ -169,3 +172,54 @@ def test_an_edits_first_answer_is_its_replayed_walks_where_the_output_puts_them(
         size = np.ptp(played.reshape(-1, 3), axis=0).max()
         # The same walks: only crossfades and seam correction tell them apart.
         assert np.median(np.linalg.norm(rough - played, axis=2)) < 0.05 * size
+
+
+@pytest.mark.parametrize(
+    "problem, expected",
+    [
+        ("missing", "missing.usda: no such file"),
+        ("foreign layer", "does not sublayer"),
+        ("no viser", "motiongraph edit needs viser, which is not installed: pip install"),
+    ],
+)
+def test_the_editor_refuses_bad_input_in_one_line(tmp_path, capfd, monkeypatch, problem, expected):
+    from motiongraph.cli import main
+
+    stage = make_stage(tmp_path, frames=40)
+    args = ["edit", str(stage), "--no-browser", "--layer", str(tmp_path / "edits.usda")]
+    if problem == "missing":
+        args[1] = str(tmp_path / "missing.usda")
+    elif problem == "foreign layer":
+        Sdf.Layer.CreateNew(str(tmp_path / "edits.usda")).Save()
+    else:
+        monkeypatch.setitem(sys.modules, "viser", None)  # import viser raises ImportError
+    assert main(args) == 1
+    err = capfd.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("motiongraph: error: ") and expected in err[0]
+    assert not (tmp_path / "edits.usda.motiongraph").exists()
+
+
+def test_the_viewport_stands_z_up_stages_up(tmp_path):
+    viser = pytest.importorskip("viser")
+    from motiongraph.edit.viewport import Viewport
+
+    stage = make_stage(tmp_path, up_axis="Z", frames=40)
+    session = EditSession(stage, tmp_path / "edits.usda", tmp_path / "out.usda")
+    server = viser.ViserServer(port=_free_port(), verbose=False)
+    try:
+        viewport = Viewport(session, server)
+        assert tuple(server.initial_camera.up) == (0.0, 0.0, 1.0)
+        assert viewport._surface_height == 0.0  # the pen's drags land on the ground plane
+        compose_stage(session.layer, session.output)
+        session.view = read_output_view(session.output)
+        viewport.refresh()  # plays its first frame
+        shown = viewport._instances[session.view.instances[0].name].vertices
+        np.testing.assert_array_equal(shown, session.view.instances[0].points[0])
+    finally:
+        server.stop()
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]

@@ -13,14 +13,15 @@ import os
 from dataclasses import dataclass
 
 import numpy as np
-from pxr import Sdf, Usd, UsdGeom
+from pxr import Gf, Sdf, Usd, UsdGeom
 
 from motiongraph.usd.read import open_stage
 from motiongraph.usd.scene_geometry import SceneGeometry, route_points
-from motiongraph.usd.tokens import ARROW_TYPE, FORCE, NS, PATH_TYPE, RADIUS
+from motiongraph.usd.tokens import ARROW_TYPE, CURVE, FORCE, NS, PATH_TYPE, RADIUS, SCATTER_TYPE
 
 TRANSLATE = "xformOp:translate"
 MOTION_TYPE = NS + "motionType"
+REGION = NS + "region"
 
 
 @dataclass(frozen=True)
@@ -147,19 +148,14 @@ class StageInfo:
     end: float
     arrow_parent: str  # where the editor puts new arrows: under the default prim
     path_parent: str  # and new paths
-    ground: tuple[np.ndarray, np.ndarray] | None  # the world box (lo, hi) of its meshes
+    ground: tuple[np.ndarray, np.ndarray] | None  # the world box (lo, hi) of _ground_box
     walkers: tuple[str, ...]  # the dynamic templates, which a drawn path can take
 
 
 def read_stage_info(stage_file: str | os.PathLike) -> StageInfo:
     stage = open_stage(stage_file)
     default = stage.GetDefaultPrim()
-    purposes = [UsdGeom.Tokens.default_, UsdGeom.Tokens.render]
-    box = (
-        UsdGeom.BBoxCache(stage.GetStartTimeCode(), purposes)
-        .ComputeWorldBound(default if default else stage.GetPseudoRoot())
-        .ComputeAlignedRange()
-    )
+    box = _ground_box(stage, default)
     return StageInfo(
         up_axis=str(UsdGeom.GetStageUpAxis(stage)),
         start=float(stage.GetStartTimeCode()),
@@ -173,6 +169,21 @@ def read_stage_info(stage_file: str | os.PathLike) -> StageInfo:
             if prim.HasAttribute(MOTION_TYPE) and prim.GetAttribute(MOTION_TYPE).Get() == "dynamic"
         ),
     )
+
+
+def _ground_box(stage: Usd.Stage, default: Usd.Prim) -> Gf.Range3d:
+    """The world box of the scatter regions and the paths' routes, where the crowd stands
+    and walks; of the default prim (or the stage) when it has none."""
+    cache = UsdGeom.BBoxCache(stage.GetStartTimeCode(), [UsdGeom.Tokens.default_])
+    grounds = []
+    for prim in stage.Traverse():
+        if prim.GetTypeName() in (SCATTER_TYPE, PATH_TYPE):
+            rel = prim.GetRelationship(REGION if prim.GetTypeName() == SCATTER_TYPE else CURVE)
+            grounds += [stage.GetPrimAtPath(t) for t in (rel.GetForwardedTargets() if rel else [])]
+    box = Gf.Range3d()
+    for prim in [p for p in grounds if p] or [default if default else stage.GetPseudoRoot()]:
+        box.UnionWith(cache.ComputeWorldBound(prim).ComputeAlignedRange())
+    return box
 
 
 def to_parent_space(
