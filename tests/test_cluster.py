@@ -155,7 +155,7 @@ def test_a_cluster_compose_equals_one_worker(on_cluster, sheets, dask_cluster):
     assert (
         said[0] == f"cluster {dask_cluster.address}: 2 workers see the input and the output folder"
     )
-    assert f"writing chunks {INSTANCES // CHUNK_INSTANCES}/6" in said[-1]
+    assert f"chunks {INSTANCES // CHUNK_INSTANCES}/6" in said[-1]
 
 
 def straddling_overlaps(out: Path) -> list[float]:
@@ -211,7 +211,7 @@ def test_a_killed_worker_changes_nothing(dask_cluster, sheets, tmp_path):
     out = tmp_path / "crowd.usda"
 
     def progress(message: str) -> None:
-        if message.startswith("writing chunks 1/"):
+        if message.startswith("chunks 1/"):
             dask_cluster.kill_worker()
 
     try:
@@ -255,7 +255,7 @@ def test_ctrl_c_cancels_and_keeps_the_previous_output(dask_cluster, sheets, tmp_
     assert process.wait() == 130
     # Progress lines already on their way may come first; the one line of its own is last.
     assert rest[-1:] == ["motiongraph: aborted"], rest
-    assert all(line.startswith("writing chunks ") for line in rest[:-1]), rest
+    assert all(line.startswith("chunks ") for line in rest[:-1]), rest
     assert run_files(out) == before and out.read_bytes() == root
 
 

@@ -101,7 +101,7 @@ def test_progress_says_planning_has_started_and_each_template_done(tmp_path):
     compose_stage(make_stage(tmp_path), tmp_path / "crowd.usda", progress=said.append)
     start = said.index("planning 4 instances x 100 frames of 1 template")
     assert any(line.endswith(": planned 4 instances x 100 frames") for line in said[start:])
-    assert said[-1].startswith("writing chunks 1/1")
+    assert said[-1].startswith("chunks 1/1: chunk_0000.usdc written (")
 
 
 def test_cli_summary_and_bad_options(tmp_path, capsys):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -415,6 +416,28 @@ def test_same_inputs_give_the_same_bytes_and_a_no_op_changes_nothing(tmp_path, s
     assert _files(tmp_path, out) == second  # bytes and modification times
     leftovers = [p.name for p in tmp_path.iterdir() if p.name.startswith(".")]
     assert leftovers == []
+
+
+def test_presentation_options_leave_every_byte_and_time_as_it_was(
+    tmp_path, small_chunks, monkeypatch, capfd
+):
+    stage_file = _two_template_stage(tmp_path)
+    out = tmp_path / "crowd.usda"
+    args = ["compose", str(stage_file), "-o", str(out), "--frames", "24"]
+    monkeypatch.setattr(sys, "argv", ["motiongraph", *args])
+    assert main(args) == 0
+    first = _files(tmp_path, out)
+    capfd.readouterr()
+    for extra in (["-q"], ["--fresh"], ["--fresh", "--overwrite", "-q"]):
+        monkeypatch.setattr(sys, "argv", ["motiongraph", *args, *extra])
+        assert main([*args, *extra]) == 0
+        assert _files(tmp_path, out) == first, extra  # bytes and modification times
+    monkeypatch.setattr(sys, "argv", ["motiongraph", *args])
+    capfd.readouterr()
+    assert main(args) == 0  # nothing to do, and it says so chunk by chunk
+    said = capfd.readouterr().err.splitlines()
+    chunks = [line for line in said if line.startswith("chunks ")]
+    assert len(chunks) == 3 and all("kept from the earlier run" in line for line in chunks)
 
 
 def test_a_fresh_compose_over_a_different_result_ends_under_the_same_names(tmp_path, small_chunks):

@@ -95,7 +95,11 @@ def analyze_command(stage: str, output: str, overwrite: bool, quiet: bool) -> No
     from motiongraph.compose.analyze_stage import analyze_stage
 
     result = analyze_stage(
-        stage, output, command=_command_line(), progress=_progress(quiet), overwrite=overwrite
+        stage,
+        output,
+        command=_command_line("analyze", stage, output),
+        progress=_progress(quiet),
+        overwrite=overwrite,
     )
     groups = sum(layer.group_count for layer in result.layers.values())
     templates = f"{len(result.layers)} template{'s' if len(result.layers) != 1 else ''}"
@@ -207,7 +211,7 @@ def compose_command(
             seed=seed,
             workers=workers,
             fresh=fresh,
-            command=_command_line(),
+            command=_command_line("compose", stage, output, frames=frames, seed=seed),
             progress=_progress(quiet),
             cache=cache,
             overwrite=overwrite,
@@ -483,8 +487,11 @@ def plugin_path_command() -> None:
     click.echo(str(PLUGIN_DIR))
 
 
-def _command_line() -> str:
-    return shlex.join(["motiongraph", *sys.argv[1:]])
+def _command_line(name: str, stage: str, output: str, **options) -> str:
+    """The command as an output records it: what decides the output and nothing else, so
+    that -q, --fresh, --watch, --overwrite or --workers leave the same bytes."""
+    given = [f"--{key}={value}" for key, value in options.items() if value is not None]
+    return shlex.join(["motiongraph", name, stage, "-o", output, *given])
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -214,9 +214,12 @@ def write_output(ctx: RunContext) -> tuple[list[ChunkJob], int]:
             earlier.folder if earlier else None,
             settled.length,
         )
-        for done, size in enumerate(play_and_write(jobs, shared, ctx.workers), start=1):
+        sizes = play_and_write(jobs, shared, ctx.workers)
+        for done, (job, size) in enumerate(zip(jobs, sizes, strict=True), start=1):
             total += size
-            ctx.progress(f"writing chunks {done}/{len(jobs)} ({total / 1e6:.1f} MB)")
+            what = "kept from the earlier run" if job.same_as is not None else "written"
+            name = os.path.basename(job.path)
+            ctx.progress(f"chunks {done}/{len(jobs)}: {name} {what} ({size / 1e6:.1f} MB)")
         files.remove_temporaries()  # of writes whose task was lost and ran again elsewhere
         _assemble(ctx, files, jobs, used, run_hash)
     return jobs, total + os.path.getsize(ctx.request.output)
