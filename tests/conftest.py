@@ -16,6 +16,15 @@ from motiongraph.compose.compose_stage import compose_stage
 SAMPLES = Path(__file__).resolve().parent.parent / "sample_stages"
 
 
+@pytest.fixture(autouse=True)
+def analysis_cache(tmp_path_factory, monkeypatch) -> Path:
+    """Each test its own, empty cache of analyses (compose/analysis_cache.py), never the
+    user's: a test sees the analyses it made itself, as before the cache."""
+    folder = tmp_path_factory.mktemp("cache")
+    monkeypatch.setenv("MOTIONGRAPH_CACHE_DIR", str(folder))
+    return folder
+
+
 @pytest.fixture(scope="session")
 def sample_stage():
     """The file of a sample stage by its folder's name (bird, flag_field, meadow). Tests

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -23,6 +24,7 @@ from motiongraph.measure.evaluate import FIGURES, evaluate
 from motiongraph.measure.evaluate import _notes as evaluate_notes
 from motiongraph.usd.read import read_template
 from motiongraph.usd.scene_geometry import SceneGeometry
+from motiongraph.usd.view_data import read_output_view
 from motiongraph.viz import render
 from motiongraph.viz import report as report_module
 from motiongraph.viz.preview import preview
@@ -577,3 +579,42 @@ def test_the_first_key_of_an_unauthored_force_keeps_its_fallback(tmp_path, capsy
     start = ["arrow", "set", str(stage_file), "/World/Calm", "-o", str(other), "--time", "1"]
     assert main([*start, "--force", "0.3", "0", "0"]) == 0
     assert "kept" not in capsys.readouterr().out
+
+
+def test_a_second_stage_with_an_analysed_template_reuses_its_analysis(tmp_path, analysis_cache):
+    one, two = tmp_path / "one", tmp_path / "two"
+    one.mkdir(), two.mkdir()
+    first = compose_stage(make_stage(one, frames=40), one / "out.usda")
+    assert first.cached == () and len(list(analysis_cache.rglob("*.npz"))) == 1
+    said = []
+    second = compose_stage(make_stage(two, frames=40), two / "out.usda", progress=said.append)
+    assert second.cached == ("/Templates/Sheet",)
+    assert "reused the analysis of /Templates/Sheet from the cache" in second.summary("out")
+    assert "/Templates/Sheet: analysis from the cache, reused" in said
+    # The same result as an analysis made anew.
+    third = compose_stage(
+        make_stage(tmp_path, frames=40), tmp_path / "out.usda", analysis_cache=False
+    )
+    assert third.cached == ()
+    cached = read_output_view(two / "out.usda").instances
+    made = read_output_view(tmp_path / "out.usda").instances
+    for a, b in zip(cached, made, strict=True):
+        np.testing.assert_array_equal(a.points, b.points)
+
+
+def test_the_cache_keeps_to_its_bound_dropping_the_least_recently_used(
+    tmp_path, analysis_cache, monkeypatch
+):
+    from motiongraph.compose import analysis_cache as module
+
+    stage = make_stage(tmp_path, frames=40)
+    compose_stage(stage, tmp_path / "out.usda")
+    (kept,) = list(analysis_cache.rglob("*.npz"))
+    old = kept.with_name("0" * 64 + ".npz")
+    old.write_bytes(kept.read_bytes())
+    os.utime(old, (1, 1))  # used long ago
+    monkeypatch.setattr(module, "MAX_BYTES", kept.stat().st_size + 1)
+    module._bound(str(kept.parent))
+    assert kept.exists() and not old.exists()
+    kept.write_bytes(b"not an npz")  # a broken entry is recomputed, not an error
+    assert compose_stage(stage, tmp_path / "again.usda").cached == ()

@@ -654,7 +654,7 @@ def sample_template(sample_stage, name="bird", which=0):
 
     stage = open_stage(str(sample_stage(name)))
     data = read_stage(stage)
-    layers, _ = analyze_templates(stage, data, lambda message: None, None)
+    layers, _, _ = analyze_templates(stage, data, lambda message: None, None)
     insts, _ = design_scene(data, output_length(data), data.start_time_code)
     path, tpl = list(data.templates.items())[which]
     insts = [inst for inst in insts if inst.template == path]

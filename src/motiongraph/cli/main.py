@@ -49,6 +49,13 @@ OVERWRITE = click.option(
     is_flag=True,
     help="Replace OUTPUT even when it is an existing file this command did not write.",
 )
+NO_CACHE = click.option(
+    "--no-cache",
+    is_flag=True,
+    help="Neither reuse nor keep analyses in the user's cache ($MOTIONGRAPH_CACHE_DIR, else "
+    "$XDG_CACHE_HOME/motiongraph, else ~/.cache/motiongraph), which lets a stage reuse the "
+    "analysis of a template another stage already used.",
+)
 AS_JSON = click.option("--json", "as_json", is_flag=True, help="Print one JSON document.")
 
 
@@ -88,8 +95,9 @@ def cli() -> None:
 @click.argument("stage", type=click.Path(dir_okay=False))
 @_written("output", "The analysis layer to write (.usdc or .usda).")
 @OVERWRITE
+@NO_CACHE
 @QUIET
-def analyze_command(stage: str, output: str, overwrite: bool, quiet: bool) -> None:
+def analyze_command(stage: str, output: str, overwrite: bool, no_cache: bool, quiet: bool) -> None:
     """Segment each template of STAGE into vertex groups and build one motion graph per
     group; write them as a layer over STAGE that usdview can open."""
     from motiongraph.compose.analyze_stage import analyze_stage
@@ -100,6 +108,7 @@ def analyze_command(stage: str, output: str, overwrite: bool, quiet: bool) -> No
         command=_command_line("analyze", stage, output),
         progress=_progress(quiet),
         overwrite=overwrite,
+        use_cache=not no_cache,
     )
     groups = sum(layer.group_count for layer in result.layers.values())
     templates = f"{len(result.layers)} template{'s' if len(result.layers) != 1 else ''}"
@@ -179,6 +188,7 @@ def validate_command(stage: str, as_json: bool) -> None:
     "layer or asset it uses, one line per run; Ctrl-C stops.",
 )
 @OVERWRITE
+@NO_CACHE
 @QUIET
 def compose_command(
     stage: str,
@@ -190,6 +200,7 @@ def compose_command(
     fresh: bool,
     watch: bool,
     overwrite: bool,
+    no_cache: bool,
     quiet: bool,
 ) -> None:
     """Compose STAGE into a layered output stage in which every duplicate plays its own
@@ -216,6 +227,7 @@ def compose_command(
             cache=cache,
             overwrite=overwrite,
             scheduler=scheduler,
+            analysis_cache=not no_cache,
         )
         return result.summary(output)
 

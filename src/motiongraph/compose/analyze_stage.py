@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING
 
 from motiongraph.analysis import MotionGraphLayer, analyze, data_hash
 from motiongraph.analysis.honoured import unhonoured
+from motiongraph.compose import analysis_cache
 from motiongraph.core.errors import ContractError, MotionGraphWarning
 from motiongraph.core.stage_data import StageData
 from motiongraph.usd.analysis_layer import read_analysis, write_analysis_layer
@@ -27,6 +28,7 @@ class StageAnalysis:
     data: StageData
     layers: dict[str, MotionGraphLayer]  # template path -> its analysis
     reused: frozenset[str]  # templates whose stored analysis was current
+    cached: frozenset[str]  # templates whose analysis came from the user's cache
     seconds: float
 
 
@@ -36,6 +38,7 @@ def analyze_stage(
     command: str = "",
     progress: Callable[[str], None] = lambda message: None,
     overwrite: bool = False,
+    use_cache: bool = True,
 ) -> StageAnalysis:
     """Analyse every template of the stage; write the analysis layer to `output` if given
     (an existing file there that motiongraph did not write only with overwrite=True)."""
@@ -53,10 +56,10 @@ def analyze_stage(
             f"{file}: has no motion templates; apply MotionGraphTemplateAPI to a Mesh whose "
             "points are time-sampled"
         )
-    layers, reused = analyze_templates(stage, data, progress)
+    layers, reused, cached = analyze_templates(stage, data, progress, use_cache=use_cache)
     if output is not None:
         write_analysis_layer(output, stage, layers, command)
-    return StageAnalysis(data, layers, reused, time.perf_counter() - start)
+    return StageAnalysis(data, layers, reused, cached, time.perf_counter() - start)
 
 
 def analyze_templates(
@@ -64,20 +67,28 @@ def analyze_templates(
     data: StageData,
     progress: Callable[[str], None],
     known: dict[str, MotionGraphLayer] | None = None,
-) -> tuple[dict[str, MotionGraphLayer], frozenset[str]]:
+    use_cache: bool = True,
+) -> tuple[dict[str, MotionGraphLayer], frozenset[str], frozenset[str]]:
     """Each template's analysis: a known one (an earlier run's) or the one stored on the
-    stage when current, else computed."""
+    stage when current, else one from the user's cache (analysis_cache.py), else computed
+    (and cached). Also the templates whose analysis was reused, and those of them whose
+    analysis came from the cache."""
     layers: dict[str, MotionGraphLayer] = {}
-    reused = set()
+    reused, cached = set(), set()
     for path, template in data.templates.items():
         current = data_hash(template)
         stored = (known or {}).get(path)
         if stored is None or stored.data_hash != current:
             stored = read_analysis(stage.GetPrimAtPath(path), template.times, current)
+        if stored is None and use_cache:
+            stored = analysis_cache.load(path, current)
+            if stored is not None:
+                cached.add(path)
         if stored is not None:
             layers[path] = stored
             reused.add(path)
-            progress(f"{path}: analysis is current, reused")
+            where = "from the cache" if path in cached else "is current"
+            progress(f"{path}: analysis {where}, reused")
         else:
             began = time.perf_counter()
             layers[path] = analyze(template)
@@ -85,9 +96,11 @@ def analyze_templates(
                 f"{path}: {template.vertex_count} vertices x {template.frame_count} frames -> "
                 f"{_groups(layers[path].group_count)} in {time.perf_counter() - began:.2f} s"
             )
+            if use_cache:
+                analysis_cache.store(layers[path])
         for line in unhonoured(template, layers[path]):
             warnings.warn(line, MotionGraphWarning, stacklevel=2)
-    return layers, frozenset(reused)
+    return layers, frozenset(reused), frozenset(cached)
 
 
 def _groups(count: int) -> str:

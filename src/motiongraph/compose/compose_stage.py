@@ -14,6 +14,7 @@ whose instances are all kept is linked from the earlier run, not written.
 
 from __future__ import annotations
 
+import dataclasses
 import numbers
 import os
 from collections.abc import Callable
@@ -45,14 +46,18 @@ class ComposeResult:
     redone: str = ""  # what was composed afresh, or what an edit reused and redid
     replayed: dict[str, tuple[int, int]] = field(default_factory=dict)  # edited: frames
     start: float = 0.0  # the time code of the first output frame
+    cached: tuple[str, ...] = ()  # the templates whose analysis came from the user's cache
 
     def summary(self, output: str | os.PathLike) -> str:
         """The line compose prints: what it wrote, how long each phase took, what it redid."""
         phases = ", ".join(f"{name} {value:.2f} s" for name, value in self.seconds.items())
+        cached = f"; reused the analysis of {', '.join(self.cached)} from the cache" * bool(
+            self.cached
+        )
         return (
             f"wrote {os.fspath(output)}: {self.instances} instances x {self.frames} frames "
             f"(time codes {self.start:g}-{self.start + self.frames - 1:g}) in {self.layers} "
-            f"layers, {self.bytes_written / 1e6:.1f} MB ({phases}); {self.redone}"
+            f"layers, {self.bytes_written / 1e6:.1f} MB ({phases}); {self.redone}{cached}"
         )
 
 
@@ -70,6 +75,7 @@ def compose_stage(
     overwrite: bool = False,
     scheduler: str | None = None,
     first_answer: Callable[[dict[str, tuple[int, np.ndarray]]], None] | None = None,
+    analysis_cache: bool = True,
 ) -> ComposeResult:
     """Compose the output stage of `file` into `output` (a .usda root over .usdc chunks).
 
@@ -82,8 +88,10 @@ def compose_stage(
     (tcp://HOST:PORT; see cluster.py). `cache` keeps rigs and their projected poses between
     runs in this process. For an edit, `first_answer` is called once planning is done with
     what each replayed instance plays, the quick way (phases.rough_answer: name -> (first
-    frame, world points)), before playback proper and the write."""
+    frame, world points)), before playback proper and the write. analysis_cache=False
+    neither reads nor fills the user's cache of analyses (analysis_cache.py)."""
     request = _request(file, output, frames, seed, workers, fresh, command, overwrite)
+    request = dataclasses.replace(request, analysis_cache=analysis_cache)
     if scheduler is not None:
         check_scheduler(scheduler)
         if workers != 1 or executor is not None:
@@ -144,5 +152,13 @@ def _compose(ctx: RunContext) -> ComposeResult:
     instances = len(ctx.placed.instances)
     start = float(ctx.settled.times[0])
     return ComposeResult(
-        instances, ctx.settled.length, len(jobs) + 1, total, ctx.seconds, redone, spans, start
+        instances,
+        ctx.settled.length,
+        len(jobs) + 1,
+        total,
+        ctx.seconds,
+        redone,
+        spans,
+        start,
+        tuple(sorted(ctx.cached)),
     )

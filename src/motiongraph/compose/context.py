@@ -32,6 +32,7 @@ class Request:
     seed: int | None
     fresh: bool
     command: str
+    analysis_cache: bool = True  # analyses kept across stages (analysis_cache.py)
 
 
 @dataclass(frozen=True)
@@ -79,6 +80,7 @@ class RunContext:
     earlier: EarlierRun | None = None
     distrust: str | None = None  # why an earlier run was not reused (one line), if one was not
     layers: dict[str, MotionGraphLayer] = field(default_factory=dict)
+    cached: frozenset[str] = frozenset()  # templates whose analysis came from the cache
     settled: Settled | None = None
     placed: Placed | None = None
     plans: dict[str, list[GroupPlan]] = field(default_factory=dict)

@@ -74,7 +74,9 @@ def load_earlier(ctx: RunContext) -> tuple[EarlierRun | None, str | None]:
 def analyse(ctx: RunContext) -> None:
     """Each template's analysis: the earlier run's or the stored one while current."""
     known = ctx.earlier.state.analyses if ctx.earlier else None
-    ctx.layers, _ = analyze_templates(ctx.stage, ctx.data, ctx.progress, known)
+    ctx.layers, _, ctx.cached = analyze_templates(
+        ctx.stage, ctx.data, ctx.progress, known, ctx.request.analysis_cache
+    )
 
 
 def settle(ctx: RunContext) -> Settled:

@@ -74,17 +74,8 @@ def save_state(path: str, state: RunState) -> None:
     }
     arrays: dict[str, np.ndarray] = {}
     for t, (template, layer) in enumerate(state.analyses.items()):
-        key = f"a{t}"
-        header["analyses"][template] = {
-            "key": key,
-            "template": layer.template,
-            "data_hash": layer.data_hash,
-            "components": layer.components,
-            "groups": [_scalars(group) for group in layer.groups],
-        }
-        arrays[f"{key}.times"], arrays[f"{key}.labels"] = layer.times, layer.labels
-        for g, group in enumerate(layer.groups):
-            arrays.update(_arrays(f"{key}.{g}", group))
+        header["analyses"][template], entry_arrays = analysis_entry(layer, f"a{t}")
+        arrays.update(entry_arrays)
     for n, (name, record) in enumerate(state.records.items()):
         key = f"r{n}"
         header["records"][name] = {
@@ -101,6 +92,52 @@ def save_state(path: str, state: RunState) -> None:
             arrays.update(_arrays(f"{key}.{g}", plan))
     with atomic_file(path) as temporary:
         _write_npz(temporary, {"header": np.array(json.dumps(header)), **arrays})
+
+
+def analysis_entry(layer: MotionGraphLayer, key: str) -> tuple[dict, dict[str, np.ndarray]]:
+    """A template's analysis as a JSON header entry and arrays named after `key`."""
+    entry = {
+        "key": key,
+        "template": layer.template,
+        "data_hash": layer.data_hash,
+        "components": layer.components,
+        "groups": [_scalars(group) for group in layer.groups],
+    }
+    arrays = {f"{key}.times": layer.times, f"{key}.labels": layer.labels}
+    for g, group in enumerate(layer.groups):
+        arrays.update(_arrays(f"{key}.{g}", group))
+    return entry, arrays
+
+
+def analysis_from(entry: dict, arrays: dict[str, np.ndarray]) -> MotionGraphLayer:
+    """What analysis_entry made, read back."""
+    key = entry["key"]
+    groups = tuple(
+        GroupGraph(**_read(arrays, f"{key}.{g}", GroupGraph), **scalars)
+        for g, scalars in enumerate(entry["groups"])
+    )
+    return MotionGraphLayer(
+        template=entry["template"],
+        data_hash=entry["data_hash"],
+        times=arrays[f"{key}.times"],
+        labels=arrays[f"{key}.labels"],
+        components=entry["components"],
+        groups=groups,
+    )
+
+
+def write_npz(path: str, header: dict, arrays: dict[str, np.ndarray]) -> None:
+    """header (as JSON) and the arrays into path, atomically, the same bytes for the same
+    data."""
+    with atomic_file(path) as temporary:
+        _write_npz(temporary, {"header": np.array(json.dumps(header)), **arrays})
+
+
+def read_npz(path: str) -> tuple[dict, dict[str, np.ndarray]]:
+    """What write_npz wrote (OSError, ValueError, KeyError or zipfile.BadZipFile else)."""
+    with np.load(path, allow_pickle=False) as data:
+        header = json.loads(str(data["header"]))
+        return header, {key: data[key] for key in data.files if key != "header"}
 
 
 # Every member's zip date: np.savez stamps the time of writing, and the same run must give
@@ -124,32 +161,18 @@ def load_state(path: str) -> RunState | None:
     if not os.path.isfile(path):
         return None
     try:
-        with np.load(path, allow_pickle=False) as data:
-            header = json.loads(str(data["header"]))
-            if header.get("version") != STATE_VERSION:
-                return None
-            arrays = {key: data[key] for key in data.files if key != "header"}
+        header, arrays = read_npz(path)
+        if header.get("version") != STATE_VERSION:
+            return None
         return _state(header, arrays)
     except (OSError, ValueError, KeyError, TypeError, zipfile.BadZipFile):
         return None
 
 
 def _state(header: dict, arrays: dict[str, np.ndarray]) -> RunState:
-    analyses = {}
-    for template, entry in header["analyses"].items():
-        key = entry["key"]
-        groups = tuple(
-            GroupGraph(**_read(arrays, f"{key}.{g}", GroupGraph), **scalars)
-            for g, scalars in enumerate(entry["groups"])
-        )
-        analyses[template] = MotionGraphLayer(
-            template=entry["template"],
-            data_hash=entry["data_hash"],
-            times=arrays[f"{key}.times"],
-            labels=arrays[f"{key}.labels"],
-            components=entry["components"],
-            groups=groups,
-        )
+    analyses = {
+        template: analysis_from(entry, arrays) for template, entry in header["analyses"].items()
+    }
     records = {}
     for name, entry in header["records"].items():
         key = entry["key"]
