@@ -188,7 +188,7 @@ def test_neighbours_in_different_chunks_play_different_frames(on_cluster, sheets
     shares = straddling_overlaps(out)
     assert len(shares) > 100 and max(shares) == 0.0
 
-    def per_chunk(layer, template, members, settings, earlier):
+    def per_chunk(layer, template, members, settings, earlier, progress=None):
         order = sorted(range(len(members)), key=lambda n: members[n].name)
         plans = [None] * len(members)
         for start in range(0, len(order), CHUNK_INSTANCES):

@@ -240,3 +240,12 @@ def test_repetition_counts_each_groups_own_replays_by_its_moving_vertices(two_gr
                 replayed[window] = True
     assert row["repetition"] == pytest.approx(weights[big] * replayed.mean())
     assert row["repetition"] > 0.2 and row["wholeReplays"] == 0.0
+
+
+def test_evaluate_says_each_template_done_and_only_on_a_terminal(out, capfd):
+    said = []
+    evaluate(out, progress=said.append)
+    assert said[0] == f"evaluating {out}: reading it"
+    assert said[-1].startswith("evaluated 1/1 templates (/Templates/Sheet, ")
+    assert main(["evaluate", str(out)]) == 0
+    assert capfd.readouterr().err == ""  # not a terminal: the report alone

@@ -111,3 +111,12 @@ def test_report_in_chromium(made, chromium, tmp_path):
         if ("Uncaught" in line or "ERROR:CONSOLE" in line) and file.name in line
     ]
     assert not errors, errors
+
+
+def test_report_says_each_part_done(composed_sheet, tmp_path):
+    said = []
+    report(composed_sheet / "out.usda", tmp_path / "report.html", progress=said.append)
+    parts = [line.split(":")[0] for line in said if line.startswith("report ")]
+    assert parts == ["report of " + str(composed_sheet / "out.usda")] + [
+        f"report {k}/4" for k in range(1, 5)
+    ]

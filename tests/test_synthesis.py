@@ -692,7 +692,7 @@ def test_replays_a_border_keeps_are_repaired_within_the_rate(sample_stage, monke
     repaired = plan_template(layer, tpl, insts, settings)
     assert max(_rate(repaired, fps, insts[0].constraint.shape[0])) <= 40.0
     with monkeypatch.context() as patch:
-        patch.setattr(synthesize, "_repair_replays", lambda *args: args[-1])
+        patch.setattr(synthesize, "_repair_replays", lambda planning, earlier, plans, *_: plans)
         unrepaired = plan_template(layer, tpl, insts, settings)
     assert replayed(repaired) < replayed(unrepaired)
     assert replayed(unrepaired) > 0.01

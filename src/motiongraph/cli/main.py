@@ -17,12 +17,13 @@ from motiongraph.core.errors import MotionGraphError, MotionGraphWarning
 COUNTED = re.compile(r"^(?P<label>.*?)\(?(?P<done>\d+)/(?P<total>\d+)\)?(?P<rest>.*)$")
 
 
-def _progress(quiet: bool):
+def _progress(quiet: bool, terminal_only: bool = False):
     """Progress on stderr: on a terminal, counted steps ("... 3/16 ...") redraw one bar line;
-    elsewhere (logs, CI) every message is a line of its own."""
-    if quiet:
-        return lambda message: None
+    elsewhere (logs, CI) every message is a line of its own, or none with terminal_only
+    (for commands whose output is their report)."""
     terminal = sys.stderr.isatty()
+    if quiet or (terminal_only and not terminal):
+        return lambda message: None
     state = {"bar": False}
 
     def show(message: str) -> None:
@@ -253,13 +254,14 @@ def compose_command(
 @cli.command("evaluate")
 @click.argument("output", type=click.Path(dir_okay=False))
 @AS_JSON
-def evaluate_command(output: str, as_json: bool) -> None:
+@QUIET
+def evaluate_command(output: str, as_json: bool, quiet: bool) -> None:
     """Measure OUTPUT, a stage made by `motiongraph compose`, per template and overall:
     pops, cracks, constraint error, transitions, coverage, neighbour overlap and
     self-repetition, beside a loop from a random offset and a one-group motion graph."""
     from motiongraph.measure.evaluate import evaluate, format_table
 
-    report = evaluate(output)
+    report = evaluate(output, progress=_progress(quiet, terminal_only=True))
     click.echo(json.dumps(report, indent=2) if as_json else format_table(report))
 
 
@@ -332,13 +334,14 @@ def preview_command(
 @cli.command("report")
 @click.argument("output", type=click.Path(dir_okay=False))
 @_written("file", "The HTML page to write (self-contained: images embedded).")
-def report_command(output: str, file: str) -> None:
+@QUIET
+def report_command(output: str, file: str, quiet: bool) -> None:
     """Write one self-contained HTML page about OUTPUT, a stage made by `motiongraph
     compose`: vertex groups, cost matrices, source frames and constraints of a few
     instances, the evaluate table and preview frames."""
     from motiongraph.viz.report import report
 
-    result = report(output, file)
+    result = report(output, file, progress=_progress(quiet, terminal_only=True))
     click.echo(
         f"wrote {file}: {result['templates']} templates, {result['groups']} vertex groups, "
         f"{result['images']} images, {result['bytes'] / 1e6:.1f} MB "

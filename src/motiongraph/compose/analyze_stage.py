@@ -14,7 +14,7 @@ from motiongraph.analysis import MotionGraphLayer, analyze, data_hash
 from motiongraph.analysis.honoured import unhonoured
 from motiongraph.compose import analysis_cache
 from motiongraph.core.errors import ContractError, MotionGraphWarning
-from motiongraph.core.stage_data import StageData
+from motiongraph.core.stage_data import StageData, Template
 from motiongraph.usd.analysis_layer import read_analysis, write_analysis_layer
 from motiongraph.usd.files import check_output_path, check_replaceable
 from motiongraph.usd.read import open_stage, read_stage
@@ -91,16 +91,30 @@ def analyze_templates(
             progress(f"{path}: analysis {where}, reused")
         else:
             began = time.perf_counter()
-            layers[path] = analyze(template)
+            layers[path] = analysis_of(template, use_cache=use_cache)
             progress(
                 f"{path}: {template.vertex_count} vertices x {template.frame_count} frames -> "
                 f"{_groups(layers[path].group_count)} in {time.perf_counter() - began:.2f} s"
             )
-            if use_cache:
-                analysis_cache.store(layers[path])
         for line in unhonoured(template, layers[path]):
             warnings.warn(line, MotionGraphWarning, stacklevel=2)
     return layers, frozenset(reused), frozenset(cached)
+
+
+def analysis_of(
+    template: Template, known: MotionGraphLayer | None = None, use_cache: bool = True
+) -> MotionGraphLayer:
+    """The template's analysis: `known` while it is current, else the cache's, else made
+    (and cached)."""
+    current = data_hash(template)
+    if known is not None and known.data_hash == current:
+        return known
+    found = analysis_cache.load(template.path, current) if use_cache else None
+    if found is None:
+        found = analyze(template)
+        if use_cache:
+            analysis_cache.store(found)
+    return found
 
 
 def _groups(count: int) -> str:

@@ -174,7 +174,7 @@ def rough_answer(ctx: RunContext) -> dict[str, tuple[int, np.ndarray]]:
 def _plan_tasks(ctx: RunContext, tasks: list[tuple]):
     executor = ctx.workers.executor
     if executor is None or len(tasks) <= 1:
-        yield from (plan_template(*task) for task in tasks)
+        yield from (plan_template(*task, progress=ctx.progress) for task in tasks)
         return
     yield from executor.map(plan_task, tasks)
 

@@ -53,12 +53,14 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial import cKDTree
 
-from motiongraph.analysis import analyze
+from motiongraph.compose.analyze_stage import analysis_of
 from motiongraph.core import metrics
 from motiongraph.core.errors import ContractError
 from motiongraph.core.hashing import inputs_hash
@@ -166,20 +168,27 @@ def read_output(output: str | os.PathLike) -> ComposeOutput:
     )
 
 
-def evaluate(output: str | os.PathLike | ComposeOutput) -> dict:
+def evaluate(
+    output: str | os.PathLike | ComposeOutput, progress: Callable[[str], None] = lambda m: None
+) -> dict:
     """A JSON-ready report of the output's figures per template and overall, with the same
     figures for the loop and one-group baselines, and notes where the method is not better.
-    `output` is a compose output's file, or one read_output has read already."""
+    `output` is a compose output's file, or one read_output has read already. `progress`
+    is told each template done, with an estimate of the time left."""
+    began = time.perf_counter()
+    if not isinstance(output, ComposeOutput):
+        progress(f"evaluating {os.fspath(output)}: reading it")
     out = output if isinstance(output, ComposeOutput) else read_output(output)
     fps = out.data.time_codes_per_second
     rng = np.random.default_rng(out.settings.seed)
     templates, everyone = [], {variant: [] for variant in VARIANTS}
+    used = [path for path in out.data.templates if any(i.template == path for i in out.instances)]
     for path, template in out.data.templates.items():
         members = [inst for inst in out.instances if inst.template == path]
         if not members:
             continue
         offsets = rng.integers(0, template.frame_count, size=len(members))
-        layer = analyze(template)  # as compose made it: the groups' vertices
+        layer = analysis_of(template)  # as compose made it: the groups' vertices
         weights = metrics.group_weights(template.points, layer.labels, layer.group_count)
         whole = metrics.group_weights(template.points, np.zeros_like(layer.labels), 1)
         played = {
@@ -211,6 +220,7 @@ def evaluate(output: str | os.PathLike | ComposeOutput) -> dict:
             for n, inst in enumerate(members)
         ]
         templates.append(entry)
+        _said_done(progress, len(templates), used, path, began)
     overall = {"instances": len(out.instances)}
     overall.update({variant: _overall(everyone[variant]) for variant in VARIANTS})
     report = {
@@ -228,6 +238,13 @@ def evaluate(output: str | os.PathLike | ComposeOutput) -> dict:
     }
     report["notes"] = _notes(report)
     return report
+
+
+def _said_done(progress, done: int, used: list[str], path: str, began: float) -> None:
+    seconds = time.perf_counter() - began
+    left = seconds / done * (len(used) - done)
+    about = f"; about {left:.0f} s left" if done < len(used) else ""
+    progress(f"evaluated {done}/{len(used)} templates ({path}, {seconds:.1f} s{about})")
 
 
 # ---------------------------------------------------------------------------- variants
@@ -288,7 +305,7 @@ def _one_group(
     template: Template, members: list[Instance], settings: Settings, whole: np.ndarray
 ) -> list[Played]:
     single = dataclasses.replace(template, vertex_groups=1)
-    layer = analyze(single)
+    layer = analysis_of(single)
     plans = plan_template(layer, single, members, settings)
     shared = rig(single, layer)
     runs = []

@@ -32,6 +32,8 @@ number of workers, or on how many tries a group's rate takes.
 from __future__ import annotations
 
 import dataclasses
+import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property, partial
 
@@ -75,8 +77,10 @@ def plan_template(
     instances: list[Instance],
     settings: Settings,
     earlier: list[Earlier | None] | None = None,
+    progress: Callable[[str], None] | None = None,
 ) -> list[list[GroupPlan]]:
-    """Plans for every instance (outer list, in order) and group (inner list).
+    """Plans for every instance (outer list, in order) and group (inner list); `progress`,
+    when given, is told each group planned.
 
     Groups are planned in order; each later group also pays for playing frames whose pose
     at its border with an earlier group differs from what that group plays there, so the
@@ -92,7 +96,12 @@ def plan_template(
     # plans do not depend on the order instances come in.
     order = sorted(range(len(instances)), key=lambda n: instances[n].name)
     planned = _plan_by_name(
-        layer, template, [instances[n] for n in order], settings, [earlier[n] for n in order]
+        layer,
+        template,
+        [instances[n] for n in order],
+        settings,
+        [earlier[n] for n in order],
+        progress or (lambda message: None),
     )
     plans: list[list[GroupPlan]] = [[] for _ in instances]
     for n, plan in zip(order, planned, strict=True):
@@ -153,16 +162,19 @@ def _coupled(borders, groups: int) -> list[bool]:
     ]
 
 
-def _plan_by_name(layer, template, instances, settings, earlier) -> list[list[GroupPlan]]:
+def _plan_by_name(layer, template, instances, settings, earlier, progress) -> list[list[GroupPlan]]:
     """plan_template, for instances in name order."""
     shared = planning(layer, template, instances, settings)
-    plans = _plan_groups(shared, earlier)
+    began = time.perf_counter()
+    plans = _plan_groups(shared, earlier, progress, began)
     if layer.group_count < 2:
         return plans
-    return _repair_replays(shared, earlier, plans)
+    return _repair_replays(shared, earlier, plans, progress, began)
 
 
-def _repair_replays(planning: Planning, earlier, plans) -> list[list[GroupPlan]]:
+def _repair_replays(
+    planning: Planning, earlier, plans, progress, began: float
+) -> list[list[GroupPlan]]:
     """Where a group's border holds it to the groups planned before it too tightly to break
     the replays of its own frames, those frames are re-solved as an edit of every group,
     with transitions repair_dearer times dearer, since the rate has little room for the
@@ -190,7 +202,8 @@ def _repair_replays(planning: Planning, earlier, plans) -> list[list[GroupPlan]]
         Earlier([dataclasses.replace(p, dearer=p.dearer * factor) for p in groups], mask)
         for groups, mask in zip(plans, replayed, strict=True)
     ]
-    repaired = _plan_groups(planning, repair)
+    progress(f"{planning.template.path}: repairing replays")
+    repaired = _plan_groups(planning, repair, progress, began)
     repaired = [  # an edit later re-solves with the costs the rate asked for
         [dataclasses.replace(p, dearer=old.dearer) for p, old in zip(new, groups, strict=True)]
         if not (_moved(new, groups) & ~anew).any()
@@ -221,9 +234,11 @@ def _moved(plans: list[GroupPlan], others: list[GroupPlan]) -> np.ndarray:
     return np.any([p.frames != o.frames for p, o in zip(plans, others, strict=True)], axis=0)
 
 
-def _plan_groups(planning: Planning, earlier) -> list[list[GroupPlan]]:
+def _plan_groups(
+    planning: Planning, earlier, progress=lambda message: None, began: float = 0.0
+) -> list[list[GroupPlan]]:
     """Every group's plans, in group order (each later group follows its borders with the
-    ones before it)."""
+    ones before it); progress is told each one done."""
     count, length = planning.constraint.shape[:2]
     earlier = earlier or [None] * count
     changed = np.stack(
@@ -240,6 +255,11 @@ def _plan_groups(planning: Planning, earlier) -> list[list[GroupPlan]]:
         plans, active = plan_group(task, active)
         walks.append(np.stack([plan.frames for plan in plans]))
         per_group.append(plans)
+        groups, seconds = planning.layer.group_count, time.perf_counter() - began
+        progress(
+            f"{planning.template.path}: groups {g + 1}/{groups} planned ({count} instances, "
+            f"{seconds:.1f} s)"
+        )
     return [list(groups) for groups in zip(*per_group, strict=True)]
 
 

@@ -19,11 +19,13 @@ import html
 import io
 import os
 import time
+from collections.abc import Callable
 
 import numpy as np
 
-from motiongraph.analysis import MotionGraphLayer, analyze, data_hash
+from motiongraph.analysis import MotionGraphLayer
 from motiongraph.analysis.transitions import cost_matrix
+from motiongraph.compose.analyze_stage import analysis_of
 from motiongraph.compose.run_state import STATE_NAME, load_state
 from motiongraph.core.atomic import atomic_file
 from motiongraph.core.errors import ParameterError
@@ -85,25 +87,34 @@ SCRIPT = (
 )
 
 
-def report(output: str | os.PathLike, file: str | os.PathLike) -> dict:
+def report(
+    output: str | os.PathLike,
+    file: str | os.PathLike,
+    progress: Callable[[str], None] = lambda message: None,
+) -> dict:
     """Write the HTML report of `output` (a compose output) to `file` (.html). Returns a
     JSON-ready summary: file, output, templates, groups, instances (plotted), images,
-    bytes and seconds."""
+    bytes and seconds. `progress` is told each part done."""
     clock = time.perf_counter()
     pillow_image("report")  # fail early without Pillow
     file = os.fspath(file)
     if os.path.splitext(file)[1].lower() not in (".html", ".htm"):
         raise ParameterError(f"{file}: report writes an .html file")
+    progress(f"report of {os.fspath(output)}: reading it")
     out = read_output(output)  # read once: evaluate and every section use it
     layers = _analyses(out)
-    sections = (  # each (html lines, images)
-        _template_sections(out, layers),
-        _instance_sections(out),
-        (["<h2>Evaluation</h2>", _evaluation(evaluate(out))], 0),
-        _preview_section(out),
+    parts = (  # each makes (html lines, images)
+        ("templates", lambda: _template_sections(out, layers)),
+        ("instances", lambda: _instance_sections(out)),
+        ("evaluation", lambda: (["<h2>Evaluation</h2>", _evaluation(evaluate(out))], 0)),
+        ("preview", lambda: _preview_section(out)),
     )
+    made = []
+    for done, (name, make) in enumerate(parts, start=1):
+        made.append(make())
+        progress(f"report {done}/{len(parts)}: {name} done ({time.perf_counter() - clock:.1f} s)")
     page = _header(out)
-    for lines, _ in sections:
+    for lines, _ in made:
         page += lines
     page += [f"<script>{SCRIPT}</script>", "</body></html>"]
     text = "\n".join(page) + "\n"
@@ -114,7 +125,7 @@ def report(output: str | os.PathLike, file: str | os.PathLike) -> dict:
         "templates": len(out.data.templates),
         "groups": sum(layer.group_count for layer in layers.values()),
         "instances": min(len(out.instances), MAX_INSTANCES),
-        "images": sum(images for _, images in sections),
+        "images": sum(images for _, images in made),
         "bytes": len(text.encode()),
         "seconds": time.perf_counter() - clock,
     }
@@ -135,15 +146,13 @@ def _header(out) -> list[str]:
 
 def _analyses(out) -> dict[str, MotionGraphLayer]:
     """Each template's analysis as the run stored it (its state.npz) while it is current
-    for the template, else made again."""
+    for the template, else the cache's, else made again."""
     folder = earlier_run(out.file)
     state = load_state(os.path.join(folder, STATE_NAME)) if folder else None
     stored = state.analyses if state else {}
     analyses = {}
     for path, template in out.data.templates.items():
-        known = stored.get(path)
-        current = known is not None and known.data_hash == data_hash(template)
-        analyses[path] = known if current else analyze(template)
+        analyses[path] = analysis_of(template, stored.get(path))
     return analyses
 
 
