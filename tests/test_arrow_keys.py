@@ -207,3 +207,16 @@ def test_the_edited_layer_composes(scene, tmp_path):
     assert recorded["motiongraph:input"] == str(layer)
     (arrow,) = read_stage(layer).arrows
     assert list(arrow.forces.times) == [1, 12, 50]
+
+
+def test_an_edit_layer_is_the_stage_of_a_later_edit(scene, capfd):
+    stage_file, layer, run = scene
+    assert run("set", WIND, "--time", "10", "--force", "0.1", "0", "0") == 0
+    edits = ["arrow", "set", str(layer), WIND, "-o", str(layer)]
+    assert main([*edits, "--time", "20", "--force", "0", "0.2", "0"]) == 0
+    assert sorted(keys(layer, WIND, "motionGraph:force")) == [1.0, 10.0, 20.0, 50.0]
+    capfd.readouterr()
+    # An input stage is still written only with --in-place.
+    args = ["arrow", "set", str(stage_file), WIND, "-o", str(stage_file), "--radius", "1"]
+    assert main(args) == 1
+    assert "is STAGE itself" in capfd.readouterr().err

@@ -564,3 +564,13 @@ def test_samples_a_reference_offset_moves_off_whole_frames_say_so(tmp_path, capf
         message
     )
     assert "through a reference or payload with offset 0.5 and scale 1" in message
+
+
+def test_a_syntax_error_names_its_line_not_the_parser(tmp_path, capfd):
+    file = make_stage(tmp_path, frames=30)
+    file.write_text(file.read_text().replace("def ", "dfe ", 1))
+    assert main(["validate", str(file)]) == 1
+    said = capfd.readouterr()
+    text = said.out + said.err
+    assert "a syntax error at line " in text and ", near 'dfe " in text
+    assert "pxrInternal" not in text and "pegtl" not in text.lower()

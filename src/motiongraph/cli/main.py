@@ -148,7 +148,11 @@ def validate_command(stage: str, as_json: bool) -> None:
 
 @cli.command("compose")
 @click.argument("stage", type=click.Path(dir_okay=False))
-@_written("output", "The root layer to write (.usda); chunk layers go in OUTPUT.motiongraph/.")
+@_written(
+    "output",
+    "The root layer to write: .usda is text (.usdc and .usd write binary crate); chunk "
+    "layers go in OUTPUT.motiongraph/.",
+)
 # --frames and --seed are checked by compose_stage: a bad value is one line and exit 1.
 @click.option(
     "--frames",

@@ -24,6 +24,7 @@ from motiongraph.usd.read import LENGTH_TOLERANCE, open_stage
 from motiongraph.usd.tokens import ARROW_TYPE, FORCE, RADIUS
 
 TRANSLATE = "xformOp:translate"
+EDIT_LAYER = "motiongraph:editLayer"  # customLayerData of the layers made here
 
 
 Vector = tuple[float, float, float]
@@ -161,6 +162,8 @@ def _edit_stage(stage_file: str, layer_file: str, in_place: bool) -> Usd.Stage:
         raise StageFileError(f"{stage_file}: no such file")
     check_usd_name(layer_file)
     is_stage = os.path.exists(layer_file) and _same_file(layer_file, stage_file)
+    if is_stage and not in_place and _is_edit_layer(layer_file):
+        return open_stage(layer_file)  # a later edit of an edit layer, given as its STAGE
     if is_stage and not in_place:
         raise ParameterError(
             f"-o {layer_file}: is STAGE itself; pass --in-place to edit it, or name a new "
@@ -191,8 +194,18 @@ def _new_layer_stage(input_stage: Usd.Stage, layer_file: str) -> Usd.Stage:
     source = input_stage.GetRootLayer()
     layer = Sdf.Layer.New(file_format, os.path.abspath(layer_file))
     copy_stage_metadata(input_stage, layer)
+    layer.customLayerData = {EDIT_LAYER: True}
     layer.subLayerPaths.append(relative_path(source.realPath, layer_file))
     return Usd.Stage.Open(layer)
+
+
+def _is_edit_layer(file: str) -> bool:
+    """Whether the file is an edit layer these commands made (not an input stage)."""
+    try:
+        header = Sdf.Layer.OpenAsAnonymous(file, metadataOnly=True)
+    except Exception:  # unreadable: opening it as a stage says why, in one line
+        return False
+    return bool(header is not None and (header.customLayerData or {}).get(EDIT_LAYER))
 
 
 def _same_file(a: str, b: str) -> bool:

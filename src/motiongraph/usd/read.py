@@ -624,9 +624,17 @@ def _kind(prim: Usd.Prim) -> str:
     return f"a prim of type {prim.GetTypeName()}" if prim.GetTypeName() else "a typeless prim"
 
 
+_PARSE_ERROR = re.compile(r":(\d+):(\d+): parse error matching \S+ at '(.*?)'(?: in <|$)")
+
+
 def _first_line(error: object) -> str:
-    """The message of a USD error without its C++ function, file and line."""
+    """The message of a USD error without its C++ function, file and line; a syntax error
+    in a text layer as its line, column and text (not the parser's internal names)."""
     text = str(error).strip()
+    syntax = _PARSE_ERROR.search(text)
+    if syntax:
+        line, column, near = syntax.groups()
+        return f"a syntax error at line {line}, column {column}, near {near[:40]!r}"
     found = re.search(r" in file \S+ : '(.*?)'\s*$", text.splitlines()[0] if text else "")
     if found:
         return found.group(1)
