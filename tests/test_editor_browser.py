@@ -49,11 +49,19 @@ def _changed(a: np.ndarray, b: np.ndarray) -> int:
     return int((np.abs(a - b).max(axis=2) > 24).sum())
 
 
+def _still(page) -> np.ndarray | None:
+    """The view, once two screenshots half a second apart agree (software WebGL is slow to
+    catch up under load); else None."""
+    first = _pixels(page)
+    time.sleep(0.5)
+    return first if _changed(first, _pixels(page)) == 0 else None
+
+
 def _wait(condition, what: str, timeout: float = 180.0):
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         found = condition()
-        if found:
+        if isinstance(found, np.ndarray) or found:
             return found
         time.sleep(0.25)
     raise AssertionError(f"timed out waiting for {what}")
@@ -127,10 +135,7 @@ def test_the_editor_plays_the_field_and_keys_a_drawn_arrow(editor, chromium):
 
         page.get_by_role("button", name="Pause").click()
         page.get_by_label("Show arrows and paths").uncheck()
-        time.sleep(1.0)
-        before = _pixels(page)
-        time.sleep(0.5)
-        assert _changed(before, _pixels(page)) == 0  # paused: a still frame
+        before = _wait(lambda: _still(page), "a still frame once paused", 30.0)
         page.get_by_label("Show arrows and paths").check()
         time.sleep(0.5)
 
@@ -151,8 +156,8 @@ def test_the_editor_plays_the_field_and_keys_a_drawn_arrow(editor, chromium):
             "the recompose",
         )
         page.get_by_label("Show arrows and paths").uncheck()
-        time.sleep(1.5)
-        assert _changed(before, _pixels(page)) > 100  # the same frame, answering the arrow
+        after = _wait(lambda: _still(page), "a still frame after the edit", 30.0)
+        assert _changed(before, after) > 100  # the same frame, answering the arrow
 
         page.get_by_role("button", name="Undo").click()
         _wait(lambda: not _arrows(layer), "undo to take the arrow out of the layer")

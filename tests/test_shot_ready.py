@@ -618,3 +618,32 @@ def test_the_cache_keeps_to_its_bound_dropping_the_least_recently_used(
     assert kept.exists() and not old.exists()
     kept.write_bytes(b"not an npz")  # a broken entry is recomputed, not an error
     assert compose_stage(stage, tmp_path / "again.usda").cached == ()
+
+
+@pytest.mark.parametrize(
+    "sample, up, meters, said",
+    [
+        ("flag_field", "Z", 1.0, "upAxis 'Y', and the stage is upAxis 'Z'"),
+        ("meadow", "Z", 1.0, "metersPerUnit 0.01, and the stage is metersPerUnit 1"),
+        ("meadow", "Y", 0.01, "upAxis 'Z', and the stage is upAxis 'Y'"),
+    ],
+)
+def test_an_asset_in_other_axes_or_units_is_one_line_naming_both(
+    sample_stage, tmp_path, capfd, sample, up, meters, said
+):
+    """Its points would be used as authored: flags flat on the ground, plants a hundredth
+    of their size. Until compose converts them, it refuses, and validate agrees."""
+    source = Usd.Stage.Open(str(sample_stage(sample)))
+    stage = Usd.Stage.CreateNew(str(tmp_path / "shot.usda"))
+    UsdGeom.SetStageUpAxis(stage, up)
+    UsdGeom.SetStageMetersPerUnit(stage, meters)
+    stage.SetTimeCodesPerSecond(source.GetTimeCodesPerSecond())
+    templates = stage.DefinePrim("/Templates")
+    assets = sample_stage(sample).parent / "templates.usdc"
+    templates.GetReferences().AddReference(str(assets), "/Templates")
+    stage.GetRootLayer().Save()
+    assert main(["validate", str(tmp_path / "shot.usda")]) == 1
+    assert said in capfd.readouterr().out
+    assert main(["compose", str(tmp_path / "shot.usda"), "-o", str(tmp_path / "out.usda")]) == 1
+    err = capfd.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and said in err[0] and "templates.usdc" in err[0]

@@ -266,6 +266,7 @@ def check_prim(prim: Usd.Prim) -> list[Problem]:
         if kind == TEMPLATE_API and prim.IsA(UsdGeom.PointBased):
             problems += _check_geometry(prim, TEMPLATE_GEOMETRY + PER_POINT, sampled=True)
             problems += check_transforms(prim, [Usd.TimeCode.EarliestTime()])
+            problems += _check_asset_units(prim)
         if kind == ARROW_TYPE:
             problems += check_transforms(prim)
         if kind == PATH_TYPE:
@@ -527,6 +528,57 @@ def _vector(vector: np.ndarray) -> str:
 
 
 # ---------------------------------------------------------------------------- transforms
+
+
+def _check_asset_units(prim: Usd.Prim) -> list[Problem]:
+    """A template's points are used as authored, in the stage's axes and units: the layer
+    they come from (a referenced asset) must not author another upAxis or metersPerUnit.
+    (Converting them is not done yet; a silent mismatch lays flags flat or shrinks plants
+    a hundredfold.)"""
+    points = prim.GetAttribute("points")
+    layer = (
+        next(
+            (
+                spec.layer
+                for spec in points.GetPropertyStack()
+                if spec.layer.GetNumTimeSamplesForPath(spec.path)
+            ),
+            None,
+        )
+        if points
+        else None
+    )
+    stage = prim.GetStage()
+    if layer is None or layer == stage.GetRootLayer():
+        return []
+    name = layer.realPath or layer.identifier
+    problems = []
+    info = layer.pseudoRoot
+    up = str(UsdGeom.GetStageUpAxis(stage))
+    if info.HasInfo("upAxis") and str(info.GetInfo("upAxis")) != up:
+        problems.append(
+            Problem(
+                str(prim.GetPath()),
+                "points",
+                f"come from {name}, which is upAxis {str(info.GetInfo('upAxis'))!r}, and the "
+                f"stage is upAxis {up!r}; export the asset {up}-up, or author the stage "
+                f"{str(info.GetInfo('upAxis'))}-up",
+            )
+        )
+    meters = float(UsdGeom.GetStageMetersPerUnit(stage))
+    if info.HasInfo("metersPerUnit"):
+        theirs = float(info.GetInfo("metersPerUnit"))
+        if not math.isclose(theirs, meters, rel_tol=1e-6):
+            problems.append(
+                Problem(
+                    str(prim.GetPath()),
+                    "points",
+                    f"come from {name}, which is metersPerUnit {theirs:g}, and the stage is "
+                    f"metersPerUnit {meters:g}; export the asset in the stage's unit (its "
+                    f"points x {theirs / meters:g}), or author the stage in the asset's",
+                )
+            )
+    return problems
 
 
 def check_transforms(
