@@ -647,3 +647,19 @@ def test_an_asset_in_other_axes_or_units_is_one_line_naming_both(
     assert main(["compose", str(tmp_path / "shot.usda"), "-o", str(tmp_path / "out.usda")]) == 1
     err = capfd.readouterr().err.strip().splitlines()
     assert len(err) == 1 and said in err[0] and "templates.usdc" in err[0]
+
+
+def test_a_shot_at_an_offset_previews_and_evaluates_in_its_own_time(crowd, capsys):
+    folder, out = crowd
+    shot = folder / "shot_offset.usda"
+    layer = Sdf.Layer.CreateNew(str(shot))
+    layer.subLayerPaths.append("./crowd.usda")
+    layer.subLayerOffsets[0] = Sdf.LayerOffset(100.0)
+    layer.Save()
+    assert main(["preview", str(shot), "-o", str(folder / "at_112.png"), "--frame", "112"]) == 0
+    assert main(["preview", str(out), "-o", str(folder / "at_12.png"), "--frame", "12"]) == 0
+    through, direct = (np.asarray(Image.open(folder / f)) for f in ("at_112.png", "at_12.png"))
+    assert np.array_equal(through, direct)
+    assert main(["preview", str(shot), "-o", str(folder / "x.png"), "--frame", "12"]) == 1
+    assert "101..124" in capsys.readouterr().err  # the shot's own range
+    assert evaluate(shot)["templates"] == evaluate(out)["templates"]

@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 
 import numpy as np
+from pxr import Sdf
 
 from motiongraph.core.errors import ContractError, StageFileError
 from motiongraph.usd.read import open_stage
@@ -42,9 +43,11 @@ class OutputStage:
                 "a layer that sublayers one"
             )
         self.input_file = root.ComputeAbsolutePath(root.subLayerPaths[-1])
-        # The output's frame range (a shot layer over it may author its own, or none).
+        # The output's frame range (a shot layer over it may author its own, or none), and
+        # how the shot's layer stack maps output time to its own (a sublayer offset).
         self.start = float(root.startTimeCode)
         self.end = float(root.endTimeCode)
+        self.offset, self.scale = _offset_to(self._stage.GetRootLayer(), root) or (0.0, 1.0)
         self.instance_names = frozenset(prim.GetName() for prim in scope.GetChildren())
         inputs = open_stage(self.input_file)  # held while its layers are read
         self.input_files = [layer.realPath for layer in inputs.GetUsedLayers()]
@@ -53,6 +56,10 @@ class OutputStage:
     def stage(self):
         """The output stage itself, for other readers in motiongraph.usd."""
         return self._stage
+
+    def stage_time(self, t: float) -> float:
+        """Output time t as the time of the stage read (a shot's, through its offset)."""
+        return self.offset + self.scale * float(t)
 
     def samples(self, name: str, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """An instance's points (L, V, 3) and source frames (L, G) at the output times."""
@@ -64,10 +71,26 @@ class OutputStage:
                 f"{'points' if not points else SOURCE_FRAMES}; it must be an output of "
                 "`motiongraph compose`"
             )
+        at = [self.stage_time(t) for t in times]
         return (
-            np.stack([np.asarray(points.Get(t), dtype=np.float32) for t in times]),
-            np.stack([np.asarray(source.Get(t), dtype=np.int64) for t in times]),
+            np.stack([np.asarray(points.Get(t), dtype=np.float32) for t in at]),
+            np.stack([np.asarray(source.Get(t), dtype=np.int64) for t in at]),
         )
+
+
+def _offset_to(layer, target, seen: frozenset = frozenset()) -> tuple[float, float] | None:
+    """(offset, scale) of the sublayer offsets from `layer` down to `target`, composed:
+    target time t is layer time offset + scale * t; None when target is not below it."""
+    if layer == target:
+        return 0.0, 1.0
+    for path, shift in zip(layer.subLayerPaths, layer.subLayerOffsets, strict=True):
+        child = Sdf.Layer.FindOrOpenRelativeToLayer(layer, path)
+        if child is None or child.identifier in seen:
+            continue
+        found = _offset_to(child, target, seen | {layer.identifier})
+        if found is not None:
+            return shift.offset + shift.scale * found[0], shift.scale * found[1]
+    return None
 
 
 def output_layer(stage, recorded_keys: tuple[str, ...]):

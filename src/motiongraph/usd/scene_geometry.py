@@ -100,7 +100,8 @@ class SceneGeometry:
         self._stage = reader.stage
         stage = self._stage
         self.up_axis = str(UsdGeom.GetStageUpAxis(stage))
-        self.start, self.end = reader.start, reader.end
+        # In the time of the stage read: a shot's, when it sublayers the output at an offset.
+        self.start, self.end = reader.stage_time(reader.start), reader.stage_time(reader.end)
         self.time_codes_per_second = float(stage.GetTimeCodesPerSecond())
         self._scope = stage.GetPrimAtPath(f"{ROOT_PRIM}/{INSTANCES_SCOPE}")
         self._meshes = [
