@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from PIL import Image
-from pxr import Sdf, Usd, UsdGeom
+from pxr import Gf, Sdf, Usd, UsdGeom
 from stages import define_template, instance_prims, make_stage
 
 from motiongraph.analysis import analyze
@@ -663,3 +663,44 @@ def test_a_shot_at_an_offset_previews_and_evaluates_in_its_own_time(crowd, capsy
     assert main(["preview", str(shot), "-o", str(folder / "x.png"), "--frame", "12"]) == 1
     assert "101..124" in capsys.readouterr().err  # the shot's own range
     assert evaluate(shot)["templates"] == evaluate(out)["templates"]
+
+
+def _velocity_misfit(file) -> float:
+    """The largest gap, over instances and frames but the first and last, between an
+    instance's velocities and the central difference of its points, over its top speed."""
+    stage = Usd.Stage.Open(str(file))
+    rate = stage.GetTimeCodesPerSecond()
+    worst = 0.0
+    for prim in instance_prims(stage):
+        times = prim.GetAttribute("points").GetTimeSamples()
+        assert prim.GetAttribute("velocities").GetTimeSamples() == times
+        points = np.array([prim.GetAttribute("points").Get(t) for t in times], np.float64)
+        velocities = np.array([prim.GetAttribute("velocities").Get(t) for t in times])
+        central = (points[2:] - points[:-2]) / 2 * rate
+        top = np.linalg.norm(central, axis=2).max()
+        gap = np.linalg.norm(velocities[1:-1] - central, axis=2).max()
+        worst = max(worst, gap / top)
+    return worst
+
+
+def test_every_instance_has_velocities_that_fit_its_points_after_an_edit_too(tmp_path, capfd):
+    stage_file = make_stage(tmp_path, frames=60)
+    out = tmp_path / "out.usda"
+    compose_stage(stage_file, out)
+    assert _velocity_misfit(out) < 0.01
+    stage = Usd.Stage.Open(str(stage_file))
+    stage.GetPrimAtPath("/World/Wind").GetAttribute("motionGraph:force").Set(
+        Gf.Vec3f(0.1, 0, -0.7), 70
+    )
+    stage.Save()
+    edited = compose_stage(stage_file, out)
+    assert edited.replayed and "re-synthesized" in edited.redone
+    assert _velocity_misfit(out) < 0.01  # the replayed frames and the ones either side
+    # Without them: none, and the change composes afresh.
+    args = ["compose", str(stage_file), "-o", str(out), "--no-velocities"]
+    assert main(args) == 0
+    assert "velocities changed (True -> False)" in capfd.readouterr().out
+    composed = Usd.Stage.Open(str(out))
+    assert not any(
+        p.GetAttribute("velocities").HasAuthoredValue() for p in instance_prims(composed)
+    )

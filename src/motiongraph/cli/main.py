@@ -192,6 +192,12 @@ def validate_command(stage: str, as_json: bool) -> None:
     help="Keep running: recompose (incrementally) after every save of STAGE or of any "
     "layer or asset it uses, one line per run; Ctrl-C stops.",
 )
+@click.option(
+    "--no-velocities",
+    is_flag=True,
+    help="Leave out the instances' velocities (authored by default at every frame, in points "
+    "per second, for renderers' motion blur): smaller chunks.",
+)
 @OVERWRITE
 @NO_CACHE
 @QUIET
@@ -204,6 +210,7 @@ def compose_command(
     scheduler,
     fresh: bool,
     watch: bool,
+    no_velocities: bool,
     overwrite: bool,
     no_cache: bool,
     quiet: bool,
@@ -227,12 +234,20 @@ def compose_command(
             seed=seed,
             workers=workers,
             fresh=fresh,
-            command=_command_line("compose", stage, output, frames=frames, seed=seed),
+            command=_command_line(
+                "compose",
+                stage,
+                output,
+                *(["--no-velocities"] if no_velocities else []),
+                frames=frames,
+                seed=seed,
+            ),
             progress=_progress(quiet),
             cache=cache,
             overwrite=overwrite,
             scheduler=scheduler,
             analysis_cache=not no_cache,
+            velocities=not no_velocities,
         )
         return result.summary(output)
 
@@ -506,11 +521,11 @@ def plugin_path_command() -> None:
     click.echo(str(PLUGIN_DIR))
 
 
-def _command_line(name: str, stage: str, output: str, **options) -> str:
+def _command_line(name: str, stage: str, output: str, *flags: str, **options) -> str:
     """The command as an output records it: what decides the output and nothing else, so
     that -q, --fresh, --watch, --overwrite or --workers leave the same bytes."""
     given = [f"--{key}={value}" for key, value in options.items() if value is not None]
-    return shlex.join(["motiongraph", name, stage, "-o", output, *given])
+    return shlex.join(["motiongraph", name, stage, "-o", output, *given, *flags])
 
 
 def main(argv: list[str] | None = None) -> int:

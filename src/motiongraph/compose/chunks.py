@@ -38,6 +38,7 @@ class Playback:
     times: np.ndarray
     up_axis: str
     time_codes_per_second: float
+    velocities: bool = True  # author each instance's velocities
 
 
 @dataclass(frozen=True)
@@ -141,4 +142,5 @@ def write_job(job: ChunkJob, shared: Playback) -> int:
         time_codes_per_second=shared.time_codes_per_second,
         template_types=shared.template_types,
         copies=job.copies,
+        velocities=shared.velocities,
     )

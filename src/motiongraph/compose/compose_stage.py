@@ -76,6 +76,7 @@ def compose_stage(
     scheduler: str | None = None,
     first_answer: Callable[[dict[str, tuple[int, np.ndarray]]], None] | None = None,
     analysis_cache: bool = True,
+    velocities: bool = True,
 ) -> ComposeResult:
     """Compose the output stage of `file` into `output` (a .usda root over .usdc chunks).
 
@@ -89,9 +90,12 @@ def compose_stage(
     runs in this process. For an edit, `first_answer` is called once planning is done with
     what each replayed instance plays, the quick way (phases.rough_answer: name -> (first
     frame, world points)), before playback proper and the write. analysis_cache=False
-    neither reads nor fills the user's cache of analyses (analysis_cache.py)."""
+    neither reads nor fills the user's cache of analyses (analysis_cache.py);
+    velocities=False leaves out the instances' velocities (their motion blur)."""
     request = _request(file, output, frames, seed, workers, fresh, command, overwrite)
-    request = dataclasses.replace(request, analysis_cache=analysis_cache)
+    request = dataclasses.replace(
+        request, analysis_cache=analysis_cache, velocities=bool(velocities)
+    )
     if scheduler is not None:
         check_scheduler(scheduler)
         if workers != 1 or executor is not None:

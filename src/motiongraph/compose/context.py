@@ -33,6 +33,7 @@ class Request:
     fresh: bool
     command: str
     analysis_cache: bool = True  # analyses kept across stages (analysis_cache.py)
+    velocities: bool = True  # author each instance's velocities (motion blur)
 
 
 @dataclass(frozen=True)

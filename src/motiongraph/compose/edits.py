@@ -48,6 +48,7 @@ GLOBAL_SETTINGS = (
     "timeCodesPerSecond",
     "start",
     "upAxis",
+    "velocities",
 )
 
 

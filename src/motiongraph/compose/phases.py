@@ -104,6 +104,7 @@ def settle(ctx: RunContext) -> Settled:
         "timeCodesPerSecond": settings.fps,
         "start": float(data.start_time_code),
         "upAxis": data.up_axis,
+        "velocities": ctx.request.velocities,
     }
     times = data.start_time_code + np.arange(length, dtype=np.float64)
     return Settled(length, times, settings, used, state)
@@ -202,6 +203,7 @@ def write_output(ctx: RunContext) -> tuple[list[ChunkJob], int]:
         times=settled.times,
         up_axis=data.up_axis,
         time_codes_per_second=data.time_codes_per_second,
+        velocities=ctx.request.velocities,
     )
     earlier = ctx.earlier
     total = 0

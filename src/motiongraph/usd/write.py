@@ -82,6 +82,7 @@ if TYPE_CHECKING:  # plain data classes; only their attributes are used here
 
 ROTATE_OPS = {"Y": "xformOp:rotateY", "Z": "xformOp:rotateZ"}
 TRANSLATE_OP = "xformOp:translate"
+VELOCITIES = "velocities"
 SCALE_OP = "xformOp:scale"
 
 # customLayerData keys (after "motiongraph:") that write_root fills itself.
@@ -120,6 +121,7 @@ def write_chunk(
     time_codes_per_second: float,
     template_types: Mapping[str, str] | None = None,
     copies: Mapping[str, tuple[str, int]] | None = None,
+    velocities: bool = True,
 ) -> int:
     """Write one chunk layer (binary .usdc) holding the prims of `instances`, atomically.
 
@@ -131,9 +133,12 @@ def write_chunk(
     time_codes_per_second must be the input stage's (see the module docstring).
     template_types maps template paths to their prim type names (template_prim_types());
     without it a template with faces is a "Mesh", any other gets its type from the reference.
-    Plain data only, so it runs in a worker process. Returns the size of the file written.
+    With `velocities`, every instance gets `velocities` at every time code (point_velocities:
+    what renderers blur by). Plain data only, so it runs in a worker process. Returns the
+    size of the file written.
     """
     path = os.fspath(path)
+    rate = float(time_codes_per_second) if velocities else None
     times = _check_times(times)
     scope = _check_chunk_arguments(instances, motions, up_axis, root_prim, time_codes_per_second)
     copies = copies or {}
@@ -160,13 +165,23 @@ def write_chunk(
                         first,
                         up_axis,
                         shared,
+                        rate,
                     )
                     continue
                 type_name = (template_types or {}).get(instance.template)
                 if type_name is None:
                     type_name = "Mesh" if template.face_vertex_counts is not None else ""
                 _write_instance(
-                    layer, parent, instance, motion, template, type_name, times, up_axis, shared
+                    layer,
+                    parent,
+                    instance,
+                    motion,
+                    template,
+                    type_name,
+                    times,
+                    up_axis,
+                    shared,
+                    rate,
                 )
     return os.path.getsize(path)
 
@@ -225,9 +240,11 @@ def _patch_instance(
     first: int,
     up_axis: str,
     shared: dict,
+    rate: float | None,
 ) -> None:
     """An instance copied from an earlier chunk, with its motion replaced from frame
-    `first` on and its samples cut to `times` (see write_chunk's copies)."""
+    `first` on and its samples cut to `times` (see write_chunk's copies); with a rate, its
+    velocities where the new points change them (a frame either side of the new ones)."""
     path = scope.AppendChild(instance.name)
     if not earlier.GetPrimAtPath(path) or not Sdf.CopySpec(earlier, path, layer, path):
         raise StageFileError(f"{earlier.identifier}: has no prim {path} to copy")
@@ -241,6 +258,8 @@ def _patch_instance(
         window = stamps[first : first + count]
         properties = spec.properties
         _write_motion(layer, properties.get, window, motion, template, shared)
+        if rate is not None:
+            _patch_velocities(layer, spec, stamps, first, count, rate)
     wanted = set(stamps)
     for attr in spec.attributes:
         samples = layer.ListTimeSamplesForPath(attr.path)
@@ -271,6 +290,7 @@ def _write_instance(
     times: np.ndarray,
     up_axis: str,
     shared: dict,
+    rate: float | None,
 ) -> None:
     _check_instance(instance, motion, template, times.size)
     if not Sdf.Path.IsValidIdentifier(instance.name):
@@ -299,6 +319,30 @@ def _write_instance(
             _attribute(spec, f"{data.name}:indices", _TYPES.IntArray).default = Sdf.ValueBlock()
     attributes[SOURCE_FRAMES] = _attribute(spec, SOURCE_FRAMES, _TYPES.IntArray, custom=True)
     _write_motion(layer, attributes.get, stamps, motion, template, shared)
+    if rate is not None:  # (over the template's own velocities, mixed: these fit the points)
+        attr = attributes.get(VELOCITIES) or _attribute(spec, VELOCITIES, _TYPES.Vector3fArray)
+        values = point_velocities(motion.points, rate)
+        _samples(layer, attr, stamps, values, [None] * len(stamps), shared)
+
+
+def point_velocities(points: np.ndarray, rate: float) -> np.ndarray:
+    """(L, V, 3) points per second of points (L, V, 3) one time code apart: central
+    differences, one-sided at the ends (USD's velocities, which renderers blur by)."""
+    if len(points) < 2:
+        return np.zeros_like(points, dtype=np.float32)
+    return (np.gradient(np.asarray(points, dtype=np.float64), axis=0) * rate).astype(np.float32)
+
+
+def _patch_velocities(layer, spec, stamps: list[float], first: int, count: int, rate: float):
+    """The velocities of output frames [first - 1, first + count]: those the points written
+    at [first, first + count) change, from the points now in the layer either side."""
+    lo, hi = max(0, first - 1), min(len(stamps), first + count + 1)
+    a, b = max(0, lo - 1), min(len(stamps), hi + 1)
+    points = spec.properties["points"].path
+    block = np.stack([np.asarray(layer.QueryTimeSample(points, stamps[k])) for k in range(a, b)])
+    values = point_velocities(block, rate)[lo - a : hi - a]
+    attr = spec.properties.get(VELOCITIES) or _attribute(spec, VELOCITIES, _TYPES.Vector3fArray)
+    _samples(layer, attr, stamps[lo:hi], values, [None] * (hi - lo), {})
 
 
 def _write_motion(layer, attribute, stamps, motion: Motion, template: Template, arrays: dict):
