@@ -704,3 +704,27 @@ def test_every_instance_has_velocities_that_fit_its_points_after_an_edit_too(tmp
     assert not any(
         p.GetAttribute("velocities").HasAuthoredValue() for p in instance_prims(composed)
     )
+
+
+def test_a_shot_that_references_the_output_is_read_under_its_prim(crowd, capsys):
+    folder, out = crowd
+    shot_file = folder / "shot_bg.usda"
+    shot = Usd.Stage.CreateNew(str(shot_file))
+    bg = shot.DefinePrim("/Shot/BG", "Xform")
+    bg.GetReferences().AddReference(Sdf.Reference("./crowd.usda", layerOffset=Sdf.LayerOffset(50)))
+    shot.Save()
+    image = folder / "bg_62.png"
+    plain = ["--no-guides", "--no-scenery"]  # (the input's ground is not referenced in)
+    args = ["preview", str(shot_file), "-o", str(image), "--frame", "62", *plain]
+    assert main(args) == 1
+    assert "give --prim" in capsys.readouterr().err
+    assert main([*args, "--prim", "/Shot/BG"]) == 0
+    direct = ["preview", str(out), "-o", str(folder / "at_12b.png"), "--frame", "12"]
+    assert main([*direct, *plain]) == 0
+    a, b = (np.asarray(Image.open(folder / f)) for f in ("bg_62.png", "at_12b.png"))
+    assert np.array_equal(a, b) and (a != a[0, 0]).any(axis=2).sum() > 100  # the crowd drawn
+    capsys.readouterr()
+    assert main(["evaluate", str(shot_file), "--prim", "/Shot/BG", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["templates"] == evaluate(out)["templates"]
+    assert main(["evaluate", str(shot_file), "--prim", "/Shot/Nothing"]) == 1
+    assert "--prim /Shot/Nothing: " in capsys.readouterr().err

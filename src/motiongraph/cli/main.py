@@ -57,6 +57,12 @@ NO_CACHE = click.option(
     "$XDG_CACHE_HOME/motiongraph, else ~/.cache/motiongraph), which lets a stage reuse the "
     "analysis of a template another stage already used.",
 )
+SHOT_PRIM = click.option(
+    "--prim",
+    metavar="PRIM",
+    help="For a shot that references the output: the prim the reference is on (e.g. "
+    "/Shot/BG). Its time offset applies.",
+)
 AS_JSON = click.option("--json", "as_json", is_flag=True, help="Print one JSON document.")
 
 
@@ -273,14 +279,16 @@ def compose_command(
 @cli.command("evaluate")
 @click.argument("output", type=click.Path(dir_okay=False))
 @AS_JSON
+@SHOT_PRIM
 @QUIET
-def evaluate_command(output: str, as_json: bool, quiet: bool) -> None:
+def evaluate_command(output: str, as_json: bool, prim, quiet: bool) -> None:
     """Measure OUTPUT, a stage made by `motiongraph compose`, per template and overall:
     pops, cracks, constraint error, transitions, coverage, neighbour overlap and
     self-repetition, beside a loop from a random offset and a one-group motion graph."""
-    from motiongraph.measure.evaluate import evaluate, format_table
+    from motiongraph.measure.evaluate import evaluate, format_table, read_output
 
-    report = evaluate(output, progress=_progress(quiet, terminal_only=True))
+    progress = _progress(quiet, terminal_only=True)
+    report = evaluate(output if prim is None else read_output(output, prim), progress=progress)
     click.echo(json.dumps(report, indent=2) if as_json else format_table(report))
 
 
@@ -306,6 +314,7 @@ def evaluate_command(output: str, as_json: bool, quiet: bool) -> None:
 @click.option(
     "--no-scenery", is_flag=True, help="Leave out the stage's other meshes (ground, regions)."
 )
+@SHOT_PRIM
 @QUIET
 def preview_command(
     output: str,
@@ -316,6 +325,7 @@ def preview_command(
     size: str,
     no_guides: bool,
     no_scenery: bool,
+    prim,
     quiet: bool,
 ) -> None:
     """Render OUTPUT, a stage made by `motiongraph compose`, to an image: its instances
@@ -335,6 +345,7 @@ def preview_command(
         guides=not no_guides,
         scenery=not no_scenery,
         progress=_progress(quiet),
+        prim=prim,
     )
     width, height = result["imageSize"]
     what = {

@@ -72,7 +72,7 @@ from motiongraph.synthesis.playback import play, rig
 from motiongraph.synthesis.synthesize import plan_template
 from motiongraph.usd.output import OutputStage
 from motiongraph.usd.read import read_stage
-from motiongraph.usd.tokens import INSTANCES_SCOPE, ROOT_PRIM
+from motiongraph.usd.tokens import INSTANCES_SCOPE
 
 VARIANTS = ("method", "loop", "oneGroup")
 # What the figures count, fixed whatever parameters the method runs with: a replayed
@@ -137,9 +137,10 @@ class Played:
     as_source: float
 
 
-def read_output(output: str | os.PathLike) -> ComposeOutput:
-    """Open an output of compose and recompute its instances from its input."""
-    reader = OutputStage(output, RECORDED)
+def read_output(output: str | os.PathLike, prim: str | None = None) -> ComposeOutput:
+    """Open an output of compose (or a shot over one: where it references it, `prim`) and
+    recompute its instances from its input."""
+    reader = OutputStage(output, RECORDED, prim)
     file, recorded, input_file = reader.file, reader.recorded, reader.input_file
     data = read_stage(input_file)
     frames = int(recorded["motiongraph:frames"])
@@ -155,7 +156,7 @@ def read_output(output: str | os.PathLike) -> ComposeOutput:
     written = set(reader.instance_names)
     if names != written:
         raise ContractError(
-            f"{file}: has {len(written)} instances under {ROOT_PRIM}/{INSTANCES_SCOPE} but its "
+            f"{file}: has {len(written)} instances under {reader.root}/{INSTANCES_SCOPE} but its "
             f"input {input_file} places {len(names)}"
             + (f" ({sorted(written - names)[0]} is not one of them)" if written - names else "")
             + "; the input changed since compose: compose it again"

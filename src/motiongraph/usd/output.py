@@ -10,7 +10,7 @@ from __future__ import annotations
 import os
 
 import numpy as np
-from pxr import Sdf
+from pxr import Pcp, Sdf, Usd
 
 from motiongraph.core.errors import ContractError, StageFileError
 from motiongraph.usd.read import open_stage
@@ -21,17 +21,26 @@ from motiongraph.usd.write import instance_path
 class OutputStage:
     """An output of compose, open for reading. Plain data out: dicts and numpy arrays."""
 
-    def __init__(self, file: str | os.PathLike, recorded_keys: tuple[str, ...]) -> None:
+    def __init__(
+        self, file: str | os.PathLike, recorded_keys: tuple[str, ...], prim: str | None = None
+    ) -> None:
+        """`prim`: where a shot references the output (its /MotionGraph), when it does."""
         self.file = os.fspath(file)
         self._stage = open_stage(self.file)
-        root = output_layer(self._stage, recorded_keys)
+        self.root = ROOT_PRIM if prim is None else prim  # the prim over the instances' scope
+        if prim is None:
+            root = output_layer(self._stage, recorded_keys)
+            shift = _offset_to(self._stage.GetRootLayer(), root) or (0.0, 1.0)
+        else:
+            root, shift = _referenced_output(self._stage, self.file, prim, recorded_keys)
         self.root_layer = root  # the compose output's own root layer
         self.recorded = dict(root.customLayerData or {})
         missing = [key for key in recorded_keys if f"motiongraph:{key}" not in self.recorded]
-        scope = self._stage.GetPrimAtPath(f"{ROOT_PRIM}/{INSTANCES_SCOPE}")
+        scope = self._stage.GetPrimAtPath(f"{self.root}/{INSTANCES_SCOPE}")
         if not scope or missing or not root.subLayerPaths:
+            hint = " (a shot that references the output: give --prim, the prim it is under)"
             what = (
-                f"no {ROOT_PRIM}/{INSTANCES_SCOPE}"
+                f"no {self.root}/{INSTANCES_SCOPE}" + (hint if prim is None else "")
                 if not scope
                 else f"no motiongraph:{missing[0]} in the customLayerData of any layer of "
                 "its layer stack"
@@ -47,7 +56,7 @@ class OutputStage:
         # how the shot's layer stack maps output time to its own (a sublayer offset).
         self.start = float(root.startTimeCode)
         self.end = float(root.endTimeCode)
-        self.offset, self.scale = _offset_to(self._stage.GetRootLayer(), root) or (0.0, 1.0)
+        self.offset, self.scale = shift
         self.instance_names = frozenset(prim.GetName() for prim in scope.GetChildren())
         inputs = open_stage(self.input_file)  # held while its layers are read
         self.input_files = [layer.realPath for layer in inputs.GetUsedLayers()]
@@ -63,7 +72,7 @@ class OutputStage:
 
     def samples(self, name: str, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """An instance's points (L, V, 3) and source frames (L, G) at the output times."""
-        prim = self._stage.GetPrimAtPath(instance_path(name))
+        prim = self._stage.GetPrimAtPath(instance_path(name, self.root))
         points, source = prim.GetAttribute("points"), prim.GetAttribute(SOURCE_FRAMES)
         if not points or not source:
             raise ContractError(
@@ -91,6 +100,30 @@ def _offset_to(layer, target, seen: frozenset = frozenset()) -> tuple[float, flo
         if found is not None:
             return shift.offset + shift.scale * found[0], shift.scale * found[1]
     return None
+
+
+def _referenced_output(stage, file: str, prim: str, recorded_keys) -> tuple:
+    """The output root layer that a reference (or payload) on `prim` brings in, and the
+    (offset, scale) that maps its time to the stage's."""
+    path = Sdf.Path(prim) if Sdf.Path.IsValidPathString(prim) else Sdf.Path()
+    holder = stage.GetPrimAtPath(path) if path.IsAbsolutePath() and path.IsPrimPath() else None
+    if not holder:
+        raise StageFileError(
+            f"--prim {prim}: {file} has no such prim; give the prim that references the output"
+        )
+    for arc in Usd.PrimCompositionQuery(holder).GetCompositionArcs():
+        if arc.GetArcType() not in (Pcp.ArcTypeReference, Pcp.ArcTypePayload):
+            continue
+        node = arc.GetTargetNode()
+        for layer in node.layerStack.layers:
+            data = layer.customLayerData or {}
+            if all(f"motiongraph:{key}" in data for key in recorded_keys):
+                shift = node.mapToRoot.timeOffset
+                return layer, (float(shift.offset), float(shift.scale))
+    raise StageFileError(
+        f"--prim {prim}: references no output of `motiongraph compose`; give the prim whose "
+        "reference brings the output in"
+    )
 
 
 def output_layer(stage, recorded_keys: tuple[str, ...]):

@@ -21,7 +21,7 @@ from pxr import Gf, Sdf, Usd, UsdGeom
 
 from motiongraph.core.errors import ContractError, ParameterError
 from motiongraph.usd.output import OutputStage
-from motiongraph.usd.tokens import ARROW_TYPE, CURVE, FORCE, INSTANCES_SCOPE, PATH_TYPE, ROOT_PRIM
+from motiongraph.usd.tokens import ARROW_TYPE, CURVE, FORCE, INSTANCES_SCOPE, PATH_TYPE
 
 FALLBACK_COLOUR = (0.5, 0.5, 0.5)  # mid grey, for a mesh without a usable displayColor
 ARROW_COLOUR = (1.0, 0.78, 0.1)
@@ -94,8 +94,8 @@ def triangle_colours(
 class SceneGeometry:
     """An output of compose, open for drawing."""
 
-    def __init__(self, output: str | os.PathLike) -> None:
-        reader = OutputStage(output, ("seed",))
+    def __init__(self, output: str | os.PathLike, prim: str | None = None) -> None:
+        reader = OutputStage(output, ("seed",), prim)
         self.file = reader.file
         self._stage = reader.stage
         stage = self._stage
@@ -103,7 +103,7 @@ class SceneGeometry:
         # In the time of the stage read: a shot's, when it sublayers the output at an offset.
         self.start, self.end = reader.stage_time(reader.start), reader.stage_time(reader.end)
         self.time_codes_per_second = float(stage.GetTimeCodesPerSecond())
-        self._scope = stage.GetPrimAtPath(f"{ROOT_PRIM}/{INSTANCES_SCOPE}")
+        self._scope = stage.GetPrimAtPath(f"{reader.root}/{INSTANCES_SCOPE}")
         self._meshes = [
             self._mesh(prim) for prim in self._scope.GetChildren() if prim.IsA(UsdGeom.Mesh)
         ]

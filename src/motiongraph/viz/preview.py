@@ -81,8 +81,10 @@ def preview(
     guides: bool = True,
     scenery: bool = True,
     progress: Callable[[str], None] = lambda message: None,
+    prim: str | None = None,
 ) -> dict:
-    """Render frames of `output` (a compose output) into `file` (.png or .gif).
+    """Render frames of `output` (a compose output, or a shot over one: `prim` is where a
+    shot references it) into `file` (.png or .gif).
 
     frames: a time code, several, or None for the output's first. camera: the path of a
     UsdGeom.Camera in the output stage, or None for the default view. guides: draw the
@@ -100,7 +102,7 @@ def preview(
     file = os.fspath(file)
     extension = _check_file(file)
     size = _check_size(size)
-    geometry = SceneGeometry(output)
+    geometry = SceneGeometry(output, prim)
     geometry.draw_scenery = scenery
     times = _check_times(frames, geometry)
     if extension == ".png":
