@@ -675,7 +675,7 @@ def test_replays_a_border_keeps_are_repaired_within_the_rate(sample_stage, monke
     from motiongraph.core import metrics
 
     layer, tpl, insts, settings = sample_template(sample_stage, "flag_field", 1)
-    fps = settings.fps
+    fps = settings.time_codes_per_second
     stretch = int(SynthesisParams().repeat_seconds * fps)
     weights = metrics.group_weights(tpl.points, layer.labels, layer.group_count)
 
@@ -703,7 +703,7 @@ def test_an_edit_of_a_repaired_plan_keeps_every_frame_before_its_reach(sample_st
     its first frames asked for: re-solving, and repairing what the edit replays, leave every
     frame before the re-solve's widest reach as it was."""
     layer, tpl, insts, settings = bird(sample_stage)
-    fps = settings.fps
+    fps = settings.time_codes_per_second
     fresh = plan_template(layer, tpl, insts, settings)
     length, start = insts[0].constraint.shape[0], 240
     changed = np.arange(length) >= start

@@ -115,16 +115,26 @@ def compose(stage_file: Path, out: Path, chunk_size: int = 2, up_axis: str = "Y"
             path = files.chunk_path(len(paths))
             write.write_chunk(
                 path,
-                instances[start : start + chunk_size],
-                motions[start : start + chunk_size],
-                data.templates,
-                TIMES,
-                data.up_axis,
+                instances=instances[start : start + chunk_size],
+                motions=motions[start : start + chunk_size],
+                templates=data.templates,
+                times=TIMES,
+                up_axis=data.up_axis,
                 time_codes_per_second=data.time_codes_per_second,
                 template_types=write.template_prim_types(stage, list(data.templates)),
             )
             paths.append(path)
-        write.write_root(out, stage, paths, data, TIMES, ARROWS, SETTINGS, COMMAND, "abc123")
+        write.write_root(
+            out,
+            stage=stage,
+            chunk_paths=paths,
+            data=data,
+            times=TIMES,
+            default_arrows=ARROWS,
+            settings=SETTINGS,
+            command=COMMAND,
+            inputs_hash="abc123",
+        )
     return instances, motions
 
 
@@ -238,7 +248,13 @@ def test_yaw_turns_about_the_stage_up_axis(tmp_path, up_axis, expected):
     motion = dataclasses.replace(motions[0], name="Turned")
     chunk = tmp_path / "chunk.usdc"
     size = write.write_chunk(
-        chunk, [instance], [motion], {TEMPLATE: template}, TIMES, up_axis, time_codes_per_second=24
+        chunk,
+        instances=[instance],
+        motions=[motion],
+        templates={TEMPLATE: template},
+        times=TIMES,
+        up_axis=up_axis,
+        time_codes_per_second=24,
     )
     assert size == chunk.stat().st_size > 0
     layer = Sdf.Layer.FindOrOpen(str(chunk))
@@ -370,7 +386,13 @@ def write_one_chunk(files: OutputFiles, stage) -> str:
     data = read_stage(stage)
     instances, motions = make_instances(data.templates[TEMPLATE], count=1)
     write.write_chunk(
-        path, instances, motions, data.templates, TIMES, "Y", time_codes_per_second=24
+        path,
+        instances=instances,
+        motions=motions,
+        templates=data.templates,
+        times=TIMES,
+        up_axis="Y",
+        time_codes_per_second=24,
     )
     return path
 
@@ -392,7 +414,13 @@ def test_a_failed_chunk_leaves_no_file(tmp_path):
     chunk = tmp_path / "chunks" / "chunk.usdc"
     with pytest.raises(ValueError, match="points has shape"):
         write.write_chunk(
-            chunk, instances, motions, {TEMPLATE: template}, TIMES, "Y", time_codes_per_second=24
+            chunk,
+            instances=instances,
+            motions=motions,
+            templates={TEMPLATE: template},
+            times=TIMES,
+            up_axis="Y",
+            time_codes_per_second=24,
         )
     assert not (tmp_path / "chunks").exists()
 
@@ -404,7 +432,17 @@ def test_inputs_are_never_written(output):
         OutputFiles(stage_file, stage)
     data = read_stage(stage)
     with pytest.raises(StageFileError, match="input"):
-        write_root(stage_file, stage, [], data, TIMES, [], SETTINGS, COMMAND, "x")
+        write_root(
+            stage_file,
+            stage=stage,
+            chunk_paths=[],
+            data=data,
+            times=TIMES,
+            default_arrows=[],
+            settings=SETTINGS,
+            command=COMMAND,
+            inputs_hash="x",
+        )
     # An input that uses an earlier output's chunks: rewriting that output would remove them.
     chunk = next(Path(data_folder(out)).rglob("chunk_0000.usdc"))
     over = Usd.Stage.CreateNew(str(out.parent / "edit.usda"))
@@ -435,10 +473,26 @@ def test_a_chunk_at_another_rate_is_refused(tmp_path):
     instances, motions = make_instances(data.templates[TEMPLATE], count=1)
     chunk = tmp_path / "chunk.usdc"
     write.write_chunk(
-        chunk, instances, motions, data.templates, TIMES, "Y", time_codes_per_second=24
+        chunk,
+        instances=instances,
+        motions=motions,
+        templates=data.templates,
+        times=TIMES,
+        up_axis="Y",
+        time_codes_per_second=24,
     )
     with pytest.raises(ValueError, match="timeCodesPerSecond 24 but the input has 30"):
-        write_root(tmp_path / "out.usda", stage, [chunk], data, TIMES, [], SETTINGS, COMMAND, "x")
+        write_root(
+            tmp_path / "out.usda",
+            stage=stage,
+            chunk_paths=[chunk],
+            data=data,
+            times=TIMES,
+            default_arrows=[],
+            settings=SETTINGS,
+            command=COMMAND,
+            inputs_hash="x",
+        )
     assert not (tmp_path / "out.usda").exists()
 
 

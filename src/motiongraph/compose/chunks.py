@@ -56,7 +56,7 @@ class ChunkJob:
     same_as: str | None = None
 
 
-def chunk_jobs(files, instances, plans, edit, state, earlier_folder, length) -> list[ChunkJob]:
+def chunk_jobs(files, *, instances, plans, edit, state, earlier_folder, length) -> list[ChunkJob]:
     """The chunks of the output, CHUNK_INSTANCES instances each in order; for an edit, what
     each takes from the earlier chunks."""
     earlier_chunks: dict[int, list[str]] = {}
@@ -134,11 +134,11 @@ def write_job(job: ChunkJob, shared: Playback) -> int:
     ]
     return write_chunk(
         job.path,
-        job.instances,
-        motions,
-        shared.templates,
-        shared.times,
-        shared.up_axis,
+        instances=job.instances,
+        motions=motions,
+        templates=shared.templates,
+        times=shared.times,
+        up_axis=shared.up_axis,
         time_codes_per_second=shared.time_codes_per_second,
         template_types=shared.template_types,
         copies=job.copies,

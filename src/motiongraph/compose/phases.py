@@ -13,10 +13,13 @@ from __future__ import annotations
 import os
 import secrets
 import warnings
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
 from motiongraph import __version__
+from motiongraph.analysis import MotionGraphLayer
 from motiongraph.compose.analyze_stage import analyze_templates
 from motiongraph.compose.chunks import ChunkJob, Playback, chunk_jobs, play_and_write
 from motiongraph.compose.context import EarlierRun, Placed, RunContext, Settled
@@ -28,8 +31,9 @@ from motiongraph.compose.trusted_state import trusted_state
 from motiongraph.compose.validate import check_output_length, output_length
 from motiongraph.core.errors import ContractError, MotionGraphWarning
 from motiongraph.core.hashing import inputs_hash
-from motiongraph.scene import DefaultForceArrow, design_scene
-from motiongraph.synthesis.plans import GroupPlan, Settings
+from motiongraph.core.stage_data import Template
+from motiongraph.scene import DefaultForceArrow, Instance, design_scene
+from motiongraph.synthesis.plans import Earlier, GroupPlan, Settings
 from motiongraph.synthesis.rough import rough_points
 from motiongraph.synthesis.synthesize import plan_template
 from motiongraph.usd.files import check_not_input
@@ -101,7 +105,7 @@ def settle(ctx: RunContext) -> Settled:
         "version": __version__,
         "method": method_hash(),
         "playback": repr(ctx.cache.params),  # (a run played otherwise plays every frame anew)
-        "timeCodesPerSecond": settings.fps,
+        "timeCodesPerSecond": settings.time_codes_per_second,
         "start": float(data.start_time_code),
         "upAxis": data.up_axis,
         "velocities": ctx.request.velocities,
@@ -140,12 +144,13 @@ def plan(ctx: RunContext) -> dict[str, list[GroupPlan]]:
         if earlier and all(e is not None and not e.changed.any() for e in earlier):
             plans.update((inst.name, e.plans) for inst, e in zip(members, earlier, strict=True))
         elif members:
-            tasks.append((ctx.layers[path], template, members, settled.settings, earlier))
+            tasks.append(PlanTask(ctx.layers[path], template, members, settled.settings, earlier))
     if tasks:  # (the first line in what can be minutes of planning)
-        count = sum(len(members) for _, _, members, *_ in tasks)
+        count = sum(len(task.instances) for task in tasks)
         of = f"{len(tasks)} template" + ("s" if len(tasks) > 1 else "")
         ctx.progress(f"planning {count} instances x {settled.length} frames of {of}")
-    for (_, template, members, *_), planned in zip(tasks, _plan_tasks(ctx, tasks), strict=True):
+    for task, planned in zip(tasks, _plan_tasks(ctx, tasks), strict=True):
+        template, members = task.template, task.instances
         plans.update((inst.name, plan) for inst, plan in zip(members, planned, strict=True))
         if edit is not None:
             for inst in members:
@@ -172,18 +177,34 @@ def rough_answer(ctx: RunContext) -> dict[str, tuple[int, np.ndarray]]:
     return answer
 
 
-def _plan_tasks(ctx: RunContext, tasks: list[tuple]):
+def _plan_tasks(ctx: RunContext, tasks: list[PlanTask]):
     executor = ctx.workers.executor
     if executor is None or len(tasks) <= 1:
-        yield from (plan_template(*task, progress=ctx.progress) for task in tasks)
+        yield from (task.plan(ctx.progress) for task in tasks)
         return
     yield from executor.map(plan_task, tasks)
 
 
-def plan_task(task: tuple) -> list[list[GroupPlan]]:
-    """plan_template in a worker."""
+@dataclass(frozen=True)
+class PlanTask:
+    """One template's planning: what plan_template takes, sent to a worker as one record."""
+
+    layer: MotionGraphLayer
+    template: Template
+    instances: list[Instance]
+    settings: Settings
+    earlier: list[Earlier | None] | None
+
+    def plan(self, progress: Callable[[str], None] | None = None) -> list[list[GroupPlan]]:
+        return plan_template(
+            self.layer, self.template, self.instances, self.settings, self.earlier, progress
+        )
+
+
+def plan_task(task: PlanTask) -> list[list[GroupPlan]]:
+    """A PlanTask in a worker."""
     task_threads()
-    return plan_template(*task)
+    return task.plan()
 
 
 def write_output(ctx: RunContext) -> tuple[list[ChunkJob], int]:
@@ -211,12 +232,12 @@ def write_output(ctx: RunContext) -> tuple[list[ChunkJob], int]:
         jobs = chunk_jobs(
             files,
             # In name order: instance prims come out sorted, whatever order placement gave.
-            sorted(placed.instances, key=lambda inst: inst.name),
-            ctx.plans,
-            placed.edit,
-            earlier.state if earlier else None,
-            earlier.folder if earlier else None,
-            settled.length,
+            instances=sorted(placed.instances, key=lambda inst: inst.name),
+            plans=ctx.plans,
+            edit=placed.edit,
+            state=earlier.state if earlier else None,
+            earlier_folder=earlier.folder if earlier else None,
+            length=settled.length,
         )
         sizes = play_and_write(jobs, shared, ctx.workers)
         for done, (job, size) in enumerate(zip(jobs, sizes, strict=True), start=1):
@@ -252,14 +273,14 @@ def _assemble(ctx: RunContext, files: OutputFiles, jobs: list[ChunkJob], used, r
     )
     write_root(
         ctx.request.output,
-        stage,
-        files.settle([job.path for job in jobs]),
-        data,
-        settled.times,
-        [a for a in placed.arrows if isinstance(a, DefaultForceArrow)],
-        settled.used,
-        ctx.request.command,
-        run_hash,
+        stage=stage,
+        chunk_paths=files.settle([job.path for job in jobs]),
+        data=data,
+        times=settled.times,
+        default_arrows=[a for a in placed.arrows if isinstance(a, DefaultForceArrow)],
+        settings=settled.used,
+        command=ctx.request.command,
+        inputs_hash=run_hash,
     )
 
 

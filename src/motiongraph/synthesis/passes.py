@@ -75,7 +75,7 @@ def first_pass(walks: Walks, members, problem: Problem, starts: np.ndarray) -> W
     pinned), against everything the walk already played (replaying a frame costs
     repeat_penalty, so no stretch is played twice where a fresh one serves), and its first
     half is kept. Looking a whole window ahead lets a walk set out for frames it needs."""
-    edges, fps = problem.edges, problem.settings.fps
+    edges, fps = problem.edges, problem.settings.time_codes_per_second
     length = walks.frames.shape[1]
     window = max(int(problem.settings.params.horizon_seconds * fps), 2 * edges.hold + 2)
     step = window // 2
@@ -183,9 +183,11 @@ def global_pass(walks: Walks, problem: Problem) -> Walks:
     and run_rounds more against every frame of the long runs it replays."""
     settings, free, neighbours = problem.settings, problem.free, problem.neighbours
     params = settings.params
-    window = max(int(params.window_seconds * settings.fps), 2 * problem.edges.hold + 1)
-    overlap = int(params.overlap_seconds * settings.fps)
-    stretch = int(params.repeat_seconds * settings.fps)
+    window = max(
+        int(params.window_seconds * settings.time_codes_per_second), 2 * problem.edges.hold + 1
+    )
+    overlap = int(params.overlap_seconds * settings.time_codes_per_second)
+    stretch = int(params.repeat_seconds * settings.time_codes_per_second)
     conflicts = replayed(walks.frames, stretch, problem.repeat)
     if neighbours.shape[1]:
         played = walks.frames
@@ -241,7 +243,9 @@ def replace_window(
     for chunk in _batches(members, b - a, frames):
         played = walks.frames[chunk]
         costs = _window_costs(walks, chunk, problem, a, b)
-        stretch = int(problem.settings.params.repeat_seconds * problem.settings.fps)
+        stretch = int(
+            problem.settings.params.repeat_seconds * problem.settings.time_codes_per_second
+        )
         weight = repeat_weight * problem.repeat
         costs += weight * aligned_plays(played, a, b, frames, stretch, whole_runs)
         # Pin the walk where it may not change: only its own frame is playable there.
@@ -290,7 +294,7 @@ def list_of(items: list, mask: np.ndarray) -> list:
 
 def edit_margin(settings: Settings) -> int:
     """Output frames an edit re-solves beyond each end of a change, at the least."""
-    return max(1, int(round(settings.params.margin_seconds * settings.fps)))
+    return max(1, int(round(settings.params.margin_seconds * settings.time_codes_per_second)))
 
 
 def _batches(members: np.ndarray, width: int, frames: int) -> list[np.ndarray]:

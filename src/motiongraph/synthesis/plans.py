@@ -22,7 +22,7 @@ class Settings:
     constraint_weight: float  # alpha
     transition_weight: float  # beta
     seed: int
-    fps: float
+    time_codes_per_second: float  # the output frame rate: plans count frames, rates count seconds
     params: SynthesisParams = field(default_factory=SynthesisParams)  # the method's
 
 

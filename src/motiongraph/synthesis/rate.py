@@ -124,4 +124,4 @@ def rate(plans: list[GroupPlan], settings: Settings) -> float:
 
 def minutes(length: int, settings: Settings) -> float:
     """The minutes `length` output frames last."""
-    return length / settings.fps / 60.0
+    return length / settings.time_codes_per_second / 60.0

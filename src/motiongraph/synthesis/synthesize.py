@@ -181,7 +181,7 @@ def _repair_replays(
     ones breaking a replay takes. In an edit, only replays in the frames it planned anew
     are repaired, and only by changing those frames."""
     settings = planning.settings
-    stretch = int(settings.params.repeat_seconds * settings.fps)
+    stretch = int(settings.params.repeat_seconds * settings.time_codes_per_second)
     earlier = earlier or [None] * len(plans)
     moved = [
         np.ones(len(groups[0].frames), bool) if e is None else _moved(groups, e.plans)
@@ -217,7 +217,7 @@ def _within_rate(plans, repaired, settings: Settings) -> list[list[GroupPlan]]:
     """The repaired plans of as many instances as keep every group within max_rate
     transitions a minute on average (or within its rate before, if that was over), those
     that add the fewest transitions first: breaking a replay takes transitions."""
-    minutes = plans[0][0].frames.size / settings.fps / 60.0
+    minutes = plans[0][0].frames.size / settings.time_codes_per_second / 60.0
     counts = np.array([[plan.jumps.size for plan in groups] for groups in plans], float)
     added = np.array([[plan.jumps.size for plan in groups] for groups in repaired]) - counts
     cap = np.maximum(settings.params.max_rate * minutes * len(plans), counts.sum(axis=0))
@@ -430,7 +430,10 @@ def _plans(walks: Walks, edges: Edges, earlier, free, dearer: float) -> list[Gro
 def _min_hold(settings: Settings, frames: int) -> int:
     """Output frames a walk plays on after each transition, at the least (at most a quarter
     of a short clip, whose graph would otherwise have too few ways on)."""
-    return max(1, min(int(round(settings.params.play_seconds * settings.fps)), frames // 4))
+    return max(
+        1,
+        min(int(round(settings.params.play_seconds * settings.time_codes_per_second)), frames // 4),
+    )
 
 
 __all__ = ["group_edges", "plan_template"]

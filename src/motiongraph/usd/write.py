@@ -111,13 +111,13 @@ def template_prim_types(stage: Usd.Stage, paths: Sequence[str]) -> dict[str, str
 
 def write_chunk(
     path: str | os.PathLike,
+    *,
     instances: Sequence[Instance],
     motions: Sequence[Motion],
     templates: Mapping[str, Template],
     times: np.ndarray,
     up_axis: str,
     root_prim: str = ROOT_PRIM,
-    *,
     time_codes_per_second: float,
     template_types: Mapping[str, str] | None = None,
     copies: Mapping[str, tuple[str, int]] | None = None,
@@ -468,6 +468,7 @@ def _check_instance(instance: Instance, motion: Motion, template: Template, leng
 
 def write_root(
     output: str | os.PathLike,
+    *,
     stage: Usd.Stage,
     chunk_paths: Sequence[str | os.PathLike],
     data: StageData,
