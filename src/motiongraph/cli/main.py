@@ -488,7 +488,13 @@ def arrow_remove_command(stage: str, prim_path: str, layer: str, in_place: bool,
     help="The edit layer over STAGE that every edit goes into (made when missing; STAGE is "
     "never written). Default: STAGE's name + .edits.usda, in the current folder.",
 )
-@click.option("--port", type=click.IntRange(1, 65535), default=8080, show_default=True)
+@click.option(
+    "--port",
+    type=click.IntRange(1, 65535),
+    default=8080,
+    show_default=True,
+    help="The port to serve the page on; one in use is refused.",
+)
 @click.option(
     "--host",
     default="127.0.0.1",
