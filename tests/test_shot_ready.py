@@ -430,7 +430,9 @@ def test_presentation_options_leave_every_byte_and_time_as_it_was(
     assert main(args) == 0
     first = _files(tmp_path, out)
     capfd.readouterr()
-    for extra in (["-q"], ["--fresh"], ["--fresh", "--overwrite", "-q"]):
+    # --watch: its first run, then no watching (the loop itself is test_watch's).
+    monkeypatch.setattr("motiongraph.cli.watch.watch", lambda *args, **kwargs: None)
+    for extra in (["-q"], ["--fresh"], ["--fresh", "--overwrite", "-q"], ["--watch"]):
         monkeypatch.setattr(sys, "argv", ["motiongraph", *args, *extra])
         assert main([*args, *extra]) == 0
         assert _files(tmp_path, out) == first, extra  # bytes and modification times
