@@ -50,7 +50,7 @@ class FrameCosts:
 
     @property
     def coupled(self) -> bool:
-        return any(matrix.any() for matrix, _ in self.borders)
+        return coupled(matrix for matrix, _ in self.borders)
 
     def distance_played(self, walks: np.ndarray) -> np.ndarray:
         """(N, L) feature distance at the frames the walks play (0 where not solved yet)."""
@@ -109,6 +109,12 @@ def border_costs(
         pair: (weight * mismatch, size)
         for pair, (mismatch, size) in border_mismatch(template.points, layer.labels, edges).items()
     }
+
+
+def coupled(matrices) -> bool:
+    """Whether a group pays anything for its borders (border_costs' matrices) with the
+    groups planned before it."""
+    return any(matrix.any() for matrix in matrices)
 
 
 def repeat_weights(template: Template, layer: MotionGraphLayer) -> np.ndarray:

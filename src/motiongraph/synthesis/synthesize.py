@@ -47,6 +47,7 @@ from motiongraph.synthesis.costs import (
     FrameCosts,
     border_costs,
     constraint_unit,
+    coupled,
     feature_distance,
     repeat_weights,
 )
@@ -124,7 +125,7 @@ class Planning:
     neighbours: np.ndarray  # (N, K)
     borders: dict[tuple[int, int], tuple[np.ndarray, int]]  # border_costs
     unit: float  # constraint_unit
-    repeats: np.ndarray  # (G,) each group's cost of replaying a frame, per output frame
+    repeat_weights: np.ndarray  # (G,) each group's share of replaying a frame (costs.py)
 
 
 def planning(layer, template, instances: list[Instance], settings: Settings) -> Planning:
@@ -137,8 +138,8 @@ def planning(layer, template, instances: list[Instance], settings: Settings) -> 
     first = feature_distance(constraint[:, :1], template.features)[:, 0]  # (N, F)
     streams = group_streams(settings.seed, [inst.name for inst in instances], len(edges))
     draws = [
-        draw(streams[g], edges[g], first, params.start_tolerance * unit, coupled, params)
-        for g, coupled in enumerate(_coupled(borders, len(edges)))
+        draw(streams[g], edges[g], first, params.start_tolerance * unit, pays, params)
+        for g, pays in enumerate(_coupled(borders, len(edges)))
     ]
     return Planning(
         layer,
@@ -151,15 +152,13 @@ def planning(layer, template, instances: list[Instance], settings: Settings) -> 
         nearest(instances, params.neighbours),
         borders,
         unit,
-        params.repeat_penalty * repeat_weights(template, layer),
+        repeat_weights(template, layer),
     )
 
 
 def _coupled(borders, groups: int) -> list[bool]:
     """Whether each group pays for its border with a group planned before it."""
-    return [
-        any(borders[g, h][0].any() for h in range(g) if (g, h) in borders) for g in range(groups)
-    ]
+    return [coupled(borders[g, h][0] for h in range(g) if (g, h) in borders) for g in range(groups)]
 
 
 def _plan_by_name(layer, template, instances, settings, earlier, progress) -> list[list[GroupPlan]]:
@@ -187,7 +186,7 @@ def _repair_replays(
         np.ones(len(groups[0].frames), bool) if e is None else _moved(groups, e.plans)
         for groups, e in zip(plans, earlier, strict=True)
     ]
-    paying = repeat_weights(planning.template, planning.layer) > 0
+    paying = planning.repeat_weights > 0
     replayed = [
         group_repeated(np.stack([plan.frames for plan in groups], axis=1), stretch)[:, paying].any(
             axis=1
@@ -283,7 +282,7 @@ def group_task(planning: Planning, g: int, walks: list[np.ndarray], earlier, cha
         settings,
         earlier,
         changed,
-        float(planning.repeats[g]),
+        settings.params.repeat_penalty * float(planning.repeat_weights[g]),
     )
 
 
