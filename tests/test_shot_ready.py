@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import re
 import sys
 from pathlib import Path
 
@@ -665,6 +666,11 @@ def test_a_shot_at_an_offset_previews_and_evaluates_in_its_own_time(crowd, capsy
     assert main(["preview", str(shot), "-o", str(folder / "x.png"), "--frame", "12"]) == 1
     assert "101..124" in capsys.readouterr().err  # the shot's own range
     assert evaluate(shot)["templates"] == evaluate(out)["templates"]
+    pages = [folder / "through.html", folder / "direct.html"]
+    report(shot, pages[0])
+    report(out, pages[1])
+    through, direct = (re.findall(r"<img[^>]*>", page.read_text()) for page in pages)
+    assert through == direct and len(through) > 5  # its preview frames too
 
 
 def _velocity_misfit(file) -> float:

@@ -243,7 +243,8 @@ def _instance_sections(out) -> tuple[list[str], int]:
 def _preview_section(out) -> tuple[list[str], int]:
     page = ["<h2>Preview</h2>"]
     times = np.unique(np.linspace(out.times[0], out.times[-1], PREVIEW_FRAMES).round())
-    frames, _ = render_frames(out.file, [float(t) for t in times], size=PREVIEW_SIZE)
+    at = [out.reader.stage_time(t) for t in times]  # (a shot's time, through its offset)
+    frames, _ = render_frames(out.file, at, size=PREVIEW_SIZE)
     for t, picture in zip(times, frames, strict=True):
         page.append(_figure(picture, f"frame {t:g}"))
     return page, len(frames)
