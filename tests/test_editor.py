@@ -223,3 +223,23 @@ def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+def test_a_first_compose_that_fails_is_the_pages_status(tmp_path):
+    viser = pytest.importorskip("viser")
+    from motiongraph.edit.viewport import Viewport
+
+    stage = make_stage(tmp_path, frames=40)
+    (tmp_path / "out.usda").write_text("#usda 1.0\n")  # not an output of compose: refused
+    session = EditSession(stage, tmp_path / "edits.usda", tmp_path / "out.usda")
+    server = viser.ViserServer(port=_free_port(), verbose=False)
+    try:
+        viewport = Viewport(session, server)
+        session.start()
+        assert session.wait_idle(120)
+        viewport.refresh()
+        assert "error: " in viewport.status.content
+        assert "out.usda: exists" in viewport.status.content
+    finally:
+        server.stop()
+        session.close()

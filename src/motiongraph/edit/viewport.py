@@ -161,6 +161,9 @@ class Viewport:
             if view is not self._shown_view:
                 self._show_view(view)
             self._refresh_guides()
+            status = _status(self.session)  # (the first compose's error too, with no view)
+            if status != self.status.content:  # (a message to the page only on a change)
+                self.status.content = status
             if view is None:
                 return
             frame = min(self.frame, view.frames - 1)
@@ -170,7 +173,6 @@ class Viewport:
                 self._place_arrows(frame)
             if self.slider.value != frame + view.start:
                 self.slider.value = frame + view.start
-            self.status.content = _status(self.session)
 
     def _show_view(self, view) -> None:
         scene = self.server.scene
