@@ -91,7 +91,7 @@ def analyze_templates(
             progress(f"{path}: analysis {where}, reused")
         else:
             began = time.perf_counter()
-            layers[path] = analysis_of(template, use_cache=use_cache)
+            layers[path] = _made(template, use_cache)  # (the cache was looked in above)
             progress(
                 f"{path}: {template.vertex_count} vertices x {template.frame_count} frames -> "
                 f"{_groups(layers[path].group_count)} in {time.perf_counter() - began:.2f} s"
@@ -110,11 +110,15 @@ def analysis_of(
     if known is not None and known.data_hash == current:
         return known
     found = analysis_cache.load(template.path, current) if use_cache else None
-    if found is None:
-        found = analyze(template)
-        if use_cache:
-            analysis_cache.store(found)
-    return found
+    return found if found is not None else _made(template, use_cache)
+
+
+def _made(template: Template, use_cache: bool) -> MotionGraphLayer:
+    """The template's analysis made anew, and kept in the cache."""
+    layer = analyze(template)
+    if use_cache:
+        analysis_cache.store(layer)
+    return layer
 
 
 def _groups(count: int) -> str:

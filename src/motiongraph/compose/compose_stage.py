@@ -51,9 +51,9 @@ class ComposeResult:
     def summary(self, output: str | os.PathLike) -> str:
         """The line compose prints: what it wrote, how long each phase took, what it redid."""
         phases = ", ".join(f"{name} {value:.2f} s" for name, value in self.seconds.items())
-        cached = f"; reused the analysis of {', '.join(self.cached)} from the cache" * bool(
-            self.cached
-        )
+        cached = ""
+        if self.cached:
+            cached = f"; reused the analysis of {', '.join(self.cached)} from the cache"
         return (
             f"wrote {os.fspath(output)}: {self.instances} instances x {self.frames} frames "
             f"(time codes {self.start:g}-{self.start + self.frames - 1:g}) in {self.layers} "
