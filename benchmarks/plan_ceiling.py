@@ -80,7 +80,7 @@ def _percent(value: float | None) -> str:
 def stage_rows(file: Path) -> list[str]:
     stage = open_stage(str(file))
     data = read_stage(stage)
-    layers, _ = analyze_templates(stage, data, lambda message: None, None)
+    layers, _, _ = analyze_templates(stage, data, lambda message: None)
     instances, _ = design_scene(data, output_length(data), data.start_time_code)
     fps, scene = data.time_codes_per_second, data.settings
     settings = Settings(scene.constraint_weight, scene.transition_weight, scene.seed, fps)

@@ -143,7 +143,7 @@ def figures(points, template, edges, mixed) -> dict:
 def template_rows(file: Path, count: int, seed: int | None) -> list[str]:
     stage = open_stage(str(file))
     data = read_stage(stage)
-    layers, _ = analyze_templates(stage, data, lambda message: None, None)
+    layers, _, _ = analyze_templates(stage, data, lambda message: None)
     instances, _ = design_scene(data, output_length(data), data.start_time_code)
     scene = data.settings
     fps = data.time_codes_per_second
