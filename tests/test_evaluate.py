@@ -17,6 +17,7 @@ from motiongraph.core.errors import MotionGraphError
 from motiongraph.measure.evaluate import (
     evaluate,
     format_table,
+    group_constraint_error,
     loop_frames,
     nearest_duplicates,
     read_output,
@@ -249,3 +250,16 @@ def test_evaluate_says_each_template_done_and_only_on_a_terminal(out, capfd):
     assert said[-1].startswith("evaluated 1/1 templates (/Templates/Sheet, ")
     assert main(["evaluate", str(out)]) == 0
     assert capfd.readouterr().err == ""  # not a terminal: the report alone
+
+
+def test_constraint_error_is_weighted_by_the_vertices_each_group_moves():
+    """A corner of 23 vertices on the constraint's frame cannot make the other 402, which
+    play far from it, look as if they followed it."""
+    features = np.array([[0.0, 0, 0], [1.0, 0, 0]])
+    constraint = np.zeros((50, 3))
+    frames = np.stack([np.ones(50, int), np.zeros(50, int)], axis=1)  # (L, G)
+    weights = np.array([402, 23]) / 425
+    error = group_constraint_error(features, frames, constraint, weights)
+    assert error == pytest.approx(402 / 425)
+    still = group_constraint_error(features, frames, constraint, np.zeros(2))
+    assert still == pytest.approx(0.5)  # nothing moves: the groups count alike

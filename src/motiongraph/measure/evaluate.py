@@ -15,7 +15,7 @@ Figures, per template and overall (the mean over instances, unless said otherwis
   has in the clip (metrics.crack_share);
 - constraintError: mean distance between the features of the frames played and the
   constraint, over the output frames and the vertex groups (every group pays for its own
-  frame, as synthesis does);
+  frame, as synthesis does), each group weighted by its moving vertices;
 - transitionsPerMinute: per vertex group, an output frame whose source frame is not the
   previous output frame's + 1 is a transition; the count, averaged over the groups, per
   minute of output at the stage's timeCodesPerSecond;
@@ -338,11 +338,16 @@ def coverage(runs: list[np.ndarray], count: int) -> float:
 
 
 def group_constraint_error(
-    features: np.ndarray, frames: np.ndarray, constraint: np.ndarray
+    features: np.ndarray, frames: np.ndarray, constraint: np.ndarray, weights: np.ndarray
 ) -> float:
-    """metrics.constraint_error of each group's frames, averaged over the groups."""
+    """metrics.constraint_error of each group's frames, weighted by the group's share of
+    the moving vertices (as self-repetition is): a corner of a few vertices following the
+    constraint cannot make the rest of the mesh look as if it did. Groups alike where
+    nothing moves."""
     frames = np.atleast_2d(np.asarray(frames).T).T
-    return float(np.mean([metrics.constraint_error(features, f, constraint) for f in frames.T]))
+    errors = [metrics.constraint_error(features, f, constraint) for f in frames.T]
+    shares = weights if weights.sum() > 0 else np.ones(len(errors))
+    return float(np.average(errors, weights=shares))
 
 
 def nearest_duplicates(members: list[Instance]) -> list[np.ndarray]:
@@ -373,7 +378,7 @@ def _figures(
                 "pops": run.pops,
                 "cracks": run.cracks,
                 "constraintError": group_constraint_error(
-                    template.features, run.frames, inst.constraint
+                    template.features, run.frames, inst.constraint, run.weights
                 ),
                 "transitionsPerMinute": transitions_per_minute(run.frames, fps),
                 "overlap": float(np.mean(pairs)) if pairs else None,
