@@ -1,7 +1,8 @@
 """How close the planned walks come to what each group's graph allows, planning only (no
 playback, so it runs in seconds where quality_compose takes minutes):
 
-    python benchmarks/plan_ceiling.py [STAGE ...]
+    python benchmarks/plan_ceiling.py [STAGE ...] [--seed N] [--template NAME]
+        [--set PARAMETER=VALUE ...]
 
 For each template and vertex group of each STAGE (by default every sample stage and both
 stages of ../shared/realclips): the gap closed by the walks compose plans, and by the best
@@ -13,11 +14,15 @@ the scene's weight to keep to SynthesisParams.max_rate. The gap is quality_compo
 share of the way from a loop from a random offset (evaluate's offsets) to the best frame at
 every output frame. Where the
 ceiling itself is under a bar, the clip and the hold, not the search, hold the figure back.
+A row "all" per template gives the gap and self-repetition of the whole template, each
+group weighted by its moving vertices, as quality_compose counts them. --set plans with
+other SynthesisParams (say `--set repeat_penalty=0.2`), to map what one parameter trades.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +33,7 @@ from motiongraph.core import metrics
 from motiongraph.measure.evaluate import REPEAT_SECONDS, transitions_per_minute
 from motiongraph.scene import design_scene
 from motiongraph.synthesis.costs import constraint_unit, feature_distance
+from motiongraph.synthesis.params import SynthesisParams
 from motiongraph.synthesis.plans import Settings
 from motiongraph.synthesis.search import BLOCKED, best_walks
 from motiongraph.synthesis.synthesize import group_edges, plan_template
@@ -77,13 +83,48 @@ def _percent(value: float | None) -> str:
     return "-" if value is None else f"{value:.0%}"
 
 
-def stage_rows(file: Path) -> list[str]:
+def template_row(name, template, layer, planned, members, offsets, fps) -> str:
+    """The template's gap and self-repetition, groups weighted by their moving vertices."""
+    weights = metrics.group_weights(template.points, layer.labels, layer.group_count)
+    stretch = int(REPEAT_SECONDS * fps)
+    loop = np.mean(
+        [
+            metrics.loop_error(template.features, i.constraint, offsets[n : n + 1])
+            for n, i in enumerate(members)
+        ]
+    )
+    best = np.mean([metrics.best_error(template.features, i.constraint) for i in members])
+    ours = np.mean(
+        [
+            np.average(
+                [
+                    metrics.constraint_error(template.features, p.frames, i.constraint)
+                    for p in plans
+                ],
+                weights=weights if weights.sum() > 0 else None,
+            )
+            for plans, i in zip(planned, members, strict=True)
+        ]
+    )
+    repeats = np.mean(
+        [
+            metrics.vertex_repeat_share(np.stack([p.frames for p in plans], 1), weights, stretch)
+            for plans in planned
+        ]
+    )
+    rate = np.mean([transitions_per_minute(p.frames, fps) for plans in planned for p in plans])
+    closed = metrics.gap_closed(float(loop), float(best), float(ours))
+    return f"| {name} | all | {_percent(closed)} | | {repeats:.1%} | | {rate:.0f} |"
+
+
+def stage_rows(file: Path, seed: int | None, only: str | None, params: SynthesisParams):
     stage = open_stage(str(file))
     data = read_stage(stage)
     layers, _, _ = analyze_templates(stage, data, lambda message: None)
     instances, _ = design_scene(data, output_length(data), data.start_time_code)
     fps, scene = data.time_codes_per_second, data.settings
-    settings = Settings(scene.constraint_weight, scene.transition_weight, scene.seed, fps)
+    seed = scene.seed if seed is None else seed
+    settings = Settings(scene.constraint_weight, scene.transition_weight, seed, fps, params)
     rng = np.random.default_rng(settings.seed)  # the loop offsets evaluate draws
     rows = []
     for path, template in data.templates.items():
@@ -91,6 +132,9 @@ def stage_rows(file: Path) -> list[str]:
         if not members:
             continue
         offsets = rng.integers(0, template.frame_count, size=len(members))
+        name = path.rsplit("/", 1)[-1]
+        if only is not None and name != only:
+            continue
         planned = plan_template(layers[path], template, members, settings)
         for g, group in enumerate(layers[path].groups):
             walks = np.stack([plans[g].frames for plans in planned])
@@ -105,13 +149,31 @@ def stage_rows(file: Path) -> list[str]:
                 f"| {np.mean([metrics.repeat_share(w, stretch) for w in lone]):.1%} "
                 f"| {np.mean([transitions_per_minute(w, fps) for w in walks]):.0f} |"
             )
+        row = template_row(name, template, layers[path], planned, members, offsets, fps)
+        rows.append(f"| {file.stem} {row}")
     return rows
+
+
+def parameters(assignments: list[str]) -> SynthesisParams:
+    """SynthesisParams with NAME=VALUE assignments (as the field's type)."""
+    fields = {f.name: f for f in dataclasses.fields(SynthesisParams)}
+    values = {}
+    for assignment in assignments:
+        name, _, value = assignment.partition("=")
+        if name not in fields or not value:
+            raise SystemExit(f"--set {assignment}: give NAME=VALUE, NAME one of {sorted(fields)}")
+        values[name] = type(getattr(SynthesisParams(), name))(value)
+    return SynthesisParams(**values)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("stages", nargs="*", type=Path)
+    parser.add_argument("--seed", type=int, help="the scene's seed, by default the stage's")
+    parser.add_argument("--template", help="only this template (its prim's name)")
+    parser.add_argument("--set", action="append", default=[], metavar="PARAMETER=VALUE")
     args = parser.parse_args()
+    params = parameters(args.set)
     stages = args.stages or sorted((ROOT / "sample_stages").glob("*/*.usda")) + sorted(
         REAL.glob("dev_*.usda")
     )
@@ -121,7 +183,7 @@ def main() -> None:
     )
     print("|---|---|---|---|---|---|---|---|")
     for file in stages:
-        for row in stage_rows(file):
+        for row in stage_rows(file, args.seed, args.template, params):
             print(row, flush=True)
 
 
