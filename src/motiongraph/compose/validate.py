@@ -15,9 +15,9 @@ import os
 import time
 from dataclasses import dataclass, field
 
-from motiongraph.core.errors import ContractError, ParameterError, StageFileError
+from motiongraph.core.errors import ContractError, ParameterError, Problem, StageFileError
 from motiongraph.core.stage_data import StageData
-from motiongraph.usd.contract import Problem, check_length
+from motiongraph.usd.contract import check_length
 from motiongraph.usd.problems import as_problem, stage_problems
 from motiongraph.usd.read import open_stage
 from motiongraph.usd.usd_checks import UsdFinding, available, usd_findings
@@ -73,8 +73,10 @@ def output_length(data: StageData, frames: int | None = None) -> int:
 def check_output_length(data: StageData, file: str) -> int:
     """output_length without --frames, checked: one line naming where it came from."""
     length = output_length(data)
-    where = f"{data.settings.path}.motionGraph:frames" if data.settings.frames else file
-    check_length(length, where)
+    if data.settings.frames:
+        check_length(length, data.settings.path, "motionGraph:frames")
+    else:
+        check_length(length, file)
     return length
 
 

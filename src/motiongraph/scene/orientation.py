@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from motiongraph.core.errors import ContractError
+from motiongraph.core.errors import ContractError, Problem
 from motiongraph.core.stage_data import Template
 from motiongraph.scene.axes import (
     DIRECTION_TOLERANCE,
@@ -81,9 +81,13 @@ def static_yaws(
         )
     if orientation == "followFlow":
         return follow_flow(scattered, feature, flows, up_axis, fps)
+    valid = ", ".join(f"'{o}'" for o in ORIENTATIONS)
     raise ContractError(
-        f"{template}.motionGraph:orientation: '{orientation}' is not a valid token; valid: "
-        + ", ".join(f"'{o}'" for o in ORIENTATIONS)
+        Problem(
+            template,
+            "motionGraph:orientation",
+            f"'{orientation}' is not a valid token; valid: {valid}",
+        )
     )
 
 

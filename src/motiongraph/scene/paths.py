@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from motiongraph.core.errors import ContractError
+from motiongraph.core.errors import ContractError, Problem
 from motiongraph.core.stage_data import Path, Template
 from motiongraph.scene.axes import (
     heading_angles,
@@ -99,8 +99,12 @@ def _polyline(path: Path) -> tuple[np.ndarray, np.ndarray]:
     cumulative = np.concatenate([[0.0], np.cumsum(lengths[lengths > 0])])
     if len(route) < 2:
         raise ContractError(
-            f"{path.path}.motionGraph:curve: the route {path.curve} has length 0; its first "
-            "curve needs at least two distinct points"
+            Problem(
+                path.path,
+                "motionGraph:curve",
+                f"the route {path.curve} has length 0; its first curve needs at least two "
+                "distinct points",
+            )
         )
     return route, cumulative
 

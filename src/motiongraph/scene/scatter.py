@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from motiongraph.core.errors import ContractError
+from motiongraph.core.errors import ContractError, Problem
 from motiongraph.core.stage_data import Scatter, Template
 from motiongraph.scene.axes import horizontal_coordinates
 
@@ -121,8 +121,12 @@ def _place_scatter(
         return []
     if not triangle_areas(scatter.triangles).sum() > 0:
         raise ContractError(
-            f"{scatter.path}: the region ({', '.join(scatter.regions)}) has no area; it needs "
-            "faces to place instances on"
+            Problem(
+                scatter.path,
+                "",
+                f"the region ({', '.join(scatter.regions)}) has no area; it needs faces to "
+                "place instances on",
+            )
         )
     which = np.repeat(np.arange(len(scatter.templates)), scatter.counts)
     index = np.concatenate([np.arange(c) for c in scatter.counts])
@@ -149,7 +153,9 @@ def _place_scatter(
         occupied.add(horizontal_coordinates(position, up_axis), radius[i])
         placed[int(i)] = position
     if len(placed) < total:
-        raise ContractError(_full_message(scatter, base, which, placed, total))
+        raise ContractError(
+            Problem(scatter.path, "", _full_message(scatter, base, which, placed, total))
+        )
     return [
         Placement(
             scatter=scatter.path,
@@ -204,7 +210,7 @@ def _full_message(
     low, high = scatter.scale_range
     scales = f"at scale 1, scales {low:g} to {high:g}" if low != high else f"x scale {low:g}"
     return (
-        f"{scatter.path}: the region holds only {len(placed)} of the {total} instances asked "
+        f"the region holds only {len(placed)} of the {total} instances asked "
         f"for ({'; '.join(parts)}; {scales}); enlarge motionGraph:region or lower "
         "motionGraph:counts"
     )

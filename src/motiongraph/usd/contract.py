@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from pxr import Sdf, Tf, Usd, UsdGeom
 
-from motiongraph.core.errors import ContractError
+from motiongraph.core.errors import ContractError, Problem
 from motiongraph.usd.tokens import (
     ARROW_TYPE,
     NS,
@@ -46,29 +46,10 @@ MAX_SEED = 2**31 - 1  # USD's int
 LENGTH_TOLERANCE = 1e-5
 
 
-@dataclass(frozen=True)
-class Problem:
-    """One thing wrong with a stage: where, and what would be valid."""
-
-    prim: str  # a prim path, the stage's file for stage metadata, "" for the whole stage
-    property: str  # a property name, or "" for the prim itself
-    message: str
-
-    def __str__(self) -> str:
-        where = f"{self.prim}.{self.property}" if self.property else self.prim
-        return f"{where}: {self.message}" if where else self.message
-
-    def as_dict(self) -> dict[str, str]:
-        return {"prim": self.prim, "property": self.property, "message": self.message}
-
-
 def raise_first(problems: list[Problem]) -> None:
     """The first problem as a one-line ContractError (saying how many more there are)."""
-    if not problems:
-        return
-    more = len(problems) - 1
-    tail = f" (and {more} more problem{'s' if more > 1 else ''}: motiongraph validate lists all)"
-    raise ContractError(str(problems[0]) + (tail if more else ""))
+    if problems:
+        raise ContractError(problems[0], more=len(problems) - 1)
 
 
 # ---------------------------------------------------------------------------- values
@@ -308,14 +289,18 @@ def valid_rate(rate: float) -> bool:
     return math.isfinite(rate) and rate > 0
 
 
-def check_length(length: int, where: str) -> None:
-    """The output length compose would use (from --frames, the scene prim or the stage's
-    time range) is in the valid range."""
+def check_length(length: int, prim: str, property: str = "") -> None:
+    """The output length compose would use (from --frames, the scene prim's property or the
+    stage's time range) is in the valid range."""
     if not MIN_FRAMES <= length <= MAX_FRAMES:
         raise ContractError(
-            f"{where}: gives an output of {length} frames; it must be in "
-            f"[{MIN_FRAMES}, {MAX_FRAMES}] (set motionGraph:frames on a MotionGraphScene, "
-            "or the stage's startTimeCode and endTimeCode)"
+            Problem(
+                prim,
+                property,
+                f"gives an output of {length} frames; it must be in [{MIN_FRAMES}, "
+                f"{MAX_FRAMES}] (set motionGraph:frames on a MotionGraphScene, or the "
+                "stage's startTimeCode and endTimeCode)",
+            )
         )
 
 

@@ -14,11 +14,10 @@ import re
 
 from pxr import Usd
 
-from motiongraph.core.errors import ContractError
+from motiongraph.core.errors import ContractError, Problem
 from motiongraph.core.stage_data import StageData
 from motiongraph.usd import read
 from motiongraph.usd.contract import (
-    Problem,
     check_instanced_templates,
     check_metadata,
     check_prim,
