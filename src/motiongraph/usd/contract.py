@@ -11,16 +11,15 @@ failing later in numpy.
 
 from __future__ import annotations
 
-import contextlib
 import math
-import re
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 import numpy as np
-from pxr import Sdf, Tf, Usd, UsdGeom
+from pxr import Sdf, Usd, UsdGeom
 
 from motiongraph.core.errors import ContractError, Problem
+from motiongraph.usd.diagnostics import quietly
 from motiongraph.usd.tokens import (
     ARROW_TYPE,
     NS,
@@ -579,7 +578,7 @@ def check_transforms(
             chain.append(current)
         current = current.GetParent()
     for holder in reversed(chain):
-        ops, failure = _quietly(lambda h=holder: UsdGeom.Xformable(h).GetOrderedXformOps())
+        ops, failure = quietly(lambda h=holder: UsdGeom.Xformable(h).GetOrderedXformOps())
         if failure:
             return [Problem(str(holder.GetPath()), "xformOpOrder", f"is not valid ({failure})")]
     if times is None:
@@ -615,7 +614,7 @@ def check_transforms(
 def _check_op(holder: Usd.Prim, op: UsdGeom.XformOp, times: list) -> Problem | None:
     name = op.GetName()
     for t in times:
-        matrix, failure = _quietly(lambda t=t: op.GetOpTransform(t))
+        matrix, failure = quietly(lambda t=t: op.GetOpTransform(t))
         if failure:
             kind = UsdGeom.XformOp.GetOpTypeToken(op.GetOpType())
             return Problem(
@@ -630,26 +629,3 @@ def _check_op(holder: Usd.Prim, op: UsdGeom.XformOp, times: list) -> Problem | N
                 str(holder.GetPath()), name, f"is not finite{at}; every value must be finite"
             )
     return None
-
-
-def _quietly(call):
-    """call() with USD's diagnostics trapped: (its result, the first error or warning)."""
-    trapping = hasattr(Tf, "DiagnosticTrap")
-    with Tf.DiagnosticTrap() if trapping else contextlib.nullcontext() as trap:
-        try:
-            result, failure = call(), ""
-        except Tf.ErrorException as error:
-            result, failure = None, str(error)
-        if trapping:
-            posted = [d.commentary for d in (*trap.GetErrors(), *trap.GetWarnings())]
-            failure = failure or next(iter(posted), "")
-            trap.Clear()
-    return result, _plain(failure)
-
-
-def _plain(message: str) -> str:
-    """A USD diagnostic without its C++ function, file and line."""
-    message = message.strip()
-    found = re.search(r" : '(.*?)'\s*$", message.splitlines()[0] if message else "")
-    text = found.group(1) if found else message.splitlines()[0] if message else ""
-    return text.split(". ")[0].rstrip(".")  # USD's first sentence says what is wrong

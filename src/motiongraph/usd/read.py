@@ -7,7 +7,6 @@ prim or attribute, quotes the bad value and says what would be valid.
 
 from __future__ import annotations
 
-import contextlib
 import os
 import re
 
@@ -26,6 +25,7 @@ from motiongraph.core.stage_data import (
     Template,
 )
 from motiongraph.usd.contract import check_stage, raise_first, valid_rate
+from motiongraph.usd.diagnostics import diagnostic_trap, first_line
 from motiongraph.usd.tokens import (
     ARROW_TYPE,
     FEATURE,
@@ -56,12 +56,11 @@ def open_stage(file: str | os.PathLike) -> Usd.Stage:
     # USD also prints the composition errors below as warnings; trap them so that a user sees
     # the one line we raise (other warnings are passed on when the trap closes). The trap is
     # new in recent usd-core; older ones print the warning too.
-    trapping = hasattr(Tf, "DiagnosticTrap")
-    with Tf.DiagnosticTrap() if trapping else contextlib.nullcontext() as trap:
+    with diagnostic_trap() as trap:
         try:
             stage = Usd.Stage.Open(file)
         except Tf.ErrorException as error:
-            raise StageFileError(f"{file}: cannot be read as USD ({_first_line(error)})") from None
+            raise StageFileError(f"{file}: cannot be read as USD ({first_line(error)})") from None
         if stage is None:
             raise StageFileError(f"{file}: cannot be read as USD")
         for error in stage.GetCompositionErrors():
@@ -69,8 +68,7 @@ def open_stage(file: str | os.PathLike) -> Usd.Stage:
                 Pcp.ErrorType_InvalidAssetPath,
                 Pcp.ErrorType_InvalidSublayerPath,
             ):
-                if trapping:
-                    trap.Clear()
+                trap.Clear()
                 raise StageFileError(f"{file}: {_composition_message(error)}")
     _check_rates(stage, file)
     return stage
@@ -603,7 +601,7 @@ def _matrix(matrix) -> np.ndarray:
 
 def _composition_message(error: object) -> str:
     """A missing reference or sublayer, said in terms of what to fix."""
-    text = _first_line(error)
+    text = first_line(error)
     found = re.search(r"Could not open asset @(.+?)@ for (\w+) introduced by @.*?@<(.*?)>", text)
     if found:
         asset, arc, prim = found.groups()
@@ -622,20 +620,3 @@ def _composition_message(error: object) -> str:
 
 def _kind(prim: Usd.Prim) -> str:
     return f"a prim of type {prim.GetTypeName()}" if prim.GetTypeName() else "a typeless prim"
-
-
-_PARSE_ERROR = re.compile(r":(\d+):(\d+): parse error matching \S+ at '(.*?)'(?: in <|$)")
-
-
-def _first_line(error: object) -> str:
-    """The message of a USD error without its C++ function, file and line; a syntax error
-    in a text layer as its line, column and text (not the parser's internal names)."""
-    text = str(error).strip()
-    syntax = _PARSE_ERROR.search(text)
-    if syntax:
-        line, column, near = syntax.groups()
-        return f"a syntax error at line {line}, column {column}, near {near[:40]!r}"
-    found = re.search(r" in file \S+ : '(.*?)'\s*$", text.splitlines()[0] if text else "")
-    if found:
-        return found.group(1)
-    return text.splitlines()[0].split(" -- ")[-1].split("Warning:")[0].strip() if text else ""

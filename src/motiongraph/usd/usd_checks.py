@@ -8,10 +8,11 @@ it could not run them.
 
 from __future__ import annotations
 
-import contextlib
 from dataclasses import dataclass
 
-from pxr import Tf, Usd
+from pxr import Usd
+
+from motiongraph.usd.diagnostics import diagnostic_trap
 
 try:
     from pxr import UsdValidation
@@ -56,11 +57,9 @@ def usd_findings(stage: Usd.Stage) -> list[UsdFinding]:
         v for v in registry.GetOrLoadAllValidators() if v.GetMetadata().name not in SKIPPED
     ]
     # Validators report through their errors; whatever they post to Tf besides stays quiet.
-    trapping = hasattr(Tf, "DiagnosticTrap")
-    with Tf.DiagnosticTrap() if trapping else contextlib.nullcontext() as trap:
+    with diagnostic_trap() as trap:
         errors = UsdValidation.ValidationContext(validators).Validate(stage)
-        if trapping:
-            trap.Clear()
+        trap.Clear()
     findings = [_finding(error) for error in errors]
     return sorted(findings, key=lambda f: (f.site, f.validator, f.message))
 
