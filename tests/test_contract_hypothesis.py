@@ -26,8 +26,7 @@ from motiongraph.cli import main
 from motiongraph.compose.validate import scene_problems
 from motiongraph.core.errors import ContractError
 from motiongraph.usd.contract import MAX_COORDINATE, MAX_SCALE, MAX_SPEED, MAX_WEIGHT, NS
-from motiongraph.usd.problems import stage_problems
-from motiongraph.usd.read import read_stage
+from motiongraph.usd.read import read_stage, stage_problems
 
 T = Sdf.ValueTypeNames
 

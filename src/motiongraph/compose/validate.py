@@ -3,7 +3,7 @@
 
 It reports every problem that would stop `motiongraph compose` for an input reason, one
 per prim property, without analysing any motion: reading (types, variability, shapes,
-ranges, targets, topology; usd/problems.py), the output length, and the scene's design
+ranges, targets, topology; usd/stage_checks.py), the output length, and the scene's design
 (placement over the regions, the routes), which compose runs in the same way before any
 synthesis. It also reports what OpenUSD's own validators find, which does not change the
 verdict.
@@ -18,8 +18,7 @@ from dataclasses import dataclass, field
 from motiongraph.core.errors import ContractError, ParameterError, Problem, StageFileError
 from motiongraph.core.stage_data import StageData
 from motiongraph.usd.contract import check_length
-from motiongraph.usd.problems import as_problem, stage_problems
-from motiongraph.usd.read import open_stage
+from motiongraph.usd.read import open_stage, stage_problems
 from motiongraph.usd.usd_checks import UsdFinding, available, usd_findings
 
 
@@ -105,6 +104,17 @@ def scene_problems(file: str, data: StageData) -> list[Problem]:
             Problem(file, "", "places no instances; add a MotionGraphScatter or a MotionGraphPath")
         ]
     return []
+
+
+def as_problem(error: Exception, file: str) -> Problem:
+    """An error as a Problem: a ContractError's own, else one about the file (when its
+    message names it first) or the whole stage."""
+    if isinstance(error, ContractError):
+        return error.problem
+    text = str(error)
+    if text.startswith(f"{file}: "):
+        return Problem(file, "", text.removeprefix(f"{file}: "))
+    return Problem("", "", text)
 
 
 def format_text(result: Validation) -> str:

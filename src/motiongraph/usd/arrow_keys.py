@@ -17,10 +17,11 @@ from pxr import Sdf, Usd, UsdGeom
 
 from motiongraph.core.atomic import atomic_file
 from motiongraph.core.errors import ContractError, ParameterError, StageFileError
-from motiongraph.usd.contract import check_prim, raise_first
+from motiongraph.usd.contract import LENGTH_TOLERANCE, raise_first
 from motiongraph.usd.files import check_usd_name, export_quietly, relative_path
 from motiongraph.usd.metadata import copy_stage_metadata
-from motiongraph.usd.read import LENGTH_TOLERANCE, open_stage
+from motiongraph.usd.read import open_stage
+from motiongraph.usd.stage_checks import check_prim
 from motiongraph.usd.tokens import ARROW_TYPE, FORCE, RADIUS
 
 TRANSLATE = "xformOp:translate"

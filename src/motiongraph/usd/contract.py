@@ -1,25 +1,23 @@
-"""Typed reading of the stage contract (shared/SCHEMA.md): every property motiongraph reads
-is checked for its kind (attribute or relationship), its value type, its variability, its
-shape and its range before any of it is used.
+"""The stage contract (shared/SCHEMA.md) as a table of rules: for each schema, every
+property motiongraph reads, with its kind (attribute or relationship), its value type, its
+variability and its range, and the check of one property against its rule.
 
-check_stage returns every problem it finds, one Problem per prim property, so that
-`motiongraph validate` can list them all; read_stage raises the first as a ContractError
-before it reads anything else. Values are only looked at, never converted, until their type
-is known to be right: a float authored where a vector3f belongs names both types instead of
-failing later in numpy.
+stage_checks.py walks the table over a stage (with the geometry, transform and target
+checks beside it); read.py reads only what that walk has passed. Values are only looked at,
+never converted, until their type is known to be right: a float authored where a vector3f
+belongs names both types instead of failing later in numpy.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from pxr import Sdf, Usd, UsdGeom
+from pxr import Sdf, Usd
 
 from motiongraph.core.errors import ContractError, Problem
-from motiongraph.usd.diagnostics import quietly
 from motiongraph.usd.tokens import (
     ARROW_TYPE,
     NS,
@@ -188,99 +186,8 @@ RULES: dict[str, tuple[Rule, ...]] = {
     ),
 }
 
-# Attributes of USD's own schemas that motiongraph reads from a template, a region or a
-# route: their type is the one their schema declares, and points must be in range.
-TEMPLATE_GEOMETRY = ("points", "faceVertexCounts", "faceVertexIndices")
-PER_POINT = ("normals", "velocities", "accelerations")
-REGION_GEOMETRY = ("points", "faceVertexCounts", "faceVertexIndices")
-ROUTE_GEOMETRY = ("points", "curveVertexCounts")
-# Those that must have a value (a template's points must be time-sampled: read.py says so).
-REQUIRED = ("faceVertexCounts", "faceVertexIndices", "curveVertexCounts")
 
-
-# ---------------------------------------------------------------------------- the stage
-
-
-def check_stage(stage: Usd.Stage) -> list[Problem]:
-    """Every problem with the types, variability, shapes and ranges of the contract's
-    properties on the stage, in prim order; [] when all of them can be read."""
-    problems = check_metadata(stage) + check_instanced_templates(stage)
-    for prim in stage.Traverse():
-        problems += check_prim(prim)
-    return problems
-
-
-def check_instanced_templates(stage: Usd.Stage) -> list[Problem]:
-    """Templates inside an instanceable prim: compose reads and hides a template as a prim
-    of its own, and an instance's descendants take no opinion of its own."""
-    problems = []
-    for instance in (prim for prim in stage.Traverse() if prim.IsInstance()):
-        for prim in Usd.PrimRange(instance, Usd.TraverseInstanceProxies()):
-            if prim.IsInstanceProxy() and prim.HasAPI(TEMPLATE_API):
-                problems.append(
-                    Problem(
-                        str(prim.GetPath()),
-                        "",
-                        f"is a template inside the instance {instance.GetPath()}; make "
-                        f"{instance.GetPath()} not instanceable (instanceable = false) so "
-                        "that its templates are prims of their own",
-                    )
-                )
-    return problems
-
-
-def contract_kinds(prim: Usd.Prim) -> list[str]:
-    """The contract's schemas the prim has: TEMPLATE_API and/or its prim type."""
-    kinds = [TEMPLATE_API] if prim.HasAPI(TEMPLATE_API) else []
-    if prim.GetTypeName() in RULES:
-        kinds.append(str(prim.GetTypeName()))
-    return kinds
-
-
-def check_prim(prim: Usd.Prim) -> list[Problem]:
-    """The problems of one prim's contract properties (and of the geometry it reads)."""
-    problems: list[Problem] = []
-    for kind in contract_kinds(prim):
-        for rule in RULES[kind]:
-            problems += _check_rule(prim, rule)
-        if kind == TEMPLATE_API and prim.IsA(UsdGeom.PointBased):
-            problems += _check_geometry(prim, TEMPLATE_GEOMETRY + PER_POINT, sampled=True)
-            problems += check_transforms(prim, [Usd.TimeCode.EarliestTime()])
-            problems += _check_asset_units(prim)
-        if kind == ARROW_TYPE:
-            problems += check_transforms(prim)
-        if kind == PATH_TYPE:
-            problems += _check_targets(prim, "curve", UsdGeom.BasisCurves, ROUTE_GEOMETRY)
-        if kind == SCATTER_TYPE:
-            problems += _check_targets(prim, "region", UsdGeom.Mesh, REGION_GEOMETRY)
-    return problems
-
-
-def check_metadata(stage: Usd.Stage) -> list[Problem]:
-    """The stage metadata the contract uses: rate, time range, up axis, units."""
-    where = stage.GetRootLayer().identifier
-    problems = []
-
-    def bad(key: str, message: str) -> None:
-        problems.append(Problem(where, "", f"its {key} {message}"))
-
-    rate = stage.GetTimeCodesPerSecond()
-    if not valid_rate(rate):
-        bad("timeCodesPerSecond", f"{rate:g} is not valid; it must be a finite number > 0")
-    for key, value in (
-        ("startTimeCode", stage.GetStartTimeCode()),
-        ("endTimeCode", stage.GetEndTimeCode()),
-    ):
-        if not math.isfinite(value) or abs(value) > MAX_COORDINATE:
-            bad(key, f"{value:g} is not valid; it must be a finite time code")
-    up = stage.GetMetadata("upAxis") if stage.HasAuthoredMetadata("upAxis") else "Y"
-    if up not in ("Y", "Z"):
-        bad("upAxis", f"{up!r} is not valid; it must be 'Y' or 'Z'")
-    if stage.HasAuthoredMetadata("metersPerUnit"):
-        meters = stage.GetMetadata("metersPerUnit")
-        if not (isinstance(meters, float) and math.isfinite(meters) and meters > 0):
-            bad("metersPerUnit", f"{meters!r} is not valid; it must be a finite number > 0")
-    return problems
+# ---------------------------------------------------------------------------- time
 
 
 def valid_rate(rate: float) -> bool:
@@ -306,7 +213,8 @@ def check_length(length: int, prim: str, property: str = "") -> None:
 # ---------------------------------------------------------------------------- one property
 
 
-def _check_rule(prim: Usd.Prim, rule: Rule) -> list[Problem]:
+def check_rule(prim: Usd.Prim, rule: Rule) -> list[Problem]:
+    """The property's problem with its rule: kind, type, variability, value, range."""
     name = NS + rule.name
     wrong_kind = _authored_kind(prim, name, want_attribute=rule.type is not None)
     if wrong_kind:
@@ -314,7 +222,7 @@ def _check_rule(prim: Usd.Prim, rule: Rule) -> list[Problem]:
     if rule.type is None:
         return []
     attr = prim.GetAttribute(name)
-    found = _check_type(attr, rule.type)
+    found = check_type(attr, rule.type)
     if found:
         return [Problem(str(prim.GetPath()), name, found)]
     times = attr.GetTimeSamples()
@@ -374,7 +282,7 @@ def _authored_kind(prim: Usd.Prim, name: str, want_attribute: bool) -> str | Non
     return None
 
 
-def _check_type(attr: Usd.Attribute, expected: Sdf.ValueTypeName) -> str | None:
+def check_type(attr: Usd.Attribute, expected: Sdf.ValueTypeName) -> str | None:
     """The value type of every authored opinion must be the contract's (a role such as
     vector3f for float3 may differ: the values are the same)."""
     for spec in attr.GetPropertyStack(Usd.TimeCode.EarliestTime()):
@@ -391,111 +299,6 @@ def _check_type(attr: Usd.Attribute, expected: Sdf.ValueTypeName) -> str | None:
     return None
 
 
-def _check_geometry(
-    prim: Usd.Prim, names: Iterable[str], sampled: bool, required: bool = False
-) -> list[Problem]:
-    """USD schema attributes motiongraph reads: their declared types, that those it needs
-    have a value (every one when `required`), points in range."""
-    problems = []
-    definition = prim.GetPrimDefinition()
-    for name in names:
-        declared = definition.GetAttributeDefinition(name)
-        attr = prim.GetAttribute(name)
-        if not declared or not attr:
-            continue
-        found = _check_type(attr, declared.GetTypeName())
-        if (
-            not found
-            and (required or name in REQUIRED)
-            and attr.Get(Usd.TimeCode.EarliestTime()) is None
-        ):
-            found = (
-                f"has no value; give the {declared.GetTypeName()} the {prim.GetTypeName()} needs"
-            )
-        if found:
-            problems.append(Problem(str(prim.GetPath()), name, found))
-        elif name == "points":
-            problems += _check_points(prim, attr, sampled)
-    return problems
-
-
-def _check_points(prim: Usd.Prim, attr: Usd.Attribute, sampled: bool) -> list[Problem]:
-    times = attr.GetTimeSamples() if sampled else []
-    for t in times or [Usd.TimeCode.EarliestTime()]:
-        value = attr.Get(t)
-        if value is None:
-            continue
-        points = np.asarray(value, dtype=np.float64).reshape(-1)
-        at = f" at time {t:g}" if not isinstance(t, Usd.TimeCode) else ""
-        finite = np.isfinite(points)
-        if not finite.all():
-            return [
-                Problem(
-                    str(prim.GetPath()),
-                    "points",
-                    f"holds NaN or infinite values{at}; every point must be finite",
-                )
-            ]
-        huge = np.abs(points) > MAX_COORDINATE
-        if huge.any():
-            return [
-                Problem(
-                    str(prim.GetPath()),
-                    "points",
-                    f"holds {points[np.flatnonzero(huge)[0]]:g}{at}; every coordinate must lie "
-                    f"within ±{MAX_COORDINATE:g} stage units",
-                )
-            ]
-    return []
-
-
-def _check_targets(
-    prim: Usd.Prim, name: str, schema: type, geometry: tuple[str, ...]
-) -> list[Problem]:
-    """The geometry of the prims a relationship targets, when they are of the right kind
-    (a wrong or missing target is read.py's to report)."""
-    rel = prim.GetRelationship(NS + name)
-    if not rel or _authored_kind(prim, NS + name, want_attribute=False):
-        return []  # not a relationship: its rule has said so
-    problems = []
-    stage = prim.GetStage()
-    for path in rel.GetForwardedTargets():
-        target = stage.GetPrimAtPath(path)
-        if target and target.IsActive() and target.IsA(schema):
-            found = _check_geometry(target, geometry, sampled=False, required=True)
-            if not found and schema is UsdGeom.Mesh:
-                found = _check_faces(target)
-            if not found:
-                found = check_transforms(target, [Usd.TimeCode.EarliestTime()], points=True)
-            problems += found
-    return problems
-
-
-def _check_faces(mesh: Usd.Prim) -> list[Problem]:
-    """A region's faces: counts >= 0 that add up to the indices, indices into the points."""
-    first = Usd.TimeCode.EarliestTime()
-    points = len(mesh.GetAttribute("points").Get(first))
-    counts = np.asarray(mesh.GetAttribute("faceVertexCounts").Get(first), dtype=np.int64)
-    indices = np.asarray(mesh.GetAttribute("faceVertexIndices").Get(first), dtype=np.int64)
-    where = str(mesh.GetPath())
-    if counts.size and counts.min() < 0:
-        return [Problem(where, "faceVertexCounts", "has a negative count; counts must be >= 0")]
-    if int(counts.sum()) != indices.size:
-        return [
-            Problem(
-                where,
-                "faceVertexCounts",
-                f"the counts add up to {int(counts.sum())} but faceVertexIndices has "
-                f"{indices.size} entries",
-            )
-        ]
-    if indices.size and (indices.min() < 0 or indices.max() >= points):
-        return [
-            Problem(where, "faceVertexIndices", f"indices must lie in [0, {max(points - 1, 0)}]")
-        ]
-    return []
-
-
 def _no_value() -> str:
     return (
         "has no value; is the motionGraph schema plugin registered (import motiongraph, or "
@@ -509,123 +312,3 @@ def _number(value: object) -> str:
 
 def _vector(vector: np.ndarray) -> str:
     return "(" + ", ".join(f"{v:g}" for v in vector.tolist()) + ")"
-
-
-# ---------------------------------------------------------------------------- transforms
-
-
-def _check_asset_units(prim: Usd.Prim) -> list[Problem]:
-    """A template's points are used as authored, in the stage's axes and units: the layer
-    they come from (a referenced asset) must not author another upAxis or metersPerUnit.
-    (Converting them is not done yet; a silent mismatch lays flags flat or shrinks plants
-    a hundredfold.)"""
-    points = prim.GetAttribute("points")
-    layer = (
-        next(
-            (
-                spec.layer
-                for spec in points.GetPropertyStack()
-                if spec.layer.GetNumTimeSamplesForPath(spec.path)
-            ),
-            None,
-        )
-        if points
-        else None
-    )
-    stage = prim.GetStage()
-    if layer is None or layer == stage.GetRootLayer():
-        return []
-    name = layer.realPath or layer.identifier
-    problems = []
-    info = layer.pseudoRoot
-    up = str(UsdGeom.GetStageUpAxis(stage))
-    if info.HasInfo("upAxis") and str(info.GetInfo("upAxis")) != up:
-        problems.append(
-            Problem(
-                str(prim.GetPath()),
-                "points",
-                f"come from {name}, which is upAxis {str(info.GetInfo('upAxis'))!r}, and the "
-                f"stage is upAxis {up!r}; export the asset {up}-up, or author the stage "
-                f"{str(info.GetInfo('upAxis'))}-up",
-            )
-        )
-    meters = float(UsdGeom.GetStageMetersPerUnit(stage))
-    if info.HasInfo("metersPerUnit"):
-        theirs = float(info.GetInfo("metersPerUnit"))
-        if not math.isclose(theirs, meters, rel_tol=1e-6):
-            problems.append(
-                Problem(
-                    str(prim.GetPath()),
-                    "points",
-                    f"come from {name}, which is metersPerUnit {theirs:g}, and the stage is "
-                    f"metersPerUnit {meters:g}; export the asset in the stage's unit (its "
-                    f"points x {theirs / meters:g}), or author the stage in the asset's",
-                )
-            )
-    return problems
-
-
-def check_transforms(
-    prim: Usd.Prim, times: list | None = None, points: bool = False
-) -> list[Problem]:
-    """The transforms of prim and its ancestors, at `times` (default: every time sample of
-    any of them): each xformOp computes without a USD error and is finite; the world-space
-    origin (with `points`, every point) lies within MAX_COORDINATE."""
-    chain = []
-    current = prim
-    while current and not current.IsPseudoRoot():
-        if current.IsA(UsdGeom.Xformable):
-            chain.append(current)
-        current = current.GetParent()
-    for holder in reversed(chain):
-        ops, failure = quietly(lambda h=holder: UsdGeom.Xformable(h).GetOrderedXformOps())
-        if failure:
-            return [Problem(str(holder.GetPath()), "xformOpOrder", f"is not valid ({failure})")]
-    if times is None:
-        sampled = {t for p in chain for t in UsdGeom.Xformable(p).GetTimeSamples()}
-        times = sorted(sampled) or [Usd.TimeCode.Default()]
-    for holder in reversed(chain):
-        ops = UsdGeom.Xformable(holder).GetOrderedXformOps()
-        for op in ops:
-            problem = _check_op(holder, op, times)
-            if problem:
-                return [problem]
-    for t in times:
-        matrix = np.array(UsdGeom.Xformable(prim).ComputeLocalToWorldTransform(t))
-        if not np.isfinite(matrix).all():
-            return [Problem(str(prim.GetPath()), "", "its world transform is not finite")]
-        coordinates = matrix[3, :3]
-        if points:
-            local = np.asarray(prim.GetAttribute("points").Get(t), dtype=np.float64)
-            coordinates = local.reshape(-1, 3) @ matrix[:3, :3] + matrix[3, :3]
-        if np.abs(coordinates).max(initial=0.0) > MAX_COORDINATE:
-            what = "points lie" if points else "origin lies"
-            return [
-                Problem(
-                    str(prim.GetPath()),
-                    "",
-                    f"its world-space {what} beyond ±{MAX_COORDINATE:g} stage units; every "
-                    "coordinate must lie within that",
-                )
-            ]
-    return []
-
-
-def _check_op(holder: Usd.Prim, op: UsdGeom.XformOp, times: list) -> Problem | None:
-    name = op.GetName()
-    for t in times:
-        matrix, failure = quietly(lambda t=t: op.GetOpTransform(t))
-        if failure:
-            kind = UsdGeom.XformOp.GetOpTypeToken(op.GetOpType())
-            return Problem(
-                str(holder.GetPath()),
-                name,
-                f"is authored as {op.GetTypeName()}, which is not a value a {kind} op takes "
-                f"({failure})",
-            )
-        if not np.isfinite(np.array(matrix)).all():
-            at = "" if isinstance(t, Usd.TimeCode) else f" at time {t:g}"
-            return Problem(
-                str(holder.GetPath()), name, f"is not finite{at}; every value must be finite"
-            )
-    return None

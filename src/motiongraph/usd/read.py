@@ -1,8 +1,9 @@
 """Stage -> plain data. The only input code that imports pxr.
 
-Every check of the stage contract (shared/SCHEMA.md) happens here, so the rest of the tool
-can trust what it is given. A violation raises ContractError with one line that names the
-prim or attribute, quotes the bad value and says what would be valid.
+read_stage runs the stage contract's checks (stage_checks.py, shared/SCHEMA.md) first, in
+one pass, and raises the first problem as a ContractError: one line that names the prim or
+attribute, quotes the bad value and says what would be valid. What follows only reads
+values, which those checks have passed, so the rest of the tool can trust what it is given.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import re
 import numpy as np
 from pxr import Pcp, Sdf, Tf, Usd, UsdGeom
 
-from motiongraph.core.errors import ContractError, StageFileError
+from motiongraph.core.errors import Problem, StageFileError
 from motiongraph.core.stage_data import (
     ForceArrow,
     Keys,
@@ -24,8 +25,10 @@ from motiongraph.core.stage_data import (
     StageData,
     Template,
 )
-from motiongraph.usd.contract import check_stage, raise_first, valid_rate
+from motiongraph.usd.contract import raise_first, valid_rate
 from motiongraph.usd.diagnostics import diagnostic_trap, first_line
+from motiongraph.usd.geometry_checks import per_point_attributes
+from motiongraph.usd.stage_checks import check_stage
 from motiongraph.usd.tokens import (
     ARROW_TYPE,
     FEATURE,
@@ -36,10 +39,6 @@ from motiongraph.usd.tokens import (
     SCENE_TYPE,
     TEMPLATE_API,
 )
-
-# A feature or force may exceed length 1 by float rounding only.
-LENGTH_TOLERANCE = 1e-5
-PER_POINT_INTERPOLATIONS = ("vertex", "varying", "faceVarying")
 
 
 def open_stage(file: str | os.PathLike) -> Usd.Stage:
@@ -95,19 +94,25 @@ def read_stage(stage_or_file: Usd.Stage | str | os.PathLike) -> StageData:
     """Read everything motiongraph needs from an input stage, validated."""
     is_stage = isinstance(stage_or_file, Usd.Stage)
     stage = stage_or_file if is_stage else open_stage(stage_or_file)
-    # Types, variability and ranges first, so nothing below meets a value of the wrong kind.
     raise_first(check_stage(stage))
+    return _read_checked(stage)
+
+
+def stage_problems(stage: Usd.Stage) -> tuple[list[Problem], StageData | None]:
+    """Every problem of the stage with the contract (what read_stage stops at the first
+    of), and the stage's data when there is none."""
+    problems = check_stage(stage)
+    return problems, None if problems else _read_checked(stage)
+
+
+def _read_checked(stage: Usd.Stage) -> StageData:
+    """The stage's data, once check_stage has found no problem with it."""
     prims = list(stage.Traverse())
     templates = {str(p.GetPath()): read_template(p) for p in prims if p.HasAPI(TEMPLATE_API)}
     arrows = tuple(_read_arrow(p) for p in prims if p.GetTypeName() == ARROW_TYPE)
     paths = tuple(_read_path(p, templates) for p in prims if p.GetTypeName() == PATH_TYPE)
-    scatters = tuple(_read_scatter(p, templates) for p in prims if p.GetTypeName() == SCATTER_TYPE)
+    scatters = tuple(_read_scatter(p) for p in prims if p.GetTypeName() == SCATTER_TYPE)
     scenes = [p for p in prims if p.GetTypeName() == SCENE_TYPE]
-    if len(scenes) > 1:
-        names = ", ".join(str(p.GetPath()) for p in scenes)
-        raise ContractError(
-            f"the stage has {len(scenes)} MotionGraphScene prims ({names}); at most one is valid"
-        )
     return StageData(
         file=stage.GetRootLayer().identifier,
         up_axis=str(UsdGeom.GetStageUpAxis(stage)),
@@ -127,189 +132,58 @@ def read_stage(stage_or_file: Usd.Stage | str | os.PathLike) -> StageData:
 
 
 def read_template(prim: Usd.Prim) -> Template:
-    """Read and validate one prim that has MotionGraphTemplateAPI applied."""
-    where = str(prim.GetPath())
-    if not prim.IsA(UsdGeom.PointBased):
-        raise ContractError(
-            f"{where}: MotionGraphTemplateAPI is applied to {_kind(prim)}; it needs a "
-            "point-based prim such as a Mesh"
-        )
-    window = _int(prim, "window", minimum=1)
+    """Read one prim that has MotionGraphTemplateAPI applied (and has passed check_prim)."""
     points_attr = UsdGeom.PointBased(prim).GetPointsAttr()
     times = np.array(points_attr.GetTimeSamples(), dtype=np.float64)
-    _check_frames(points_attr, times, window)
     points = _read_frames(points_attr, times)
-    if points.ndim != 3 or points.shape[2] != 3:
-        raise ContractError(f"{points_attr.GetPath()}: has no points")
-    if not np.isfinite(points).all():
-        frame = times[np.flatnonzero(~np.isfinite(points).all(axis=(1, 2)))[0]]
-        raise ContractError(
-            f"{points_attr.GetPath()}: holds NaN or infinite values at time {frame:g}; "
-            "every point must be finite"
-        )
-
     counts = indices = None
     if prim.IsA(UsdGeom.Mesh):
         mesh = UsdGeom.Mesh(prim)
-        counts = _constant_array(mesh.GetFaceVertexCountsAttr(), np.int32)
-        indices = _constant_array(mesh.GetFaceVertexIndicesAttr(), np.int32)
-        if indices.size and (indices.min() < 0 or indices.max() >= points.shape[1]):
-            raise ContractError(
-                f"{mesh.GetFaceVertexIndicesAttr().GetPath()}: indices must lie in "
-                f"[0, {points.shape[1] - 1}]"
-            )
-        if int(counts.sum()) != indices.size:
-            raise ContractError(
-                f"{mesh.GetFaceVertexCountsAttr().GetPath()}: the counts add up to "
-                f"{int(counts.sum())} but faceVertexIndices has {indices.size} entries"
-            )
-
+        counts = _first_value(mesh.GetFaceVertexCountsAttr(), np.int32)
+        indices = _first_value(mesh.GetFaceVertexIndicesAttr(), np.int32)
     feature_attr = prim.GetAttribute(FEATURE)
-    _check_lengths(feature_attr, "feature")
-    features = np.array([feature_attr.Get(t) for t in times], dtype=np.float64)
-
     return Template(
-        path=where,
+        path=str(prim.GetPath()),
         times=times,
         points=points,
-        features=features,
+        features=np.array([feature_attr.Get(t) for t in times], dtype=np.float64),
         face_vertex_counts=counts,
         face_vertex_indices=indices,
         local_to_world=_matrix(UsdGeom.Xformable(prim).ComputeLocalToWorldTransform(times[0])),
-        motion_type=_token(prim, "motionType"),
-        vertex_groups=_int(prim, "vertexGroups", minimum=0),
-        components=_int(prim, "components", minimum=0),
-        window=window,
-        orientation=_token(prim, "orientation"),
-        max_speed=_positive_float(prim, "maxSpeed"),
-        per_point=_read_per_point(prim, times, points.shape[1], indices),
+        motion_type=str(_value(prim, "motionType")),
+        vertex_groups=int(_value(prim, "vertexGroups")),
+        components=int(_value(prim, "components")),
+        window=int(_value(prim, "window")),
+        orientation=str(_value(prim, "orientation")),
+        max_speed=float(_value(prim, "maxSpeed")),
+        per_point=_read_per_point(prim, times),
     )
 
 
-def _check_frames(attr: Usd.Attribute, times: np.ndarray, window: int) -> None:
-    needed = 2 * window + 3
-    if times.size == 0:
-        raise ContractError(
-            f"{attr.GetPath()}: is not time-sampled; a template needs one sample of points "
-            f"per time code, at least {needed} frames for window {window}"
-        )
-    if times.size < needed:
-        raise ContractError(
-            f"{attr.GetPath()}: has {times.size} frames; window {window} needs at least "
-            f"{needed} (2 x window + 3)"
-        )
-    steps = np.diff(times)
-    if not np.allclose(times, np.round(times)) or not np.allclose(steps, 1.0):
-        bad = np.flatnonzero(~np.isclose(steps, 1.0))
-        at = f" (after time {times[bad[0]]:g} comes {times[bad[0] + 1]:g})" if bad.size else ""
-        raise ContractError(
-            f"{attr.GetPath()}: samples must sit on consecutive integer time codes, one per "
-            f"frame{at}{_rescaled(attr)}"
-        )
-
-
-def _rescaled(attr: Usd.Attribute) -> str:
-    """Where USD moves the samples off the times they were authored at (from a layer of
-    another rate than the stage's, or through a reference or payload with a fractional
-    offset or a scale): a clause that says how (else "")."""
-    stage_rate = attr.GetStage().GetTimeCodesPerSecond()
-    for spec in attr.GetPropertyStack():
-        layer = spec.layer
-        if not layer.GetNumTimeSamplesForPath(spec.path):
-            continue
-        rate = layer.timeCodesPerSecond  # (framesPerSecond where unauthored, as USD reads it)
-        if rate != stage_rate:
-            name = layer.realPath or layer.identifier
-            return (
-                f"; they come from {name} at {rate:g} time codes per second, which USD "
-                f"rescales to the stage's {stage_rate:g}: give both layers the same "
-                "timeCodesPerSecond"
-            )
-        break
-    node = attr.GetResolveInfo(Usd.TimeCode.EarliestTime()).GetNode()
-    shift = node.mapToRoot.Evaluate().timeOffset if node else Sdf.LayerOffset()
-    if shift.scale != 1 or shift.offset != round(shift.offset):
-        return (
-            f"; they come through a reference or payload with offset {shift.offset:g} and "
-            f"scale {shift.scale:g}, which USD applies to them: give it a whole-frame offset "
-            "and scale 1"
-        )
-    return ""
-
-
 def _read_frames(attr: Usd.Attribute, times: np.ndarray) -> np.ndarray:
-    """Stack an array attribute's value at each time; its length must not change."""
-    frames = [np.asarray(attr.Get(t)) for t in times]
-    first = frames[0].shape
-    for t, frame in zip(times, frames, strict=True):
-        if frame.shape != first:
-            raise ContractError(
-                f"{attr.GetPath()}: has {frame.shape[0] if frame.ndim else 0} elements at time "
-                f"{t:g} but {first[0] if len(first) else 0} at time {times[0]:g}; the count "
-                "must stay constant over the clip"
-            )
-    return np.stack(frames)
+    """Stack an array attribute's value at each time (its length does not change)."""
+    return np.stack([np.asarray(attr.Get(t)) for t in times])
 
 
-def _constant_array(attr: Usd.Attribute, dtype: type) -> np.ndarray:
-    """An attribute that must not change over time (topology)."""
-    value = np.asarray(attr.Get(Usd.TimeCode.EarliestTime()), dtype=dtype)
-    for t in attr.GetTimeSamples():
-        other = np.asarray(attr.Get(t), dtype=dtype)
-        if other.shape != value.shape or not np.array_equal(other, value):
-            raise ContractError(
-                f"{attr.GetPath()}: changes at time {t:g}; a template's topology must stay "
-                "constant over the clip"
-            )
-    return value
+def _first_value(attr: Usd.Attribute, dtype: type) -> np.ndarray:
+    """An attribute that does not change over time (topology)."""
+    return np.asarray(attr.Get(Usd.TimeCode.EarliestTime()), dtype=dtype)
 
 
-def _read_per_point(
-    prim: Usd.Prim, times: np.ndarray, vertex_count: int, indices: np.ndarray | None
-) -> tuple[PerPointData, ...]:
+def _read_per_point(prim: Usd.Prim, times: np.ndarray) -> tuple[PerPointData, ...]:
     """Every animated per-point attribute other than points."""
-    face_vertex_count = None if indices is None else indices.size
-    sizes = {"vertex": vertex_count, "varying": vertex_count, "faceVarying": face_vertex_count}
-    found: list[tuple[Usd.Attribute, str, np.ndarray | None]] = []
-    based = UsdGeom.PointBased(prim)
-    for attr, interpolation in (
-        (based.GetNormalsAttr(), based.GetNormalsInterpolation()),
-        (based.GetVelocitiesAttr(), "vertex"),
-        (based.GetAccelerationsAttr(), "vertex"),
-    ):
-        found.append((attr, interpolation, None))
-    for primvar in UsdGeom.PrimvarsAPI(prim).GetPrimvars():
-        indexed = primvar.GetIndicesAttr()
-        constant_indices = _constant_array(indexed, np.int32) if primvar.IsIndexed() else None
-        found.append((primvar.GetAttr(), primvar.GetInterpolation(), constant_indices))
-
     result = []
-    for attr, interpolation, primvar_indices in found:
-        if interpolation not in PER_POINT_INTERPOLATIONS or attr.GetNumTimeSamples() == 0:
-            continue
+    for attr, interpolation, indices in per_point_attributes(prim):
         values = _read_frames(attr, times)
-        if primvar_indices is not None:  # flattened: playback mixes each element's value
-            count = values.shape[1]
-            bad = primvar_indices[(primvar_indices < 0) | (primvar_indices >= count)]
-            if bad.size:
-                raise ContractError(
-                    f"{attr.GetPath()}:indices: has index {int(bad[0])}, and the primvar has "
-                    f"{count} values; every index must lie in [0, {count - 1}]"
-                )
-            values = values[:, primvar_indices]
-        size = sizes[interpolation]
-        if size is not None and values.shape[1] != size:
-            raise ContractError(
-                f"{attr.GetPath()}: has {values.shape[1]} {interpolation} elements; the "
-                f"template needs {size}"
-            )
+        if indices is not None:  # flattened: playback mixes each element's value
+            values = values[:, _first_value(indices, np.int32)]
         result.append(
             PerPointData(
                 name=attr.GetName(),
                 type_name=str(attr.GetTypeName()),
                 interpolation=interpolation,
                 values=values,
-                indexed=primvar_indices is not None,
+                indexed=indices is not None,
             )
         )
     return tuple(result)
@@ -319,8 +193,6 @@ def _read_per_point(
 
 
 def _read_arrow(prim: Usd.Prim) -> ForceArrow:
-    force_attr = prim.GetAttribute(FORCE)
-    _check_lengths(force_attr, "force")
     xformable = UsdGeom.Xformable(prim)
     position_times = _xform_times(prim)
     positions = np.array(
@@ -329,103 +201,40 @@ def _read_arrow(prim: Usd.Prim) -> ForceArrow:
     return ForceArrow(
         path=str(prim.GetPath()),
         positions=Keys(_key_times(position_times), positions),
-        forces=_keys(force_attr),
-        radius=_float(prim, "radius", minimum=0.0),
+        forces=_keys(prim.GetAttribute(FORCE)),
+        radius=float(_value(prim, "radius")),
     )
 
 
 def _read_path(prim: Usd.Prim, templates: dict[str, Template]) -> Path:
-    where = str(prim.GetPath())
-    (curve_prim,) = _targets(prim, "curve", exactly_one=True)
-    if not curve_prim.IsA(UsdGeom.BasisCurves):
-        raise ContractError(
-            f"{where}.{NS}curve: targets {curve_prim.GetPath()}, {_kind(curve_prim)}; it "
-            "must be a BasisCurves prim"
-        )
+    (curve_prim,) = _targets(prim, "curve")
     curves = UsdGeom.BasisCurves(curve_prim)
     first = _time(Usd.TimeCode.EarliestTime())
     counts = np.asarray(curves.GetCurveVertexCountsAttr().Get(first), dtype=np.int64)
     points = np.asarray(curves.GetPointsAttr().Get(first), dtype=np.float64)
-    if counts.size == 0 or counts[0] < 2 or points.shape[0] < counts[0]:
-        raise ContractError(
-            f"{curve_prim.GetPath()}: its first curve needs at least 2 points to be a route"
-        )
     route = _to_world(points[: counts[0]], curves.ComputeLocalToWorldTransform(first))
-
-    (template_prim,) = _targets(prim, "template", exactly_one=True)
-    template = _template_target(prim, "template", template_prim, templates)
-    if template.motion_type != "dynamic":
-        raise ContractError(
-            f"{where}.{NS}template: targets {template.path}, whose motionType is "
-            f"'{template.motion_type}'; a path needs a template with motionType 'dynamic'"
-        )
-    speed_attr = prim.GetAttribute(NS + "speed")
-    speed = _keys(speed_attr)
-    if speed.values.min() < 0 or speed.values.max() > 1:
-        index = np.flatnonzero((speed.values < 0) | (speed.values > 1))[0]
-        at = f" at time {speed.times[index]:g}" if speed_attr.GetNumTimeSamples() else ""
-        raise ContractError(
-            f"{speed_attr.GetPath()}: {speed.values[index]:g}{at} is outside [0, 1]; the speed "
-            "is normalized"
-        )
+    (template_prim,) = _targets(prim, "template")
     return Path(
-        path=where,
+        path=str(prim.GetPath()),
         curve=str(curve_prim.GetPath()),
         route=route,
-        template=template.path,
-        speed=speed,
-        count=_int(prim, "count", minimum=1),
+        template=templates[str(template_prim.GetPath())].path,
+        speed=_keys(prim.GetAttribute(NS + "speed")),
+        count=int(_value(prim, "count")),
         loop=bool(prim.GetAttribute(NS + "loop").Get()),
     )
 
 
-def _read_scatter(prim: Usd.Prim, templates: dict[str, Template]) -> Scatter:
-    where = str(prim.GetPath())
+def _read_scatter(prim: Usd.Prim) -> Scatter:
     regions = _targets(prim, "region")
-    triangles = []
-    for region in regions:
-        if not region.IsA(UsdGeom.Mesh):
-            raise ContractError(
-                f"{where}.{NS}region: targets {region.GetPath()}, {_kind(region)}; regions "
-                "must be Mesh prims"
-            )
-        triangles.append(_world_triangles(UsdGeom.Mesh(region)))
-    targets = _targets(prim, "templates")
-    placed = tuple(_template_target(prim, "templates", t, templates).path for t in targets)
-    for path in placed:
-        # A scattered instance stands still and answers the force arrows; a dynamic template's
-        # features are headings, which only a route gives (the contract's motionType).
-        if templates[path].motion_type == "dynamic":
-            raise ContractError(
-                f"{where}.{NS}templates: targets {path}, whose motionType is 'dynamic'; a "
-                "scatter places static templates, which answer force arrows, and a dynamic one "
-                "travels a MotionGraphPath: set its motionType to 'static' or give it a path"
-            )
-
-    counts_attr = prim.GetAttribute(NS + "counts")
-    counts = tuple(int(c) for c in (counts_attr.Get() or []))
-    if len(counts) != len(placed):
-        raise ContractError(
-            f"{counts_attr.GetPath()}: has {len(counts)} entries but {NS}templates has "
-            f"{len(placed)} target{'s' if len(placed) != 1 else ''}; give one count per "
-            "template"
-        )
-    if any(c < 0 for c in counts):
-        raise ContractError(f"{counts_attr.GetPath()}: {list(counts)} has a negative count")
-    scale_attr = prim.GetAttribute(NS + "scaleRange")
-    low, high = (float(v) for v in scale_attr.Get())
-    if not 0 < low <= high:
-        raise ContractError(
-            f"{scale_attr.GetPath()}: ({low:g}, {high:g}) is not a valid range; it needs "
-            "0 < min <= max"
-        )
+    low, high = (float(v) for v in _value(prim, "scaleRange"))
     return Scatter(
-        path=where,
+        path=str(prim.GetPath()),
         regions=tuple(str(r.GetPath()) for r in regions),
-        triangles=np.concatenate(triangles),
-        templates=placed,
-        counts=counts,
-        seed=_int(prim, "seed"),
+        triangles=np.concatenate([_world_triangles(UsdGeom.Mesh(r)) for r in regions]),
+        templates=tuple(str(t.GetPath()) for t in _targets(prim, "templates")),
+        counts=tuple(int(c) for c in _value(prim, "counts")),
+        seed=int(_value(prim, "seed")),
         scale_range=(low, high),
     )
 
@@ -446,10 +255,10 @@ def _read_settings(prim: Usd.Prim | None) -> SceneSettings:
         )
     return SceneSettings(
         path=str(prim.GetPath()),
-        frames=_int(prim, "frames", minimum=0),
-        constraint_weight=_float(prim, "constraintWeight", minimum=0.0),
-        transition_weight=_float(prim, "transitionWeight", minimum=0.0),
-        seed=_int(prim, "seed"),
+        frames=int(_value(prim, "frames")),
+        constraint_weight=float(_value(prim, "constraintWeight")),
+        transition_weight=float(_value(prim, "transitionWeight")),
+        seed=int(_value(prim, "seed")),
     )
 
 
@@ -457,63 +266,8 @@ def _read_settings(prim: Usd.Prim | None) -> SceneSettings:
 
 
 def _value(prim: Usd.Prim, name: str):
-    attr = prim.GetAttribute(NS + name)
-    value = attr.Get(Usd.TimeCode.EarliestTime()) if attr else None
-    if value is None:
-        raise ContractError(
-            f"{prim.GetPath()}.{NS}{name}: has no value; is the motionGraph schema plugin "
-            "registered (import motiongraph, or PXR_PLUGINPATH_NAME)?"
-        )
-    return attr, value
-
-
-def _int(prim: Usd.Prim, name: str, minimum: int | None = None) -> int:
-    attr, value = _value(prim, name)
-    if minimum is not None and value < minimum:
-        raise ContractError(
-            f"{attr.GetPath()}: {value} is not valid; it must be an int >= {minimum}"
-        )
-    return int(value)
-
-
-def _float(prim: Usd.Prim, name: str, minimum: float | None = None) -> float:
-    attr, value = _value(prim, name)
-    if not np.isfinite(value) or (minimum is not None and value < minimum):
-        raise ContractError(f"{attr.GetPath()}: {value:g} is not valid; it must be >= {minimum:g}")
-    return float(value)
-
-
-def _positive_float(prim: Usd.Prim, name: str) -> float:
-    attr, value = _value(prim, name)
-    if not np.isfinite(value) or value <= 0:
-        raise ContractError(f"{attr.GetPath()}: {value:g} is not valid; it must be > 0")
-    return float(value)
-
-
-def _token(prim: Usd.Prim, name: str) -> str:
-    attr, value = _value(prim, name)
-    allowed = list(attr.GetMetadata("allowedTokens") or [])
-    if allowed and value not in allowed:
-        raise ContractError(
-            f"{attr.GetPath()}: '{value}' is not a valid token; valid: "
-            + ", ".join(f"'{a}'" for a in allowed)
-        )
-    return str(value)
-
-
-def _check_lengths(attr: Usd.Attribute, what: str) -> None:
-    """A feature or force is a direction times a strength in [0, 1]."""
-    for t in [Usd.TimeCode.Default(), *attr.GetTimeSamples()]:
-        value = attr.Get(t)
-        if value is None:
-            continue
-        length = float(np.linalg.norm(np.asarray(value, dtype=np.float64)))
-        if not np.isfinite(length) or length > 1 + LENGTH_TOLERANCE:
-            at = "its default" if isinstance(t, Usd.TimeCode) else f"time {t:g}"
-            raise ContractError(
-                f"{attr.GetPath()}: the {what} at {at} has length {length:g}; its length is "
-                "the normalized strength and must lie in [0, 1]"
-            )
+    """A contract attribute's value (check_stage has seen that it has one)."""
+    return prim.GetAttribute(NS + name).Get(Usd.TimeCode.EarliestTime())
 
 
 def _keys(attr: Usd.Attribute) -> Keys:
@@ -543,34 +297,10 @@ def _time(t) -> Usd.TimeCode:
     return t if isinstance(t, Usd.TimeCode) else Usd.TimeCode(t)
 
 
-def _targets(prim: Usd.Prim, name: str, exactly_one: bool = False) -> list[Usd.Prim]:
-    rel = prim.GetRelationship(NS + name)
-    paths = rel.GetForwardedTargets() if rel else []
-    where = f"{prim.GetPath()}.{NS}{name}"
-    if exactly_one and len(paths) != 1:
-        raise ContractError(f"{where}: has {len(paths)} targets; it needs exactly one")
-    if not paths:
-        raise ContractError(f"{where}: has no targets; it needs at least one")
+def _targets(prim: Usd.Prim, name: str) -> list[Usd.Prim]:
+    """The prims a relationship targets (check_stage has seen that they exist)."""
     stage = prim.GetStage()
-    result = []
-    for path in paths:
-        target = stage.GetPrimAtPath(path)
-        if not target or not target.IsActive():
-            raise ContractError(f"{where}: targets {path}, which does not exist on the stage")
-        result.append(target)
-    return result
-
-
-def _template_target(
-    prim: Usd.Prim, name: str, target: Usd.Prim, templates: dict[str, Template]
-) -> Template:
-    template = templates.get(str(target.GetPath()))
-    if template is None:
-        raise ContractError(
-            f"{prim.GetPath()}.{NS}{name}: targets {target.GetPath()}, which does not have "
-            f"{TEMPLATE_API} applied; it must target motion templates"
-        )
-    return template
+    return [stage.GetPrimAtPath(p) for p in prim.GetRelationship(NS + name).GetForwardedTargets()]
 
 
 def _world_triangles(mesh: UsdGeom.Mesh) -> np.ndarray:
@@ -579,8 +309,6 @@ def _world_triangles(mesh: UsdGeom.Mesh) -> np.ndarray:
     points = np.asarray(mesh.GetPointsAttr().Get(first), dtype=np.float64)
     counts = np.asarray(mesh.GetFaceVertexCountsAttr().Get(first), dtype=np.int64)
     indices = np.asarray(mesh.GetFaceVertexIndicesAttr().Get(first), dtype=np.int64)
-    if points.size == 0 or counts.size == 0 or (counts >= 3).sum() == 0:
-        raise ContractError(f"{mesh.GetPath()}: a scatter region needs at least one face")
     world = _to_world(points, mesh.ComputeLocalToWorldTransform(first))
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
     fans = np.maximum(counts - 2, 0)
@@ -616,7 +344,3 @@ def _composition_message(error: object) -> str:
             "path in subLayers or remove it"
         )
     return text
-
-
-def _kind(prim: Usd.Prim) -> str:
-    return f"a prim of type {prim.GetTypeName()}" if prim.GetTypeName() else "a typeless prim"
