@@ -356,6 +356,37 @@ def test_three_independent_problems_are_all_reported(tmp_path, capfd):
     assert one_error_line(capfd).endswith("(and 2 more problems: motiongraph validate lists all)")
 
 
+def test_a_scatter_counts_problem_shows_beside_its_templates_problems(tmp_path, capfd):
+    """A scatter's counts are checked against its templates in the same pass as the
+    templates' own properties, not once those are fixed."""
+
+    def edit(stage: Usd.Stage) -> None:
+        sheet = stage.GetPrimAtPath(SHEET)
+        sheet.GetAttribute("motionGraph:vertexGroups").Set(-1)
+        sheet.GetAttribute("motionGraph:orientation").Set("sideways")
+        scatter = stage.GetPrimAtPath("/World/Scatter")
+        scatter.GetAttribute("motionGraph:counts").Set(Vt.IntArray([4, 4]))
+
+    file = edited(tmp_path, edit)
+    problems = validate_stage(file).problems
+    assert [(p.prim, p.property) for p in problems] == [
+        (SHEET, "motionGraph:vertexGroups"),
+        (SHEET, "motionGraph:orientation"),
+        ("/World/Scatter", "motionGraph:counts"),
+    ]
+    capfd.readouterr()
+    assert main(["validate", str(file)]) == 1
+    out = capfd.readouterr().out
+    assert [line for line in out.splitlines() if line.startswith("error: ")] == [
+        f"error: {SHEET}.motionGraph:vertexGroups: -1 is not valid; it must be an int >= 0",
+        f"error: {SHEET}.motionGraph:orientation: 'sideways' is not a valid token; valid: "
+        "'fixed', 'alignToFlow', 'followFlow'",
+        "error: /World/Scatter.motionGraph:counts: has 2 entries but motionGraph:templates has "
+        "1 target; give one count per template",
+    ]
+    assert out.splitlines()[-1].startswith(f"{file}: 3 problems; compose would stop")
+
+
 def test_a_broken_template_is_one_problem_not_a_cascade(tmp_path):
     file = make_stage(tmp_path)
     author_attribute(file, "/Templates/Sheet", "motionGraph:window", T.Float, {None: 2.0})
