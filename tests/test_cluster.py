@@ -315,8 +315,7 @@ def test_a_worker_that_does_not_share_the_files_is_named(tmp_path):
 def test_a_worker_serving_two_runs_keeps_them_apart():
     """A worker's cache keys the shared data on the run's token: a task of one run never
     plays with another run's templates or rigs."""
-    from motiongraph.compose.cache import PlaybackCache
-    from motiongraph.compose.chunks import Playback
+    from motiongraph.compose.cache import Playback, PlaybackCache
 
     def playback(run: str) -> Playback:
         return Playback(run, {}, {}, {}, {}, np.zeros(1), "Y", 24.0)

@@ -70,3 +70,18 @@ def test_no_function_in_src_is_over_80_lines():
                 if lines > MAX_FUNCTION_LINES:
                     long.append(f"{name} ({lines} lines)")
     assert long == []
+
+
+def test_no_module_imports_itself_through_others():
+    """No import cycle between modules, counting imports made only for type checking: a
+    cycle means two modules that cannot be read, or moved, one without the other."""
+    import grimp
+
+    graph = grimp.build_graph("motiongraph")
+    cycles = []
+    for module in sorted(graph.modules):
+        for imported in sorted(graph.find_modules_directly_imported_by(module)):
+            chain = graph.find_shortest_chain(importer=imported, imported=module)
+            if chain is not None and imported not in graph.find_children(module):
+                cycles.append(" -> ".join((module, *chain)))
+    assert not cycles, "import cycles:\n" + "\n".join(cycles)

@@ -9,15 +9,30 @@ pool's initializer.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from dataclasses import dataclass
 
+import numpy as np
+
+from motiongraph.analysis import MotionGraphLayer
+from motiongraph.core.stage_data import Template
 from motiongraph.synthesis.params import PlaybackParams
 from motiongraph.synthesis.playback import Rig, rig
 
-if TYPE_CHECKING:
-    from motiongraph.analysis import MotionGraphLayer
-    from motiongraph.compose.chunks import Playback
-    from motiongraph.core.stage_data import Template
+
+@dataclass(frozen=True)
+class Playback:
+    """What every chunk of a run shares: plain data (a worker keeps the first copy it is
+    sent, see PlaybackCache)."""
+
+    run: str  # a token for the run: a worker that served an earlier run starts afresh
+    templates: dict[str, Template]
+    layers: dict[str, MotionGraphLayer]
+    rigs: dict[str, Rig]  # with their caches of projected poses, filled as chunks play
+    template_types: dict[str, str]
+    times: np.ndarray
+    up_axis: str
+    time_codes_per_second: float
+    velocities: bool = True  # author each instance's velocities
 
 
 class PlaybackCache:

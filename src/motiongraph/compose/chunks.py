@@ -11,34 +11,15 @@ import os
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 
-import numpy as np
-
-from motiongraph.analysis import MotionGraphLayer
+from motiongraph.compose.cache import Playback
 from motiongraph.compose.executor import Workers, task_threads, worker_cache
-from motiongraph.core.stage_data import Template
 from motiongraph.scene import Instance
 from motiongraph.synthesis.plans import GroupPlan
-from motiongraph.synthesis.playback import Rig, play
+from motiongraph.synthesis.playback import play
 from motiongraph.usd.run_folder import link_file
 from motiongraph.usd.write import write_chunk
 
 CHUNK_INSTANCES = 25  # instances per chunk layer: the unit a worker writes
-
-
-@dataclass(frozen=True)
-class Playback:
-    """What every chunk of a run shares: plain data (a worker keeps the first copy it is
-    sent, see PlaybackCache)."""
-
-    run: str  # a token for the run: a worker that served an earlier run starts afresh
-    templates: dict[str, Template]
-    layers: dict[str, MotionGraphLayer]
-    rigs: dict[str, Rig]  # with their caches of projected poses, filled as chunks play
-    template_types: dict[str, str]
-    times: np.ndarray
-    up_axis: str
-    time_codes_per_second: float
-    velocities: bool = True  # author each instance's velocities
 
 
 @dataclass(frozen=True)

@@ -21,7 +21,8 @@ import numpy as np
 from motiongraph import __version__
 from motiongraph.analysis import MotionGraphLayer
 from motiongraph.compose.analyze_stage import analyze_templates
-from motiongraph.compose.chunks import ChunkJob, Playback, chunk_jobs, play_and_write
+from motiongraph.compose.cache import Playback
+from motiongraph.compose.chunks import ChunkJob, chunk_jobs, play_and_write
 from motiongraph.compose.context import EarlierRun, Placed, RunContext, Settled
 from motiongraph.compose.edits import find_edit, fresh_reason, template_hash
 from motiongraph.compose.executor import task_threads
