@@ -14,10 +14,10 @@ from motiongraph.core.errors import StageFileError
 from motiongraph.core.motion import Motion
 from motiongraph.core.stage_data import ForceArrow, Keys
 from motiongraph.scene.instance import Instance
-from motiongraph.usd import write
+from motiongraph.usd import write, write_root
 from motiongraph.usd.read import read_stage
 from motiongraph.usd.run_folder import OutputFiles, data_folder
-from motiongraph.usd.write import instance_path, write_root
+from motiongraph.usd.write import instance_path
 
 TEMPLATE = "/Templates/Sheet"
 TIMES = np.arange(1.0, 21.0)  # 20 output frames
@@ -124,7 +124,7 @@ def compose(stage_file: Path, out: Path, chunk_size: int = 2, up_axis: str = "Y"
                 template_types=write.template_prim_types(stage, list(data.templates)),
             )
             paths.append(path)
-        write.write_root(
+        write_root.write_root(
             out,
             stage=stage,
             chunk_paths=paths,
@@ -374,7 +374,7 @@ def test_a_failed_first_run_leaves_nothing(tmp_path, monkeypatch):
     def failing(*args, **kwargs):
         raise RuntimeError("no")
 
-    monkeypatch.setattr(write, "write_root", failing)
+    monkeypatch.setattr(write_root, "write_root", failing)
     with pytest.raises(RuntimeError):
         compose(stage_file, tmp_path / "new" / "out.usda")
     assert snapshot(tmp_path) == before and not (tmp_path / "new").exists()
@@ -432,7 +432,7 @@ def test_inputs_are_never_written(output):
         OutputFiles(stage_file, stage)
     data = read_stage(stage)
     with pytest.raises(StageFileError, match="input"):
-        write_root(
+        write_root.write_root(
             stage_file,
             stage=stage,
             chunk_paths=[],
@@ -482,7 +482,7 @@ def test_a_chunk_at_another_rate_is_refused(tmp_path):
         time_codes_per_second=24,
     )
     with pytest.raises(ValueError, match="timeCodesPerSecond 24 but the input has 30"):
-        write_root(
+        write_root.write_root(
             tmp_path / "out.usda",
             stage=stage,
             chunk_paths=[chunk],

@@ -41,7 +41,8 @@ from motiongraph.usd.files import check_not_input
 from motiongraph.usd.read import open_stage, read_stage
 from motiongraph.usd.run_folder import OutputFiles, earlier_run
 from motiongraph.usd.trusted_run import verify_written
-from motiongraph.usd.write import template_prim_types, write_root
+from motiongraph.usd.write import template_prim_types
+from motiongraph.usd.write_root import write_root
 
 
 def read_input(ctx: RunContext) -> None:

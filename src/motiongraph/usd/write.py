@@ -1,4 +1,5 @@
-"""The output of `motiongraph compose IN -o OUT.usda`: a root layer over binary chunk layers.
+"""The output of `motiongraph compose IN -o OUT.usda`: a root layer (write_root.py) over
+binary chunk layers, which this module writes.
 
 File layout, for OUT = shot/crowd.usda::
 
@@ -33,14 +34,6 @@ sublayers compose into one prim. An instance prim
 - authors points, extent, every animated per-point attribute of the template (same type name
   and interpolation) and motionGraph:sourceFrames (custom int[]) at every output time code.
 
-The root layer carries IN's upAxis, metersPerUnit, timeCodesPerSecond and framesPerSecond,
-the output's startTimeCode and endTimeCode, defaultPrim = "MotionGraph" (so a shot can
-reference the output with no prim path; the instances' references to their templates resolve
-inside the referenced layer stack), customLayerData recording how it was made, an
-`over` with `visibility = "invisible"` for every template and force arrow of IN, and a
-`def MotionGraphForceArrow` (also invisible) for every default arrow motiongraph made, at the
-arrow's own path (scene.flow.DEFAULT_ARROW_PATH), where the user can see and edit it.
-
 Each chunk layer authors timeCodesPerSecond too: USD rescales the time samples of a sublayer
 whose rate differs from the root's, and an unauthored rate counts as 24.
 
@@ -58,37 +51,18 @@ import numpy as np
 from pxr import Gf, Sdf, Tf, Usd, UsdGeom, Vt
 
 from motiongraph.core.errors import ParameterError, StageFileError
-from motiongraph.usd.files import (
-    atomic_layer,
-    check_not_input,
-    provenance,
-    relative_path,
-)
-from motiongraph.usd.metadata import copy_stage_metadata
-from motiongraph.usd.tokens import (
-    ARROW_TYPE,
-    FORCE,
-    INSTANCES_SCOPE,
-    RADIUS,
-    ROOT_PRIM,
-    SOURCE_FRAMES,
-    TEMPLATE_API,
-)
+from motiongraph.usd.files import atomic_layer
+from motiongraph.usd.tokens import INSTANCES_SCOPE, ROOT_PRIM, SOURCE_FRAMES, TEMPLATE_API
 
 if TYPE_CHECKING:  # plain data classes; only their attributes are used here
     from motiongraph.core.motion import Motion
-    from motiongraph.core.stage_data import ForceArrow, Keys, StageData, Template
+    from motiongraph.core.stage_data import Template
     from motiongraph.scene.instance import Instance
 
 ROTATE_OPS = {"Y": "xformOp:rotateY", "Z": "xformOp:rotateZ"}
 TRANSLATE_OP = "xformOp:translate"
 VELOCITIES = "velocities"
 SCALE_OP = "xformOp:scale"
-
-# customLayerData keys (after "motiongraph:") that write_root fills itself.
-RESERVED_KEYS = frozenset(
-    {"version", "contractVersion", "command", "input", "python", "inputsHash"}
-)
 
 _TYPES = Sdf.ValueTypeNames
 
@@ -139,7 +113,7 @@ def write_chunk(
     """
     path = os.fspath(path)
     rate = float(time_codes_per_second) if velocities else None
-    times = _check_times(times)
+    times = check_times(times)
     scope = _check_chunk_arguments(instances, motions, up_axis, root_prim, time_codes_per_second)
     copies = copies or {}
     earlier = {source: _earlier_chunk(source) for source, _ in copies.values()}
@@ -300,27 +274,27 @@ def _write_instance(
     api = Sdf.TokenListOp()
     api.deletedItems = [TEMPLATE_API]
     spec.SetInfo("apiSchemas", api)
-    _attribute(spec, "visibility", _TYPES.Token).default = UsdGeom.Tokens.inherited
+    attribute_spec(spec, "visibility", _TYPES.Token).default = UsdGeom.Tokens.inherited
     stamps = [float(t) for t in times]
     _write_transform(layer, spec, instance, stamps, up_axis)
 
     # The animation, one sample per output time code.
     attributes = {
-        "points": _attribute(spec, "points", _TYPES.Point3fArray),
-        "extent": _attribute(spec, "extent", _TYPES.Float3Array),
+        "points": attribute_spec(spec, "points", _TYPES.Point3fArray),
+        "extent": attribute_spec(spec, "extent", _TYPES.Float3Array),
     }
     for data in template.per_point:
         value_type = Sdf.ValueTypeNames.Find(data.type_name)
-        attr = attributes[data.name] = _attribute(spec, data.name, value_type)
+        attr = attributes[data.name] = attribute_spec(spec, data.name, value_type)
         if data.name.startswith("primvars:") or data.name == "normals":
             attr.SetInfo("interpolation", data.interpolation)
         if data.indexed:  # its values are per element here: the template's indices must not
             # apply to them through the reference (a blocked indices attribute un-indexes it)
-            _attribute(spec, f"{data.name}:indices", _TYPES.IntArray).default = Sdf.ValueBlock()
-    attributes[SOURCE_FRAMES] = _attribute(spec, SOURCE_FRAMES, _TYPES.IntArray, custom=True)
+            attribute_spec(spec, f"{data.name}:indices", _TYPES.IntArray).default = Sdf.ValueBlock()
+    attributes[SOURCE_FRAMES] = attribute_spec(spec, SOURCE_FRAMES, _TYPES.IntArray, custom=True)
     _write_motion(layer, attributes.get, stamps, motion, template, shared)
     if rate is not None:  # (over the template's own velocities, mixed: these fit the points)
-        attr = attributes.get(VELOCITIES) or _attribute(spec, VELOCITIES, _TYPES.Vector3fArray)
+        attr = attributes.get(VELOCITIES) or attribute_spec(spec, VELOCITIES, _TYPES.Vector3fArray)
         values = point_velocities(motion.points, rate)
         _samples(layer, attr, stamps, values, [None] * len(stamps), shared)
 
@@ -341,7 +315,7 @@ def _patch_velocities(layer, spec, stamps: list[float], first: int, count: int, 
     points = spec.properties["points"].path
     block = np.stack([np.asarray(layer.QueryTimeSample(points, stamps[k])) for k in range(a, b)])
     values = point_velocities(block, rate)[lo - a : hi - a]
-    attr = spec.properties.get(VELOCITIES) or _attribute(spec, VELOCITIES, _TYPES.Vector3fArray)
+    attr = spec.properties.get(VELOCITIES) or attribute_spec(spec, VELOCITIES, _TYPES.Vector3fArray)
     _samples(layer, attr, stamps[lo:hi], values, [None] * (hi - lo), {})
 
 
@@ -387,22 +361,22 @@ def _write_transform(
         if name in spec.properties:
             spec.RemoveProperty(spec.properties[name])
     translations = np.asarray(instance.translations, dtype=np.float64)
-    translate = _attribute(spec, TRANSLATE_OP, _TYPES.Double3)
+    translate = attribute_spec(spec, TRANSLATE_OP, _TYPES.Double3)
     if np.ptp(translations, axis=0).max() > 0:
         for t, row in zip(stamps, translations.tolist(), strict=True):
             layer.SetTimeSample(translate.path, t, Gf.Vec3d(*row))
     else:
         translate.default = Gf.Vec3d(*translations[0].tolist())
     yaws = np.asarray(instance.yaws, dtype=np.float64)
-    rotate = _attribute(spec, rotate_op, _TYPES.Float)
+    rotate = attribute_spec(spec, rotate_op, _TYPES.Float)
     if np.ptp(yaws) > 0:
         for t, yaw in zip(stamps, yaws.tolist(), strict=True):
             layer.SetTimeSample(rotate.path, t, yaw)
     else:
         rotate.default = float(yaws[0])
     scale = float(instance.scale)
-    _attribute(spec, SCALE_OP, _TYPES.Float3).default = Gf.Vec3f(scale, scale, scale)
-    order = _attribute(spec, "xformOpOrder", _TYPES.TokenArray, uniform=True)
+    attribute_spec(spec, SCALE_OP, _TYPES.Float3).default = Gf.Vec3f(scale, scale, scale)
+    order = attribute_spec(spec, "xformOpOrder", _TYPES.TokenArray, uniform=True)
     order.default = Vt.TokenArray([TRANSLATE_OP, rotate_op, SCALE_OP])
 
 
@@ -463,145 +437,10 @@ def _check_instance(instance: Instance, motion: Motion, template: Template, leng
             )
 
 
-# ---------------------------------------------------------------------------- root
-
-
-def write_root(
-    output: str | os.PathLike,
-    *,
-    stage: Usd.Stage,
-    chunk_paths: Sequence[str | os.PathLike],
-    data: StageData,
-    times: np.ndarray,
-    default_arrows: Sequence[ForceArrow],
-    settings: Mapping[str, object],
-    command: str,
-    inputs_hash: str,
-) -> None:
-    """Write the root layer OUT over the chunk layers and the input stage, atomically.
-
-    settings are the values the run used (they must include "seed"); each is recorded in
-    customLayerData as "motiongraph:<key>", with the command and "motiongraph:inputsHash".
-    Write the chunks first: each must exist and have the input's timeCodesPerSecond.
-    """
-    output = os.fspath(output)
-    chunk_paths = [os.fspath(path) for path in chunk_paths]
-    times = _check_times(times)
-    if "seed" not in settings:
-        raise ValueError("settings must include the 'seed' the run used")
-    reserved = sorted(RESERVED_KEYS.intersection(settings))
-    if reserved:
-        raise ValueError(f"settings may not use the keys {reserved}; provenance writes them")
-    check_not_input(output, stage)
-    source = stage.GetRootLayer().realPath
-    if not source:
-        raise StageFileError("the input stage has no file; an output layers over a saved stage")
-    rate = float(stage.GetTimeCodesPerSecond())
-    for chunk in chunk_paths:
-        check_not_input(chunk, stage)
-        _check_chunk(chunk, rate)
-    with atomic_layer(output) as layer:
-        # Last chunk first, so the instances compose in name order (see the module doc).
-        ordered = [*reversed(chunk_paths), source]
-        layer.subLayerPaths = [relative_path(path, output) for path in ordered]
-        copy_stage_metadata(stage, layer)
-        # The instances' root, not the input's default prim: a shot references the output
-        # with no prim path.
-        layer.defaultPrim = Sdf.Path(ROOT_PRIM).name
-        layer.startTimeCode = float(times[0])  # the output's range, not the input's
-        layer.endTimeCode = float(times[-1])
-        layer.customLayerData = provenance(
-            command, stage, inputsHash=inputs_hash, **_plain_settings(settings)
-        )
-        with Sdf.ChangeBlock():
-            for path in [*data.templates, *(arrow.path for arrow in data.arrows)]:
-                spec = Sdf.CreatePrimInLayer(layer, Sdf.Path(path))
-                _attribute(spec, "visibility", _TYPES.Token).default = UsdGeom.Tokens.invisible
-            for arrow in default_arrows:
-                _write_arrow(layer, stage, arrow)
-
-
-def _check_chunk(chunk: str, rate: float) -> None:
-    if not os.path.isfile(chunk):
-        raise StageFileError(f"{chunk}: no such chunk layer; write the chunks before the root")
-    header = Sdf.Layer.OpenAsAnonymous(chunk, metadataOnly=True)
-    if header is None:
-        raise StageFileError(f"{chunk}: cannot be read as USD")
-    chunk_rate = header.timeCodesPerSecond if header.HasTimeCodesPerSecond() else 24.0
-    if chunk_rate != rate:
-        raise ValueError(
-            f"{chunk}: has timeCodesPerSecond {chunk_rate:g} but the input has {rate:g}; USD "
-            "would rescale its samples"
-        )
-
-
-def _write_arrow(layer: Sdf.Layer, stage: Usd.Stage, arrow: ForceArrow) -> None:
-    """A default arrow: def MotionGraphForceArrow at its path, invisible, with def Scope
-    parents where the input has no prim. Its positions are written as the translate."""
-    path = Sdf.Path(arrow.path)
-    if not path.IsAbsolutePath() or not path.IsPrimPath():
-        raise ValueError(f"{arrow.path!r} is not an absolute prim path")
-    spec = Sdf.CreatePrimInLayer(layer, path)
-    for prefix in path.GetPrefixes()[:-1]:
-        if not stage.GetPrimAtPath(prefix):
-            parent = layer.GetPrimAtPath(prefix)
-            parent.specifier = Sdf.SpecifierDef
-            parent.typeName = parent.typeName or "Scope"
-    spec.specifier = Sdf.SpecifierDef
-    spec.typeName = ARROW_TYPE
-    _attribute(spec, "visibility", _TYPES.Token).default = UsdGeom.Tokens.invisible
-    _keys(layer, _attribute(spec, TRANSLATE_OP, _TYPES.Double3), arrow.positions, Gf.Vec3d)
-    order = _attribute(spec, "xformOpOrder", _TYPES.TokenArray, uniform=True)
-    order.default = Vt.TokenArray([TRANSLATE_OP])
-    _keys(layer, _attribute(spec, FORCE, _TYPES.Vector3f), arrow.forces, Gf.Vec3f)
-    _attribute(spec, RADIUS, _TYPES.Float).default = float(arrow.radius)
-
-
-def _keys(layer: Sdf.Layer, attr: Sdf.AttributeSpec, keys: Keys, kind: type) -> None:
-    """A single key as the default value, several as time samples."""
-    values = np.asarray(keys.values, dtype=np.float64).reshape(len(keys.times), 3).tolist()
-    if len(values) == 1:
-        attr.default = kind(*values[0])
-        return
-    for t, value in zip(np.asarray(keys.times, dtype=np.float64).tolist(), values, strict=True):
-        layer.SetTimeSample(attr.path, t, kind(*value))
-
-
-def _plain_settings(settings: Mapping[str, object]) -> dict[str, object]:
-    """Settings as values customLayerData can hold; None values are left out."""
-    result = {}
-    for key, value in settings.items():
-        plain = _plain(value)
-        if plain is not None:
-            result[str(key)] = plain
-    return result
-
-
-def _plain(value: object) -> object:
-    if value is None or isinstance(value, bool | int | float | str):
-        return value
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, Mapping):
-        return {str(k): v for k, v in ((k, _plain(v)) for k, v in value.items()) if v is not None}
-    if isinstance(value, list | tuple | np.ndarray):
-        items = [_plain(v) for v in np.asarray(value, dtype=object).ravel().tolist()]
-        kinds = {type(v) for v in items}
-        for allowed, array in (
-            ({bool}, Vt.BoolArray),
-            ({int}, Vt.IntArray),
-            ({int, float}, Vt.DoubleArray),
-            ({str}, Vt.StringArray),
-        ):
-            if kinds <= allowed:
-                return array(items)
-    return str(value)
-
-
 # ---------------------------------------------------------------------------- helpers
 
 
-def _check_times(times: np.ndarray) -> np.ndarray:
+def check_times(times: np.ndarray) -> np.ndarray:
     times = np.asarray(times, dtype=np.float64)
     if times.ndim != 1 or times.size == 0 or not np.isfinite(times).all():
         raise ValueError(f"times must be a non-empty 1-D array of finite time codes; got {times}")
@@ -610,7 +449,7 @@ def _check_times(times: np.ndarray) -> np.ndarray:
     return times
 
 
-def _attribute(
+def attribute_spec(
     spec: Sdf.PrimSpec,
     name: str,
     type_name: Sdf.ValueTypeName,
