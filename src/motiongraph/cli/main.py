@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import re
 import shlex
 import sys
 import warnings
@@ -12,65 +11,17 @@ import click
 
 from motiongraph import __version__
 from motiongraph.cli import interrupts
+from motiongraph.cli.arrows import arrow_group
+from motiongraph.cli.options import (
+    AS_JSON,
+    NO_CACHE,
+    OVERWRITE,
+    QUIET,
+    SHOT_PRIM,
+    progress,
+    written,
+)
 from motiongraph.core.errors import MotionGraphError, MotionGraphWarning
-
-COUNTED = re.compile(r"^(?P<label>.*?)\(?(?P<done>\d+)/(?P<total>\d+)\)?(?P<rest>.*)$")
-
-
-def _progress(quiet: bool, terminal_only: bool = False):
-    """Progress on stderr: on a terminal, counted steps ("... 3/16 ...") redraw one bar line;
-    elsewhere (logs, CI) every message is a line of its own, or none with terminal_only
-    (for commands whose output is their report)."""
-    terminal = sys.stderr.isatty()
-    if quiet or (terminal_only and not terminal):
-        return lambda message: None
-    state = {"bar": False}
-
-    def show(message: str) -> None:
-        counted = COUNTED.match(message) if terminal else None
-        if counted:
-            done, total = int(counted["done"]), max(int(counted["total"]), 1)
-            filled = round(24 * done / total)
-            bar = "#" * filled + "-" * (24 - filled)
-            line = f"{counted['label'].rstrip()} [{bar}] {done}/{total}{counted['rest']}"
-            click.echo(f"\r\033[K{line}", err=True, nl=done >= total)
-            state["bar"] = done < total
-            return
-        if state["bar"]:
-            click.echo("", err=True)
-            state["bar"] = False
-        click.echo(message, err=True)
-
-    return show
-
-
-QUIET = click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
-OVERWRITE = click.option(
-    "--overwrite",
-    is_flag=True,
-    help="Replace OUTPUT even when it is an existing file this command did not write.",
-)
-NO_CACHE = click.option(
-    "--no-cache",
-    is_flag=True,
-    help="Neither reuse nor keep analyses in the user's cache ($MOTIONGRAPH_CACHE_DIR, else "
-    "$XDG_CACHE_HOME/motiongraph, else ~/.cache/motiongraph), which lets a stage reuse the "
-    "analysis of a template another stage already used.",
-)
-SHOT_PRIM = click.option(
-    "--prim",
-    metavar="PRIM",
-    help="For a shot that references the output: the prim the reference is on (e.g. "
-    "/Shot/BG). Its time offset applies.",
-)
-AS_JSON = click.option("--json", "as_json", is_flag=True, help="Print one JSON document.")
-
-
-def _written(name: str, what: str):
-    """The required -o option naming the file a command writes."""
-    return click.option(
-        "-o", f"--{name}", name, required=True, type=click.Path(dir_okay=False), help=what
-    )
 
 
 class _Commands(click.Group):
@@ -100,7 +51,7 @@ def cli() -> None:
 
 @cli.command("analyze")
 @click.argument("stage", type=click.Path(dir_okay=False))
-@_written("output", "The analysis layer to write (.usdc or .usda).")
+@written("output", "The analysis layer to write (.usdc or .usda).")
 @OVERWRITE
 @NO_CACHE
 @QUIET
@@ -113,7 +64,7 @@ def analyze_command(stage: str, output: str, overwrite: bool, no_cache: bool, qu
         stage,
         output,
         command=_command_line("analyze", stage, output),
-        progress=_progress(quiet),
+        progress=progress(quiet),
         overwrite=overwrite,
         use_cache=not no_cache,
     )
@@ -154,7 +105,7 @@ def validate_command(stage: str, as_json: bool) -> None:
 
 @cli.command("compose")
 @click.argument("stage", type=click.Path(dir_okay=False))
-@_written(
+@written(
     "output",
     "The root layer to write: .usda is text (.usdc and .usd write binary crate); chunk "
     "layers go in OUTPUT.motiongraph/.",
@@ -248,7 +199,7 @@ def compose_command(
                 frames=frames,
                 seed=seed,
             ),
-            progress=_progress(quiet),
+            progress=progress(quiet),
             cache=cache,
             overwrite=overwrite,
             scheduler=scheduler,
@@ -260,20 +211,9 @@ def compose_command(
     if not watch:
         click.echo(run())
         return
-    from motiongraph.cli.watch import watch as watch_stage
-    from motiongraph.usd.dependencies import watched_files
+    from motiongraph.cli.watch import watch_session
 
-    try:
-        click.echo(run())
-    except MotionGraphError as error:  # a broken stage: say so and wait for a fix
-        click.echo(f"motiongraph: error: {error}", err=True)
-    click.echo(
-        f"watching {len(watched_files(stage))} files used by {stage}; Ctrl-C stops", err=True
-    )
-    try:
-        watch_stage(stage, lambda: run(False), click.echo)
-    except KeyboardInterrupt:
-        click.echo("stopped watching", err=True)
+    watch_session(stage, run)
 
 
 @cli.command("evaluate")
@@ -287,14 +227,14 @@ def evaluate_command(output: str, as_json: bool, prim, quiet: bool) -> None:
     self-repetition, beside a loop from a random offset and a one-group motion graph."""
     from motiongraph.measure.evaluate import evaluate, format_table, read_output
 
-    progress = _progress(quiet, terminal_only=True)
-    report = evaluate(output if prim is None else read_output(output, prim), progress=progress)
+    shown = progress(quiet, terminal_only=True)
+    report = evaluate(output if prim is None else read_output(output, prim), progress=shown)
     click.echo(json.dumps(report, indent=2) if as_json else format_table(report))
 
 
 @cli.command("preview")
 @click.argument("output", type=click.Path(dir_okay=False))
-@_written(
+@written(
     "file",
     "The image to write: .png (one frame, or a contact sheet of several) or .gif "
     "(an animation of the frames).",
@@ -344,7 +284,7 @@ def preview_command(
         size=parse_size(size),
         guides=not no_guides,
         scenery=not no_scenery,
-        progress=_progress(quiet),
+        progress=progress(quiet),
         prim=prim,
     )
     width, height = result["imageSize"]
@@ -363,7 +303,7 @@ def preview_command(
 
 @cli.command("report")
 @click.argument("output", type=click.Path(dir_okay=False))
-@_written("file", "The HTML page to write (self-contained: images embedded).")
+@written("file", "The HTML page to write (self-contained: images embedded).")
 @QUIET
 def report_command(output: str, file: str, quiet: bool) -> None:
     """Write one self-contained HTML page about OUTPUT, a stage made by `motiongraph
@@ -371,7 +311,7 @@ def report_command(output: str, file: str, quiet: bool) -> None:
     instances, the evaluate table and preview frames."""
     from motiongraph.viz.report import report
 
-    result = report(output, file, progress=_progress(quiet, terminal_only=True))
+    result = report(output, file, progress=progress(quiet, terminal_only=True))
     click.echo(
         f"wrote {file}: {result['templates']} templates, {result['groups']} vertex groups, "
         f"{result['images']} images, {result['bytes'] / 1e6:.1f} MB "
@@ -379,98 +319,7 @@ def report_command(output: str, file: str, quiet: bool) -> None:
     )
 
 
-@cli.group("arrow")
-def arrow_group() -> None:
-    """Add, key and remove force arrows from a shell. Edits go into LAYER, a layer over
-    STAGE that is made when missing; compose LAYER afterwards. STAGE itself is written only
-    with --in-place."""
-
-
-def _arrow_command(name: str, time_help: str, values: bool):
-    """An arrow subcommand: STAGE PRIM_PATH -o LAYER [--in-place] [--time T], and for add
-    and set, the values to write."""
-    options = [
-        click.argument("stage", type=click.Path(dir_okay=False)),
-        click.argument("prim_path"),
-        _written(
-            "layer",
-            "The layer the edits go into: made over STAGE when missing, else it must "
-            "sublayer STAGE.",
-        ),
-        click.option("--in-place", is_flag=True, help="Edit STAGE itself (give -o STAGE)."),
-        click.option("--time", type=float, metavar="T", help=time_help),
-    ]
-    if values:
-        vector = {"type": (float, float, float), "metavar": "X Y Z"}
-        options += [
-            click.option(
-                "--position",
-                **vector,
-                help="The arrow's xformOp:translate, in its parent's space.",
-            ),
-            click.option(
-                "--force",
-                **vector,
-                help="The flow at the arrow, in world space; its length (the strength) is "
-                "at most 1.",
-            ),
-            click.option(
-                "--radius",
-                type=float,
-                metavar="R",
-                help="0: the arrow reaches everywhere; > 0: its weight falls to zero at this "
-                "distance. Never keyed: --time does not apply to it.",
-            ),
-        ]
-
-    def decorate(function):
-        for option in reversed(options):
-            function = option(function)
-        return arrow_group.command(name)(function)
-
-    return decorate
-
-
-@_arrow_command(
-    "add",
-    "Key --position and --force at time code T. Without it, they are constant values.",
-    values=True,
-)
-def arrow_add_command(stage: str, prim_path: str, layer: str, in_place: bool, **values) -> None:
-    """Define a new MotionGraphForceArrow at PRIM_PATH. Missing parents become Scopes; a
-    value not given gets its fallback (position and force (0, 0, 0), radius 0)."""
-    from motiongraph.usd.arrow_keys import add_arrow
-
-    click.echo(f"wrote {layer}: {add_arrow(stage, prim_path, layer, in_place=in_place, **values)}")
-
-
-@_arrow_command(
-    "set",
-    "Key --position and --force at time code T, keeping their other keys (a constant value "
-    "is kept as a key at the stage's start). Without it, they become constant values "
-    "(replacing any keys).",
-    values=True,
-)
-def arrow_set_command(stage: str, prim_path: str, layer: str, in_place: bool, **values) -> None:
-    """Set the given values of the MotionGraphForceArrow at PRIM_PATH. --position needs an
-    arrow whose xformOpOrder is [] or [xformOp:translate]."""
-    from motiongraph.usd.arrow_keys import set_arrow
-
-    click.echo(f"wrote {layer}: {set_arrow(stage, prim_path, layer, in_place=in_place, **values)}")
-
-
-@_arrow_command(
-    "remove",
-    "Remove the keys at time code T from the arrow's force and position (erasing an "
-    "attribute's only key leaves its value, constant). Without it, deactivate the arrow.",
-    values=False,
-)
-def arrow_remove_command(stage: str, prim_path: str, layer: str, in_place: bool, time) -> None:
-    """Remove a key of the MotionGraphForceArrow at PRIM_PATH, or the whole arrow (it is
-    deactivated in LAYER, so that it no longer counts)."""
-    from motiongraph.usd.arrow_keys import remove_arrow
-
-    click.echo(f"wrote {layer}: {remove_arrow(stage, prim_path, layer, time, in_place=in_place)}")
+cli.add_command(arrow_group)
 
 
 @cli.command("edit")

@@ -15,6 +15,8 @@ import os
 import time
 from collections.abc import Callable
 
+import click
+
 from motiongraph.core.errors import MotionGraphError
 from motiongraph.usd.dependencies import reload_layers, watched_files
 
@@ -72,3 +74,19 @@ def watch(
         # change still to come.
         files = sorted(set(files) | set(watched_files(file)))
         seen = {path: now.get(path, _signature([path])[path]) for path in files}
+
+
+def watch_session(stage: str, run: Callable[..., str]) -> None:
+    """`compose --watch`: run(), then run(False) (never fresh) after every settled change,
+    one line each, until Ctrl-C. A broken stage is one error line, and watching goes on."""
+    try:
+        click.echo(run())
+    except MotionGraphError as error:  # a broken stage: say so and wait for a fix
+        click.echo(f"motiongraph: error: {error}", err=True)
+    click.echo(
+        f"watching {len(watched_files(stage))} files used by {stage}; Ctrl-C stops", err=True
+    )
+    try:
+        watch(stage, lambda: run(False), click.echo)
+    except KeyboardInterrupt:
+        click.echo("stopped watching", err=True)
