@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -117,9 +118,9 @@ def write_chunk(
     scope = _check_chunk_arguments(instances, motions, up_axis, root_prim, time_codes_per_second)
     copies = copies or {}
     earlier = {source: _earlier_chunk(source) for source, _ in copies.values()}
-    shared: dict = {}  # Vt arrays by key, shared by this chunk's samples of one value
     with atomic_layer(path) as layer:
         layer.timeCodesPerSecond = float(time_codes_per_second)
+        chunk = _Chunk(layer, [float(t) for t in times], up_axis, rate)
         with Sdf.ChangeBlock():
             parent = _define_scopes(layer, scope)
             for instance, motion in zip(instances, motions, strict=True):
@@ -128,36 +129,25 @@ def write_chunk(
                     raise ValueError(f"{instance.name}: no template {instance.template} given")
                 if instance.name in copies:
                     source, first = copies[instance.name]
-                    _patch_instance(
-                        layer,
-                        earlier[source],
-                        scope,
-                        instance,
-                        motion,
-                        template,
-                        times,
-                        first,
-                        up_axis,
-                        shared,
-                        rate,
-                    )
+                    old = earlier[source]
+                    _patch_instance(chunk, old, scope, instance, motion, template, first)
                     continue
                 type_name = (template_types or {}).get(instance.template)
                 if type_name is None:
                     type_name = "Mesh" if template.face_vertex_counts is not None else ""
-                _write_instance(
-                    layer,
-                    parent,
-                    instance,
-                    motion,
-                    template,
-                    type_name,
-                    times,
-                    up_axis,
-                    shared,
-                    rate,
-                )
+                _write_instance(chunk, parent, instance, motion, template, type_name)
     return os.path.getsize(path)
+
+
+@dataclass(frozen=True)
+class _Chunk:
+    """The chunk layer being written, and what every instance in it is written with."""
+
+    layer: Sdf.Layer
+    stamps: list[float]  # the output's time codes
+    up_axis: str
+    rate: float | None  # time codes per second, where velocities are written
+    shared: dict = field(default_factory=dict)  # Vt arrays by key, shared by equal samples
 
 
 def _check_chunk_arguments(
@@ -204,34 +194,30 @@ def _earlier_chunk(source: str) -> Sdf.Layer:
 
 
 def _patch_instance(
-    layer: Sdf.Layer,
+    chunk: _Chunk,
     earlier: Sdf.Layer,
     scope: Sdf.Path,
     instance: Instance,
     motion: Motion | None,
     template: Template,
-    times: np.ndarray,
     first: int,
-    up_axis: str,
-    shared: dict,
-    rate: float | None,
 ) -> None:
     """An instance copied from an earlier chunk, with its motion replaced from frame
     `first` on and its samples cut to `times` (see write_chunk's copies); with a rate, its
     velocities where the new points change them (a frame either side of the new ones)."""
+    layer, stamps, rate = chunk.layer, chunk.stamps, chunk.rate
     path = scope.AppendChild(instance.name)
     if not earlier.GetPrimAtPath(path) or not Sdf.CopySpec(earlier, path, layer, path):
         raise StageFileError(f"{earlier.identifier}: has no prim {path} to copy")
     spec = layer.GetPrimAtPath(path)
-    stamps = [float(t) for t in times]
-    _write_transform(layer, spec, instance, stamps, up_axis)
+    _write_transform(layer, spec, instance, stamps, chunk.up_axis)
     if motion is not None:
         count = motion.points.shape[0]
         if first < 0 or first + count > len(stamps) or motion.name != instance.name:
             raise ValueError(f"{instance.name}: its motion does not fit output frames {first} on")
         window = stamps[first : first + count]
         properties = spec.properties
-        _write_motion(layer, properties.get, window, motion, template, shared)
+        _write_motion(layer, properties.get, window, motion, template, chunk.shared)
         if rate is not None:
             _patch_velocities(layer, spec, stamps, first, count, rate)
     wanted = set(stamps)
@@ -255,18 +241,15 @@ def _define_scopes(layer: Sdf.Layer, path: Sdf.Path) -> Sdf.PrimSpec:
 
 
 def _write_instance(
-    layer: Sdf.Layer,
+    chunk: _Chunk,
     parent: Sdf.PrimSpec,
     instance: Instance,
     motion: Motion,
     template: Template,
     type_name: str,
-    times: np.ndarray,
-    up_axis: str,
-    shared: dict,
-    rate: float | None,
 ) -> None:
-    _check_instance(instance, motion, template, times.size)
+    layer, stamps, shared = chunk.layer, chunk.stamps, chunk.shared
+    _check_instance(instance, motion, template, len(stamps))
     if not Sdf.Path.IsValidIdentifier(instance.name):
         raise ValueError(f"{instance.name!r} is not a valid prim name")
     spec = Sdf.PrimSpec(parent, instance.name, Sdf.SpecifierDef, type_name)
@@ -275,8 +258,7 @@ def _write_instance(
     api.deletedItems = [TEMPLATE_API]
     spec.SetInfo("apiSchemas", api)
     attribute_spec(spec, "visibility", _TYPES.Token).default = UsdGeom.Tokens.inherited
-    stamps = [float(t) for t in times]
-    _write_transform(layer, spec, instance, stamps, up_axis)
+    _write_transform(layer, spec, instance, stamps, chunk.up_axis)
 
     # The animation, one sample per output time code.
     attributes = {
@@ -293,9 +275,9 @@ def _write_instance(
             attribute_spec(spec, f"{data.name}:indices", _TYPES.IntArray).default = Sdf.ValueBlock()
     attributes[SOURCE_FRAMES] = attribute_spec(spec, SOURCE_FRAMES, _TYPES.IntArray, custom=True)
     _write_motion(layer, attributes.get, stamps, motion, template, shared)
-    if rate is not None:  # (over the template's own velocities, mixed: these fit the points)
+    if chunk.rate is not None:  # (over the template's own velocities, mixed: these fit)
         attr = attributes.get(VELOCITIES) or attribute_spec(spec, VELOCITIES, _TYPES.Vector3fArray)
-        values = point_velocities(motion.points, rate)
+        values = point_velocities(motion.points, chunk.rate)
         _samples(layer, attr, stamps, values, [None] * len(stamps), shared)
 
 
