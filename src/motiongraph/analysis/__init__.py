@@ -71,7 +71,7 @@ def analyze(
     params = params or AnalysisParams()
     clock = time.perf_counter()
     points = template.points
-    frames, vertex_count = points.shape[:2]
+    vertex_count = points.shape[1]
     adjacency = vertex_adjacency(
         vertex_count, template.face_vertex_counts, template.face_vertex_indices, points[0]
     )
@@ -88,43 +88,10 @@ def analyze(
     # mixes the poses around it and keeps every edge in range, smoothly over time.
     labels = segmentation.labels
     segmented = time.perf_counter()
-    groups = []
-    for label in range(int(labels.max()) + 1):
-        vertices = np.flatnonzero(labels == label)
-        group_points = points[:, vertices]
-        if np.ptp(group_points, axis=0).max() == 0:
-            groups.append(static_graph(vertices, frames))
-            continue
-        jump = min_jump(template.window)
-        weights = (params.position_weight, params.velocity_weight)
-        costs = cost_matrix(group_points, template.window, weights)  # for both kinds of jump
-        candidates = find_candidates(group_points, template.window, jump, costs)
-        candidates = candidates.cheapest(
-            params.candidates_per_frame * frames, params.transitions_per_frame
-        )
-        # Blends are hardest where the motion is largest: on a big group, judge them on its
-        # most moving vertices, which keeps the cost independent of the mesh size.
-        probe = group_points[:, _most_moving(group_points, PROBE_VERTICES)]
-        table = mismatch_table(probe)
-        blends, _ = blend_lengths(
-            probe,
-            candidates.sources,
-            candidates.targets,
-            params.max_half_blend,
-            params.acceleration_budget,
-            table,
-        )
-        # (Edges a crossfade stretches are pulled back by playback's edge projection, and
-        # what a too-short crossfade leaves of a pop is smoothed by its pop guard.)
-        reach = reaching_candidates(
-            group_points, template.window, jump, costs, params.reach_span, params.reach_rows
-        )
-        reach_blends, smooth = blend_lengths(
-            probe, reach.sources, reach.targets, params.max_half_reach, params.reach_budget, table
-        )
-        extra = (reach.subset(np.flatnonzero(smooth)), reach_blends[smooth])
-        graph = build_graph(vertices, frames, candidates, blends, extra, params)
-        groups.append(graph)
+    groups = [
+        group_graph(template, np.flatnonzero(labels == label), params)
+        for label in range(int(labels.max()) + 1)
+    ]
     if timings is not None:
         timings["segment"] = segmented - clock
         timings["graphs"] = time.perf_counter() - segmented
@@ -136,6 +103,43 @@ def analyze(
         components=segmentation.components,
         groups=tuple(groups),
     )
+
+
+def group_graph(template: Template, vertices: np.ndarray, params: AnalysisParams) -> GroupGraph:
+    """The pruned motion graph of one vertex group (these vertices)."""
+    points = template.points[:, vertices]
+    frames = points.shape[0]
+    if np.ptp(points, axis=0).max() == 0:
+        return static_graph(vertices, frames)
+    jump = min_jump(template.window)
+    weights = (params.position_weight, params.velocity_weight)
+    costs = cost_matrix(points, template.window, weights)  # for both kinds of jump
+    candidates = find_candidates(points, template.window, jump, costs)
+    candidates = candidates.cheapest(
+        params.candidates_per_frame * frames, params.transitions_per_frame
+    )
+    # Blends are hardest where the motion is largest: on a big group, judge them on its
+    # most moving vertices, which keeps the cost independent of the mesh size.
+    probe = points[:, _most_moving(points, PROBE_VERTICES)]
+    table = mismatch_table(probe)
+    blends, _ = blend_lengths(
+        probe,
+        candidates.sources,
+        candidates.targets,
+        params.max_half_blend,
+        params.acceleration_budget,
+        table,
+    )
+    # (Edges a crossfade stretches are pulled back by playback's edge projection, and
+    # what a too-short crossfade leaves of a pop is smoothed by its pop guard.)
+    reach = reaching_candidates(
+        points, template.window, jump, costs, params.reach_span, params.reach_rows
+    )
+    reach_blends, smooth = blend_lengths(
+        probe, reach.sources, reach.targets, params.max_half_reach, params.reach_budget, table
+    )
+    extra = (reach.subset(np.flatnonzero(smooth)), reach_blends[smooth])
+    return build_graph(vertices, frames, candidates, blends, extra, params)
 
 
 def _most_moving(points: np.ndarray, count: int) -> np.ndarray:
