@@ -113,7 +113,7 @@ def write_chunk(
     path: str | os.PathLike,
     *,
     instances: Sequence[Instance],
-    motions: Sequence[Motion],
+    motions: Sequence[Motion | None],
     templates: Mapping[str, Template],
     times: np.ndarray,
     up_axis: str,
@@ -188,7 +188,7 @@ def write_chunk(
 
 def _check_chunk_arguments(
     instances: Sequence[Instance],
-    motions: Sequence[Motion],
+    motions: Sequence[Motion | None],
     up_axis: str,
     root_prim: str,
     time_codes_per_second: float,
