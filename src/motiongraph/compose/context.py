@@ -5,7 +5,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, TypeVar
 
 import numpy as np
 
@@ -19,7 +19,9 @@ from motiongraph.scene import Instance
 from motiongraph.synthesis.plans import GroupPlan, Settings
 
 if TYPE_CHECKING:
-    from pxr import Usd
+    from pxr.Usd import Stage  # pyright: ignore[reportAttributeAccessIssue] (pxr: no stubs)
+
+T = TypeVar("T")
 
 
 @dataclass(frozen=True)
@@ -68,7 +70,9 @@ class Placed:
 
 @dataclass
 class RunContext:
-    """One compose run: the request, then what each phase settled, in order."""
+    """One compose run: the request, then what each phase settled, in order. stage, data,
+    settled and placed are set by one phase each, and read by the later ones: read before
+    then, they raise."""
 
     request: Request
     workers: Workers
@@ -76,16 +80,16 @@ class RunContext:
     progress: Callable[[str], None]
     # Given, it is sent an edit's first answer once planning is done (phases.rough_answer).
     first_answer: Callable[[dict[str, tuple[int, np.ndarray]]], None] | None = None
-    stage: Usd.Stage | None = None
-    data: StageData | None = None
     earlier: EarlierRun | None = None
     distrust: str | None = None  # why an earlier run was not reused (one line), if one was not
     layers: dict[str, MotionGraphLayer] = field(default_factory=dict)
     cached: frozenset[str] = frozenset()  # templates whose analysis came from the cache
-    settled: Settled | None = None
-    placed: Placed | None = None
     plans: dict[str, list[GroupPlan]] = field(default_factory=dict)
     seconds: dict[str, float] = field(default_factory=dict)
+    _stage: Stage | None = None
+    _data: StageData | None = None
+    _settled: Settled | None = None
+    _placed: Placed | None = None
     _clock: float = field(default_factory=time.perf_counter)
 
     def lap(self, name: str) -> None:
@@ -93,3 +97,43 @@ class RunContext:
         now = time.perf_counter()
         self.seconds[name] = now - self._clock
         self._clock = now
+
+    @property
+    def stage(self) -> Stage:
+        return required(self._stage, "RunContext.stage")
+
+    @stage.setter
+    def stage(self, stage: Stage) -> None:
+        self._stage = stage
+
+    @property
+    def data(self) -> StageData:
+        return required(self._data, "RunContext.data")
+
+    @data.setter
+    def data(self, data: StageData) -> None:
+        self._data = data
+
+    @property
+    def settled(self) -> Settled:
+        return required(self._settled, "RunContext.settled")
+
+    @settled.setter
+    def settled(self, settled: Settled) -> None:
+        self._settled = settled
+
+    @property
+    def placed(self) -> Placed:
+        return required(self._placed, "RunContext.placed")
+
+    @placed.setter
+    def placed(self, placed: Placed) -> None:
+        self._placed = placed
+
+
+def required(value: T | None, what: str) -> T:
+    """`value`, which an earlier step of the run has set: still None, it is a bug in the
+    order of compose's steps."""
+    if value is None:
+        raise RuntimeError(f"compose: {what} is read before the step that sets it")
+    return value
