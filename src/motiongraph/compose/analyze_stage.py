@@ -20,7 +20,7 @@ from motiongraph.usd.files import check_output_path, check_replaceable
 from motiongraph.usd.read import open_stage, read_stage
 
 if TYPE_CHECKING:
-    from pxr import Usd
+    from pxr.Usd import Stage  # pyright: ignore[reportAttributeAccessIssue] (pxr: no stubs)
 
 
 @dataclass(frozen=True)
@@ -63,7 +63,7 @@ def analyze_stage(
 
 
 def analyze_templates(
-    stage: Usd.Stage,
+    stage: Stage,
     data: StageData,
     progress: Callable[[str], None],
     known: dict[str, MotionGraphLayer] | None = None,

@@ -27,11 +27,13 @@ import warnings
 from collections.abc import Callable, Iterator
 from concurrent.futures import CancelledError, Executor, Future
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 from motiongraph import __version__
 from motiongraph.compose.executor import Workers
 from motiongraph.core.errors import ClusterError, ParameterError, StageFileError
+
+T = TypeVar("T")
 
 CONNECT_SECONDS = 10  # to reach the scheduler, and for it to have a worker
 STOP_SECONDS = 120  # how long a stopped run waits for the tasks already running to end
@@ -170,9 +172,10 @@ class ClusterWorkers(Workers):
     """Workers on a cluster: shared data goes to each worker once, and a stopped run
     cancels its tasks and waits for those that had started."""
 
+    executor: NamedTasks
     client: Any = None
 
-    def share(self, value: object) -> object:
+    def share(self, value: T) -> T:
         # One copy per worker, not one per task (a run's Playback is megabytes).
         [sent] = self.client.scatter([value], broadcast=True, hash=False)
         return sent

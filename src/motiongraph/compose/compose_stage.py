@@ -128,7 +128,7 @@ def _request(file, output, frames, seed, workers, fresh, command, overwrite) -> 
     ):
         whole = isinstance(value, numbers.Integral) and not isinstance(value, bool)
         if value is not None and not (
-            whole and value >= minimum and (maximum is None or value <= maximum)
+            whole and int(value) >= minimum and (maximum is None or value <= maximum)
         ):
             bound = f"an int >= {minimum}" + (f" and <= {maximum}" if maximum else "")
             raise ParameterError(f"The '{name}' parameter must be {bound}. Got {value!r} instead.")

@@ -169,7 +169,7 @@ def _same_instance(
         and earlier is not None
         and earlier.data_hash == analysis
         and record.scale == inst.scale
-        and _same(record.translations[0], inst.translations[0], POSITION_TOLERANCE).all()
+        and bool(_same(record.translations[0], inst.translations[0], POSITION_TOLERANCE).all())
     )
 
 

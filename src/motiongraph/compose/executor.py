@@ -20,9 +20,12 @@ from collections.abc import Iterator
 from concurrent.futures import Executor, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from multiprocessing import get_context
+from typing import TypeVar
 
 from motiongraph.compose.cache import PlaybackCache
 from motiongraph.core.kernels import use_threads
+
+T = TypeVar("T")
 
 
 @dataclass
@@ -33,16 +36,17 @@ class Workers:
     executor: Executor | None
     owned: bool = False
 
-    def share(self, value: object) -> object:
+    def share(self, value: T) -> T:
         """What tasks are given for `value`, data that every task of a run takes: the value
-        itself, or on a cluster a reference to the one copy sent to each worker."""
+        itself, or on a cluster a reference to the one copy sent to each worker (which the
+        worker's task is given as the value)."""
         return value
 
     def stop(self, futures: list[Future]) -> None:
         """After a failed task or a Ctrl-C: no task may still write once the caller removes
         the run's files. An owned pool's workers are ended at once; on a caller's executor,
         what has not started is cancelled and what has is waited for."""
-        if self.owned and self.executor is not None:
+        if self.owned and isinstance(self.executor, ProcessPoolExecutor):
             _end(self.executor)
             return
         for future in futures:
@@ -113,7 +117,7 @@ def _end(pool: ProcessPoolExecutor) -> None:
         for process in processes:
             process.join()
         if results is not None:
-            results._writer.close()
+            results._writer.close()  # pyright: ignore[reportAttributeAccessIssue] (private)
         # Its manager thread closes its wake-up pipe as it ends; Python 3.11's exit hook can
         # write to that pipe meanwhile (EBADF, a traceback at exit): wait for it here.
         if manager is not None:
@@ -129,12 +133,13 @@ _worker_cache: PlaybackCache | None = None
 _pool_threads: int | None = None
 
 
-def install_cache(processes: int | None = None) -> None:
+def install_cache(processes: int | None = None) -> PlaybackCache:
     """Pool initializer: a fresh cache for this worker process, one of `processes`."""
     global _worker_cache, _pool_threads
     _worker_cache = PlaybackCache()
     if processes:
         _pool_threads = max(1, (os.cpu_count() or 1) // processes)
+    return _worker_cache
 
 
 def task_threads() -> None:
@@ -149,7 +154,7 @@ def task_threads() -> None:
 def worker_cache() -> PlaybackCache:
     """This worker process's cache."""
     if _worker_cache is None:
-        install_cache()
+        return install_cache()
     return _worker_cache
 
 

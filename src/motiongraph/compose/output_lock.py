@@ -11,14 +11,15 @@ from __future__ import annotations
 
 import contextlib
 import os
+import sys
 from collections.abc import Iterator
 
 from motiongraph.core.errors import StageFileError
 
-try:
-    import fcntl
-except ImportError:  # Windows
+if sys.platform == "win32":
     fcntl = None
+else:
+    import fcntl
 
 
 def lock_path(output: str | os.PathLike) -> str:

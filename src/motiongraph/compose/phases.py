@@ -22,7 +22,7 @@ from motiongraph import __version__
 from motiongraph.analysis import MotionGraphLayer
 from motiongraph.compose.analyze_stage import analyze_templates
 from motiongraph.compose.chunks import ChunkJob, Playback, chunk_jobs, play_and_write
-from motiongraph.compose.context import EarlierRun, Placed, RunContext, Settled
+from motiongraph.compose.context import EarlierRun, Placed, RunContext, Settled, required
 from motiongraph.compose.edits import find_edit, fresh_reason, template_hash
 from motiongraph.compose.executor import task_threads
 from motiongraph.compose.method import method_hash
@@ -71,6 +71,8 @@ def load_earlier(ctx: RunContext) -> tuple[EarlierRun | None, str | None]:
     """The result now at the output, unless fresh or it cannot be trusted whole; and why
     an earlier run was not reused (one line), when there was one."""
     folder = None if ctx.request.fresh else earlier_run(ctx.request.output)
+    if folder is None:
+        return None, None
     state, distrust = trusted_state(folder)  # None unless the earlier run is whole
     return (EarlierRun(folder, state) if state else None), distrust
 
@@ -127,7 +129,7 @@ def place(ctx: RunContext) -> Placed:
     reason = "--fresh" if ctx.request.fresh else ctx.distrust or fresh_reason(state, settled.state)
     hashes = {path: template_hash(template) for path, template in data.templates.items()}
     known = {path: (hashes[path], ctx.layers[path].data_hash) for path in data.templates}
-    edit = None if reason else find_edit(state, instances, known)
+    edit = None if reason or state is None else find_edit(state, instances, known)
     return Placed(instances, arrows, hashes, edit, reason)
 
 
@@ -141,8 +143,9 @@ def plan(ctx: RunContext) -> dict[str, list[GroupPlan]]:
     for path, template in ctx.data.templates.items():
         members = [inst for inst in placed.instances if inst.template == path]
         earlier = None if edit is None else [edit.earlier.get(inst.name) for inst in members]
-        if earlier and all(e is not None and not e.changed.any() for e in earlier):
-            plans.update((inst.name, e.plans) for inst, e in zip(members, earlier, strict=True))
+        unchanged = [e for e in earlier or () if e is not None and not e.changed.any()]
+        if earlier and len(unchanged) == len(earlier):
+            plans.update((inst.name, e.plans) for inst, e in zip(members, unchanged, strict=True))
         elif members:
             tasks.append(PlanTask(ctx.layers[path], template, members, settled.settings, earlier))
     if tasks:  # (the first line in what can be minutes of planning)
@@ -257,7 +260,7 @@ def _assemble(ctx: RunContext, files: OutputFiles, jobs: list[ChunkJob], used, r
     # Read back what was written or linked before the root swaps the run in.
     verify_written({job.path: [inst.name for inst in job.instances] for job in jobs})
     save_state(
-        os.path.join(files.run_folder, STATE_NAME),
+        os.path.join(required(files.run_folder, "OutputFiles.run_folder"), STATE_NAME),
         RunState(
             os.path.realpath(stage.GetRootLayer().realPath),
             settled.state,
