@@ -21,7 +21,8 @@ def use_threads(count: int) -> None:
     """Run the parallel kernels that this thread calls on `count` threads (at least one, at
     most numba's): processes computing side by side should share the cores, since more
     threads than cores slow every one of them down."""
-    set_num_threads(min(max(1, count), config.NUMBA_NUM_THREADS))
+    # (numba's config sets its attributes from the environment: the checker cannot see them)
+    set_num_threads(min(max(1, count), config.NUMBA_NUM_THREADS))  # pyright: ignore[reportAttributeAccessIssue]
 
 
 @njit(cache=True, nogil=True, parallel=True)

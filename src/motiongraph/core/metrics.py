@@ -64,7 +64,7 @@ def source_share(points: np.ndarray, source: np.ndarray, frames: np.ndarray) -> 
 def same_frames(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """(L,) whether two instances play the same frames (every group within NEAR_FRAMES)."""
     a, b = np.atleast_2d(a.T).T, np.atleast_2d(b.T).T
-    return (np.abs(a - b) <= NEAR_FRAMES).all(axis=1)
+    return np.all(np.abs(a - b) <= NEAR_FRAMES, axis=1)
 
 
 def long_runs(mask: np.ndarray, stretch: int) -> np.ndarray:

@@ -4,7 +4,7 @@ classes of instances no two of which are neighbours (so a class can be re-solved
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
+from scipy.spatial import cKDTree  # pyright: ignore[reportAttributeAccessIssue] (compiled)
 
 from motiongraph.core.metrics import NEAR_FRAMES
 from motiongraph.scene.instance import Instance

@@ -43,8 +43,9 @@ class Walks:
                 frames[n], jumps[n] = plan.frames, plan.jumps
         return Walks(frames, tuple(jumps))
 
-    def replace(self, rows, frames: np.ndarray, jumps: list[np.ndarray]) -> Walks:
-        """These walks with instances `rows` (R,) playing `frames` (R, L) with `jumps`."""
+    def replace(self, rows, frames: np.ndarray | int, jumps: list[np.ndarray]) -> Walks:
+        """These walks with instances `rows` (R,) playing `frames` (R, L), or one frame
+        throughout, with `jumps`."""
         if len(rows) == 0:
             return self
         new = self.frames.copy()
@@ -194,14 +195,14 @@ def global_pass(walks: Walks, problem: Problem) -> Walks:
         same = np.abs(played[:, None, :] - played[neighbours]) <= NEAR_FRAMES  # (N, K, L)
         conflicts |= long_runs(same, overlap).any(axis=1)
     conflicts &= free
-    for lo, hi, clo, chi in windows(free.any(axis=0), window):
+    for lo, hi, clo, chi in windows(np.any(free, axis=0), window):
         moving = np.flatnonzero(conflicts[:, clo:chi].any(axis=1))
         for members in colour_classes(neighbours, moving):
             walks = replace_window(walks, members, lo, hi, problem)
     for r in range(params.breaking_rounds + params.run_rounds):
         repeats = replayed(walks.frames, stretch, problem.repeat) & free
         whole_runs = r >= params.breaking_rounds
-        for lo, hi, members in stretches(repeats, repeats.any(axis=1)):
+        for lo, hi, members in stretches(repeats, np.any(repeats, axis=1)):
             for part in colour_classes(neighbours, members):
                 walks = replace_window(
                     walks, part, lo, hi, problem, params.repeat_breaking, whole_runs

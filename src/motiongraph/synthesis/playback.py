@@ -141,7 +141,7 @@ def group_weights(template: Template, layer: MotionGraphLayer, rings: int) -> np
     )
     step = sparse.identity(labels.size) + adjacency
     for _ in range(rings):
-        weights = step @ weights
+        weights = np.asarray(step @ weights)
         weights /= weights.sum(axis=1, keepdims=True)
     return weights
 

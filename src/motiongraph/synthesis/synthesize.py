@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import cached_property, partial
 
@@ -77,7 +77,7 @@ def plan_template(
     template: Template,
     instances: list[Instance],
     settings: Settings,
-    earlier: list[Earlier | None] | None = None,
+    earlier: Sequence[Earlier | None] | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> list[list[GroupPlan]]:
     """Plans for every instance (outer list, in order) and group (inner list); `progress`,
