@@ -73,7 +73,7 @@ def check_output_length(data: StageData, file: str) -> int:
     """output_length without --frames, checked: one line naming where it came from."""
     length = output_length(data)
     if data.settings.frames:
-        check_length(length, data.settings.path, "motionGraph:frames")
+        check_length(length, data.settings.path or file, "motionGraph:frames")
     else:
         check_length(length, file)
     return length

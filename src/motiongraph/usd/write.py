@@ -88,7 +88,7 @@ def write_chunk(
     path: str | os.PathLike,
     *,
     instances: Sequence[Instance],
-    motions: Sequence[Motion],
+    motions: Sequence[Motion | None],
     templates: Mapping[str, Template],
     times: np.ndarray,
     up_axis: str,
@@ -152,7 +152,7 @@ class _Chunk:
 
 def _check_chunk_arguments(
     instances: Sequence[Instance],
-    motions: Sequence[Motion],
+    motions: Sequence[Motion | None],
     up_axis: str,
     root_prim: str,
     time_codes_per_second: float,
