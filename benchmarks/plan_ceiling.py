@@ -30,7 +30,7 @@ import numpy as np
 from motiongraph.compose.analyze_stage import analyze_templates
 from motiongraph.compose.validate import output_length
 from motiongraph.core import metrics
-from motiongraph.measure.evaluate import REPEAT_SECONDS, transitions_per_minute
+from motiongraph.measure.figures import REPEAT_SECONDS, transitions_per_minute
 from motiongraph.scene import design_scene
 from motiongraph.synthesis.costs import constraint_unit, feature_distance
 from motiongraph.synthesis.params import SynthesisParams

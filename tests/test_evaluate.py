@@ -14,13 +14,10 @@ from pxr import Sdf, Vt
 
 from motiongraph.cli import main
 from motiongraph.core.errors import MotionGraphError
-from motiongraph.measure.evaluate import (
-    evaluate,
-    format_table,
+from motiongraph.measure.evaluate import evaluate, format_table, loop_frames, read_output
+from motiongraph.measure.figures import (
     group_constraint_error,
-    loop_frames,
     nearest_duplicates,
-    read_output,
     transitions_per_minute,
 )
 from motiongraph.usd.tokens import SOURCE_FRAMES

@@ -21,8 +21,9 @@ from motiongraph.cli import main
 from motiongraph.compose.analyze_stage import analyze_stage
 from motiongraph.compose.compose_stage import compose_stage
 from motiongraph.compose.edits import Edit
-from motiongraph.measure.evaluate import FIGURES, evaluate
 from motiongraph.measure.evaluate import _notes as evaluate_notes
+from motiongraph.measure.evaluate import evaluate
+from motiongraph.measure.figures import FIGURES
 from motiongraph.usd.read import read_template
 from motiongraph.usd.scene_geometry import SceneGeometry
 from motiongraph.usd.view_data import read_output_view

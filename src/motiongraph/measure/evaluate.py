@@ -7,34 +7,7 @@ and constraints are recomputed (design_scene is deterministic: its instance name
 output's prims). Every instance's `points` and `motionGraph:sourceFrames` are read at every
 output time code.
 
-Figures, per template and overall (the mean over instances, unless said otherwise):
-
-- pops: share of frames where some vertex accelerates more than 1.5x the source clip's
-  largest acceleration (metrics.pop_share);
-- cracks: share of frames where some edge is more than 5% outside the range of lengths it
-  has in the clip (metrics.crack_share);
-- constraintError: mean distance between the features of the frames played and the
-  constraint, over the output frames and the vertex groups (every group pays for its own
-  frame, as synthesis does), each group weighted by its moving vertices;
-- transitionsPerMinute: per vertex group, an output frame whose source frame is not the
-  previous output frame's + 1 is a transition; the count, averaged over the groups, per
-  minute of output at the stage's timeCodesPerSecond;
-- coverage: share of the template's frames that some group of some instance plays at least
-  once (overall: of all templates' frames together);
-- overlap: share of frames in which an instance and one of its 4 nearest duplicates of the
-  same template play the same frames (every group within 2) for half a second or more,
-  averaged over those pairs (metrics.overlap_share);
-- repetition: share of moving vertex-frames in a replay of their own group: where the
-  group's source frames over 2 seconds equal (every frame within 2) a 2-second stretch
-  the same group played earlier, whether or not the two playings overlap, each group
-  weighted by the vertices it holds that move in the clip (metrics.vertex_repeat_share):
-  a group of a few vertices playing something else cannot hide the rest replaying;
-- wholeReplays: share of frames in which every group at once replays an earlier 2-second
-  stretch (metrics.repeat_share), the figure repetition was before;
-- longestStill: the most output frames in a row that one group of one instance plays a
-  single template frame (1 is a walk that always moves), the largest over the instances;
-- asSource: share of vertex-frames that show a source frame as it is, not a blend or a
-  correction (metrics.source_share): every crossfade softens the source's detail.
+The figures are figures.py's.
 
 Baselines on the same placements and constraints:
 
@@ -58,7 +31,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from motiongraph.compose.analyze_stage import analysis_of
 from motiongraph.core import metrics
@@ -66,6 +38,12 @@ from motiongraph.core.errors import ContractError
 from motiongraph.core.hashing import inputs_hash
 from motiongraph.core.mesh_edges import mesh_edges
 from motiongraph.core.stage_data import StageData, Template
+from motiongraph.measure.figures import (
+    FIGURES,
+    Played,
+    overall_figures,
+    variant_figures,
+)
 from motiongraph.scene import Instance, design_scene
 from motiongraph.synthesis.plans import Settings
 from motiongraph.synthesis.playback import play, rig
@@ -75,37 +53,7 @@ from motiongraph.usd.read import read_stage
 from motiongraph.usd.tokens import INSTANCES_SCOPE
 
 VARIANTS = ("method", "loop", "oneGroup")
-# What the figures count, fixed whatever parameters the method runs with: a replayed
-# stretch this long, or a neighbour's frames played this long, is visible; the nearest
-# NEIGHBOURS duplicates are the ones a viewer compares.
-REPEAT_SECONDS = 2.0
-OVERLAP_SECONDS = 0.5
-NEIGHBOURS = 4
 BASELINES = {"loop": "the loop from a random offset", "oneGroup": "the one-group motion graph"}
-# key, label in the table, which way is better (None: neither), format
-FIGURES = (
-    ("pops", "pop frames", "lower", "{:.2%}"),
-    ("cracks", "crack frames", "lower", "{:.2%}"),
-    ("constraintError", "constraint error", "lower", "{:.3f}"),
-    ("transitionsPerMinute", "transitions per minute", None, "{:.1f}"),
-    ("coverage", "coverage of the clip", "higher", "{:.1%}"),
-    ("overlap", "neighbour overlap", "lower", "{:.2%}"),
-    ("repetition", "self-repetition", "lower", "{:.2%}"),
-    ("wholeReplays", "whole-instance replays", "lower", "{:.2%}"),
-    ("longestStill", "longest still (frames)", "lower", "{:.0f}"),
-    ("asSource", "source frames as they are", "higher", "{:.1%}"),
-)
-PER_INSTANCE = (
-    "pops",
-    "cracks",
-    "constraintError",
-    "transitionsPerMinute",
-    "overlap",
-    "repetition",
-    "wholeReplays",
-    "asSource",
-)
-LARGEST = ("longestStill",)  # over the instances, the largest, not the mean
 RECORDED = ("seed", "frames", "constraintWeight", "transitionWeight")
 
 
@@ -122,19 +70,6 @@ class ComposeOutput:
     frames: int
     times: np.ndarray
     input_changed: bool
-
-
-@dataclass
-class Played:
-    """What one variant plays for one instance: (L, G) 0-based template frames, and the
-    pop, crack and as-source shares of its points (measured as they are made, then
-    dropped), with each group's share of the moving vertices (which repetition weighs)."""
-
-    frames: np.ndarray
-    weights: np.ndarray
-    pops: float
-    cracks: float
-    as_source: float
 
 
 def read_output(output: str | os.PathLike, prim: str | None = None) -> ComposeOutput:
@@ -189,41 +124,13 @@ def evaluate(
         if not members:
             continue
         offsets = rng.integers(0, template.frame_count, size=len(members))
-        layer = analysis_of(template)  # as compose made it: the groups' vertices
-        weights = metrics.group_weights(template.points, layer.labels, layer.group_count)
-        whole = metrics.group_weights(template.points, np.zeros_like(layer.labels), 1)
-        played = {
-            "method": [_read_played(out, inst, template, weights) for inst in members],
-            "loop": _loop(template, offsets, out.frames, whole),
-            "oneGroup": _one_group(template, members, out.settings, whole),
-        }
-        entry = {
-            "path": path,
-            "instances": len(members),
-            "vertexGroups": int(played["method"][0].frames.shape[1]),
-            "templateFrames": template.frame_count,
-            "bestConstraintError": float(
-                np.mean([metrics.best_error(template.features, i.constraint) for i in members])
-            ),
-        }
-        per_instance = {}
-        for variant, runs in played.items():
-            figures, rows = _figures(template, members, runs, fps)
-            entry[variant] = figures
-            per_instance[variant] = rows
-            everyone[variant].append((template.frame_count, figures, rows))
-        entry["perInstance"] = [
-            {
-                "name": inst.name,
-                "loopOffset": int(offsets[n]),
-                **{variant: per_instance[variant][n] for variant in VARIANTS},
-            }
-            for n, inst in enumerate(members)
-        ]
+        entry, parts = _template_entry(out, template, members, offsets)
+        for variant in VARIANTS:
+            everyone[variant].append(parts[variant])
         templates.append(entry)
         _said_done(progress, len(templates), used, path, began)
     overall = {"instances": len(out.instances)}
-    overall.update({variant: _overall(everyone[variant]) for variant in VARIANTS})
+    overall.update({variant: overall_figures(everyone[variant]) for variant in VARIANTS})
     report = {
         "file": out.file,
         "input": out.input_file,
@@ -239,6 +146,44 @@ def evaluate(
     }
     report["notes"] = _notes(report)
     return report
+
+
+def _template_entry(
+    out: ComposeOutput, template: Template, members: list[Instance], offsets: np.ndarray
+) -> tuple[dict, dict]:
+    """One template's report entry, and per variant (template frames, figures, per-instance
+    rows) for the overall figures."""
+    layer = analysis_of(template)  # as compose made it: the groups' vertices
+    weights = metrics.group_weights(template.points, layer.labels, layer.group_count)
+    whole = metrics.group_weights(template.points, np.zeros_like(layer.labels), 1)
+    played = {
+        "method": [_read_played(out, inst, template, weights) for inst in members],
+        "loop": _loop(template, offsets, out.frames, whole),
+        "oneGroup": _one_group(template, members, out.settings, whole),
+    }
+    entry = {
+        "path": template.path,
+        "instances": len(members),
+        "vertexGroups": int(played["method"][0].frames.shape[1]),
+        "templateFrames": template.frame_count,
+        "bestConstraintError": float(
+            np.mean([metrics.best_error(template.features, i.constraint) for i in members])
+        ),
+    }
+    parts, rows, fps = {}, {}, out.data.time_codes_per_second
+    for variant, runs in played.items():
+        figures, rows[variant] = variant_figures(template, members, runs, fps)
+        entry[variant] = figures
+        parts[variant] = (template.frame_count, figures, rows[variant])
+    entry["perInstance"] = [
+        {
+            "name": inst.name,
+            "loopOffset": int(offsets[n]),
+            **{variant: rows[variant][n] for variant in VARIANTS},
+        }
+        for n, inst in enumerate(members)
+    ]
+    return entry, parts
 
 
 def _said_done(progress, done: int, used: list[str], path: str, began: float) -> None:
@@ -318,98 +263,6 @@ def _one_group(
 
 
 # ---------------------------------------------------------------------------- figures
-
-
-def transitions_per_minute(frames: np.ndarray, fps: float) -> float:
-    """Output frames whose source frame is not the previous one's + 1, per group, averaged
-    over the groups, per minute of output. frames: (L,) or (L, G)."""
-    frames = np.atleast_2d(np.asarray(frames).T).T
-    jumps = (frames[1:] != frames[:-1] + 1).sum(axis=0).mean()
-    minutes = frames.shape[0] / fps / 60.0
-    return float(jumps / minutes)
-
-
-def coverage(runs: list[np.ndarray], count: int) -> float:
-    """Share of a template's `count` frames that some group of some run plays."""
-    played = np.zeros(count, dtype=bool)
-    for frames in runs:
-        played[np.asarray(frames).ravel()] = True
-    return float(played.mean())
-
-
-def group_constraint_error(
-    features: np.ndarray, frames: np.ndarray, constraint: np.ndarray, weights: np.ndarray
-) -> float:
-    """metrics.constraint_error of each group's frames, weighted by the group's share of
-    the moving vertices (as self-repetition is): a corner of a few vertices following the
-    constraint cannot make the rest of the mesh look as if it did. Groups alike where
-    nothing moves."""
-    frames = np.atleast_2d(np.asarray(frames).T).T
-    errors = [metrics.constraint_error(features, f, constraint) for f in frames.T]
-    shares = weights if weights.sum() > 0 else np.ones(len(errors))
-    return float(np.average(errors, weights=shares))
-
-
-def nearest_duplicates(members: list[Instance]) -> list[np.ndarray]:
-    """For each instance, its NEIGHBOURS nearest duplicates (by position at the first frame),
-    as indices into members."""
-    if len(members) < 2:
-        return [np.zeros(0, dtype=np.int64) for _ in members]
-    positions = np.stack([inst.translations[0] for inst in members])
-    k = min(NEIGHBOURS + 1, len(members))
-    _, nearest = cKDTree(positions).query(positions, k=k)
-    nearest = np.asarray(nearest).reshape(len(members), k)
-    return [row[row != n][: k - 1] for n, row in enumerate(nearest)]
-
-
-def _figures(
-    template: Template, members: list[Instance], runs: list[Played], fps: float
-) -> tuple[dict, list[dict]]:
-    """A variant's figures for one template, and per instance."""
-    overlap_frames, repeat_frames = int(OVERLAP_SECONDS * fps), int(REPEAT_SECONDS * fps)
-    nearest = nearest_duplicates(members)
-    rows = []
-    for n, (inst, run) in enumerate(zip(members, runs, strict=True)):
-        pairs = [
-            metrics.overlap_share(run.frames, runs[m].frames, overlap_frames) for m in nearest[n]
-        ]
-        rows.append(
-            {
-                "pops": run.pops,
-                "cracks": run.cracks,
-                "constraintError": group_constraint_error(
-                    template.features, run.frames, inst.constraint, run.weights
-                ),
-                "transitionsPerMinute": transitions_per_minute(run.frames, fps),
-                "overlap": float(np.mean(pairs)) if pairs else None,
-                "repetition": metrics.vertex_repeat_share(run.frames, run.weights, repeat_frames),
-                "wholeReplays": metrics.repeat_share(run.frames, repeat_frames),
-                "longestStill": metrics.longest_still(run.frames),
-                "asSource": run.as_source,
-            }
-        )
-    figures = _mean_rows(rows)
-    figures["coverage"] = coverage([run.frames for run in runs], template.frame_count)
-    return {key: figures[key] for key, *_ in FIGURES}, rows
-
-
-def _mean_rows(rows: list[dict]) -> dict:
-    result = {}
-    for key in PER_INSTANCE:
-        values = [row[key] for row in rows if row[key] is not None]
-        result[key] = float(np.mean(values)) if values else None
-    for key in LARGEST:
-        result[key] = max((row[key] for row in rows), default=None)
-    return result
-
-
-def _overall(parts: list[tuple[int, dict, list[dict]]]) -> dict:
-    """Over every instance of every template; coverage over all templates' frames."""
-    figures = _mean_rows([row for _, _, rows in parts for row in rows])
-    total = sum(count for count, _, _ in parts)
-    covered = sum(count * part["coverage"] for count, part, _ in parts)
-    figures["coverage"] = covered / total if total else None
-    return {key: figures[key] for key, *_ in FIGURES}
 
 
 def _shown(value: float, form: str) -> float:

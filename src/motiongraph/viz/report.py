@@ -29,7 +29,8 @@ from motiongraph.compose.analyze_stage import analysis_of
 from motiongraph.compose.run_state import STATE_NAME, load_state
 from motiongraph.core.atomic import atomic_file
 from motiongraph.core.errors import ParameterError
-from motiongraph.measure.evaluate import FIGURES, VARIANTS, evaluate, read_output, sections
+from motiongraph.measure.evaluate import VARIANTS, evaluate, read_output, sections
+from motiongraph.measure.figures import FIGURES
 from motiongraph.usd.run_folder import earlier_run
 from motiongraph.usd.scene_geometry import fan_triangles
 from motiongraph.viz import render
