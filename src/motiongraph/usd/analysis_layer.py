@@ -90,48 +90,34 @@ def _write_template(layer: Sdf.Layer, prim: Usd.Prim, analysis: MotionGraphLayer
             spec, "primvars:displayColor:indices", Sdf.ValueTypeNames.IntArray, Sdf.ValueBlock()
         )
 
-    times = analysis.times.astype(np.int64)
     for index, group in enumerate(analysis.groups):
-        subset = Sdf.PrimSpec(spec, f"vertexGroup{index}", Sdf.SpecifierDef, "GeomSubset")
-        _attribute(subset, "elementType", Sdf.ValueTypeNames.Token, "point", uniform=True)
-        _attribute(subset, "familyName", Sdf.ValueTypeNames.Token, VERTEX_GROUPS, uniform=True)
-        # Indices as one sample at the clip's first time code, not a default: the points
-        # are time-sampled only, so at the default time the mesh has no points, and a
-        # default would make the family invalid to UsdGeomSubset's validation.
-        indices = _attribute(subset, "indices", Sdf.ValueTypeNames.IntArray, None)
-        layer.SetTimeSample(indices.path, float(analysis.times[0]), _ints(group.vertices))
-        _attribute(
-            subset,
-            ANALYSIS_PREFIX + "keptFrames",
-            Sdf.ValueTypeNames.IntArray,
-            _ints(times[group.kept]),
-        )
-        _attribute(
-            subset,
-            ANALYSIS_PREFIX + "transitionSources",
-            Sdf.ValueTypeNames.IntArray,
-            _ints(times[group.sources]),
-        )
-        _attribute(
-            subset,
-            ANALYSIS_PREFIX + "transitionTargets",
-            Sdf.ValueTypeNames.IntArray,
-            _ints(times[group.targets]),
-        )
-        _attribute(
-            subset,
-            ANALYSIS_PREFIX + "transitionCosts",
-            Sdf.ValueTypeNames.FloatArray,
-            Vt.FloatArray.FromNumpy(group.costs.astype(np.float32)),
-        )
-        _attribute(
-            subset,
-            ANALYSIS_PREFIX + "blendFrames",
-            Sdf.ValueTypeNames.IntArray,
-            _ints(group.blends),
-        )
-        _attribute(subset, ANALYSIS_PREFIX + "threshold", Sdf.ValueTypeNames.Float, group.threshold)
-        _attribute(subset, ANALYSIS_PREFIX + "static", Sdf.ValueTypeNames.Bool, group.static)
+        _write_group(layer, spec, index, group, analysis.times)
+
+
+def _write_group(
+    layer: Sdf.Layer, spec: Sdf.PrimSpec, index: int, group: GroupGraph, clip_times: np.ndarray
+) -> None:
+    """One vertex group as a GeomSubset of the template, with its motion graph."""
+    subset = Sdf.PrimSpec(spec, f"vertexGroup{index}", Sdf.SpecifierDef, "GeomSubset")
+    _attribute(subset, "elementType", Sdf.ValueTypeNames.Token, "point", uniform=True)
+    _attribute(subset, "familyName", Sdf.ValueTypeNames.Token, VERTEX_GROUPS, uniform=True)
+    # Indices as one sample at the clip's first time code, not a default: the points
+    # are time-sampled only, so at the default time the mesh has no points, and a
+    # default would make the family invalid to UsdGeomSubset's validation.
+    indices = _attribute(subset, "indices", Sdf.ValueTypeNames.IntArray, None)
+    layer.SetTimeSample(indices.path, float(clip_times[0]), _ints(group.vertices))
+    times = clip_times.astype(np.int64)
+    ints, floats = Sdf.ValueTypeNames.IntArray, Sdf.ValueTypeNames.FloatArray
+    for name, kind, value in (
+        ("keptFrames", ints, _ints(times[group.kept])),
+        ("transitionSources", ints, _ints(times[group.sources])),
+        ("transitionTargets", ints, _ints(times[group.targets])),
+        ("transitionCosts", floats, Vt.FloatArray.FromNumpy(group.costs.astype(np.float32))),
+        ("blendFrames", ints, _ints(group.blends)),
+    ):
+        _attribute(subset, ANALYSIS_PREFIX + name, kind, value)
+    _attribute(subset, ANALYSIS_PREFIX + "threshold", Sdf.ValueTypeNames.Float, group.threshold)
+    _attribute(subset, ANALYSIS_PREFIX + "static", Sdf.ValueTypeNames.Bool, group.static)
 
 
 def _display_variant(spec: Sdf.PrimSpec) -> Sdf.PrimSpec:
