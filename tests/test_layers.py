@@ -1,8 +1,10 @@
-"""The layering: the pure packages load without pxr (import-linter checks the imports
-statically in CI; this checks what a real import loads)."""
+"""The layering and the code's shape: the pure packages load without pxr (import-linter
+checks the imports statically in CI; this checks what a real import loads), no import
+cycles, and no module or function too long to read at once."""
 
 import subprocess
 import sys
+from pathlib import Path
 
 PURE = [
     "motiongraph",
@@ -53,22 +55,31 @@ def test_the_usd_package_does_load_pxr():
     assert "pxr.Plug" in _loaded_pxr(["motiongraph.usd"])
 
 
-MAX_FUNCTION_LINES = 80
+MAX_FUNCTION_LINES = 60
+MAX_MODULE_LINES = 500
+PACKAGE = Path(__file__).resolve().parent.parent / "src" / "motiongraph"
 
 
-def test_no_function_in_src_is_over_80_lines():
+def test_no_function_in_src_is_over_60_lines():
     import ast
-    from pathlib import Path
 
-    package = Path(__file__).resolve().parent.parent / "src" / "motiongraph"
     long = []
-    for file in sorted(package.rglob("*.py")):
+    for file in sorted(PACKAGE.rglob("*.py")):
         for node in ast.walk(ast.parse(file.read_text())):
             if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
                 lines = node.end_lineno - node.lineno + 1
-                name = f"{file.relative_to(package).as_posix()}:{node.name}"
+                name = f"{file.relative_to(PACKAGE).as_posix()}:{node.name}"
                 if lines > MAX_FUNCTION_LINES:
                     long.append(f"{name} ({lines} lines)")
+    assert long == []
+
+
+def test_no_module_in_src_is_over_500_lines():
+    long = [
+        f"{file.relative_to(PACKAGE).as_posix()} ({lines} lines)"
+        for file in sorted(PACKAGE.rglob("*.py"))
+        if (lines := len(file.read_text().splitlines())) > MAX_MODULE_LINES
+    ]
     assert long == []
 
 

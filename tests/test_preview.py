@@ -16,6 +16,7 @@ from motiongraph.compose.compose_stage import compose_stage
 from motiongraph.core.errors import MotionGraphError
 from motiongraph.usd.scene_geometry import FALLBACK_COLOUR, fan_triangles, triangle_colours
 from motiongraph.viz import render
+from motiongraph.viz.camera import Camera, key_light, look_at, project, to_camera
 from motiongraph.viz.preview import parse_frames, preview
 
 BACKGROUND = np.array(render.BACKGROUND, dtype=np.uint8)
@@ -25,9 +26,9 @@ SIZE = (320, 180)
 # ---------------------------------------------------------------------------- helpers
 
 
-def front_camera(size=(64, 48)) -> render.Camera:
+def front_camera(size=(64, 48)) -> Camera:
     """Looking down -Z at the origin from z = 5."""
-    return render.look_at((0, 0, 5), (0, 0, 0), np.array([0.0, 1.0, 0.0]), size)
+    return look_at((0, 0, 5), (0, 0, 0), np.array([0.0, 1.0, 0.0]), size)
 
 
 def inside_triangle(points: np.ndarray, corners: np.ndarray, margin: float) -> np.ndarray:
@@ -102,12 +103,12 @@ def test_a_triangle_is_filled_with_its_shaded_colour_and_nothing_else():
     camera = front_camera()
     triangle = np.array([[[-1.5, -1.0, 0.0], [1.5, -1.2, 0.0], [0.2, 1.4, 0.0]]])
     colour = np.array([[0.8, 0.3, 0.1]])
-    light = render.key_light("Y")
+    light = key_light("Y")
     image = render.render(camera, triangle, colour, light=light)
     assert image.shape == (48, 64, 3) and image.dtype == np.uint8
 
     expected = render.to_srgb(render.shade(triangle, colour, camera.position, light))[0]
-    corners, depth = render.project(camera, triangle[0])
+    corners, depth = project(camera, triangle[0])
     assert np.all(depth > 0)
     centres = pixel_centres(64, 48)
     pixels = image.reshape(-1, 3)
@@ -138,7 +139,7 @@ def test_triangles_through_the_near_plane_are_cut_not_dropped():
     camera = front_camera()
     # A floor under the camera, from behind it to far in front.
     floor = np.array([[[0.0, -1.0, 20.0], [3.0, -1.0, -20.0], [-3.0, -1.0, -20.0]]])
-    local = render.to_camera(camera, floor.reshape(-1, 3)).reshape(-1, 3, 3)
+    local = to_camera(camera, floor.reshape(-1, 3)).reshape(-1, 3, 3)
     pieces, owner = render.clip_near(local, camera.near)
     assert len(pieces) == 2 and np.all(owner == 0)
     assert np.all(-pieces[..., 2] >= camera.near - 1e-9)
@@ -155,7 +156,7 @@ def test_guide_lines_are_drawn_on_top_and_only_in_front_of_the_camera():
     yellow = np.all(image == (255, 255, 0), axis=-1)
     assert yellow.sum() > 20  # over the nearer wall: lines ignore depth
     assert not np.any(np.all(image == (0, 255, 255), axis=-1))  # behind the camera
-    ends, _ = render.project(camera, segments[0])
+    ends, _ = project(camera, segments[0])
     rows, columns = np.nonzero(yellow)
     assert columns.min() <= ends[:, 0].min() + 2 and columns.max() >= ends[:, 0].max() - 2
 
@@ -215,7 +216,7 @@ def test_instances_are_drawn_where_the_stage_puts_them(tmp_path, up_axis):
 
     drawn = differs_from_background(image)
     assert 0.001 < drawn.mean() < 0.5
-    xy, depth = render.project(summary["camera"], instance_origins(out, 6.0))
+    xy, depth = project(summary["camera"], instance_origins(out, 6.0))
     assert np.all(depth > 0)
     for x, y in xy:
         column, row = int(x), int(y)
@@ -243,7 +244,7 @@ def test_guides_are_drawn_over_the_scene(tmp_path):
     arrow = np.round(np.array([1.0, 0.78, 0.1]) * 255)
     assert np.any(np.all(a == arrow, axis=-1)) and not np.any(np.all(b == arrow, axis=-1))
     # The arrow starts at /World/Wind's origin, (0, 0, 0).
-    (start,), _ = render.project(with_guides["camera"], np.zeros((1, 3)))
+    (start,), _ = project(with_guides["camera"], np.zeros((1, 3)))
     column, row = int(start[0]), int(start[1])
     assert np.any(np.all(a[row - 2 : row + 3, column - 2 : column + 3] == arrow, axis=-1))
 
@@ -277,7 +278,7 @@ def test_a_named_camera_is_used(tmp_path):
     np.testing.assert_allclose(toward["camera"]["position"], [0, 12, 25], atol=1e-6)
     assert toward["camera"]["focalLength"] == 35.0
     drawn = differs_from_background(image)
-    xy, _ = render.project(toward["camera"], instance_origins(out, 3.0))
+    xy, _ = project(toward["camera"], instance_origins(out, 3.0))
     inside = (xy[:, 0] >= 2) & (xy[:, 0] < SIZE[0] - 2) & (xy[:, 1] >= 2) & (xy[:, 1] < SIZE[1] - 2)
     assert inside.any()
     for x, y in xy[inside]:

@@ -29,6 +29,7 @@ from motiongraph.usd.scene_geometry import SceneGeometry
 from motiongraph.usd.view_data import read_output_view
 from motiongraph.viz import render
 from motiongraph.viz import report as report_module
+from motiongraph.viz.camera import frame_bounds, project
 from motiongraph.viz.preview import preview
 from motiongraph.viz.report import nice_ticks, plot, report
 
@@ -512,7 +513,7 @@ def _image(file) -> np.ndarray:
 
 
 def _inside(camera: dict, points: np.ndarray, size) -> np.ndarray:
-    xy, depth = render.project(camera, points)
+    xy, depth = project(camera, points)
     return (
         (depth > 0)
         & (xy[:, 0] >= 0)
@@ -533,7 +534,7 @@ def test_the_default_view_frames_a_readable_part_of_a_large_field(field):
     assert _inside(summary["camera"], origins, size)[nearest].all()  # the five in the middle
     # Nearer than a view of the whole field (which made each instance a speck).
     geometry = SceneGeometry(out)
-    whole = render.frame_bounds(*geometry.bounds(np.array([1.0])), "Y", size)
+    whole = frame_bounds(*geometry.bounds(np.array([1.0])), "Y", size)
     centre = np.median(origins, axis=0)
     eye = np.asarray(summary["camera"]["position"])
     assert np.linalg.norm(eye - centre) < 0.8 * np.linalg.norm(whole.position - centre)
@@ -547,7 +548,7 @@ def test_the_ground_is_drawn_under_the_instances(field):
     ground, bare = _image(folder / "ground.png"), _image(folder / "bare.png")
     u, v = np.meshgrid(np.linspace(-9.5, 9.5, 39), np.linspace(-9.5, 9.5, 39))
     points = np.stack([u.ravel(), np.zeros(u.size), v.ravel()], axis=1)  # on /World/Ground
-    xy, _ = render.project(summary["camera"], points)
+    xy, _ = project(summary["camera"], points)
     seen = _inside(summary["camera"], points, size)
     columns, rows = xy[seen, 0].astype(int), xy[seen, 1].astype(int)
     empty = np.all(bare[rows, columns] == render.BACKGROUND, axis=-1)

@@ -11,7 +11,7 @@ light, z-buffered), draws the force arrows and path routes on top as guide lines
 The stage's other visible meshes (ground, scatter regions) are drawn too. Without a camera
 prim the view frames the box over the frames rendered of the five instances nearest the
 middle of the field (all of them when there are fewer; SceneGeometry.readable_bounds),
-looking down at 35 degrees from the front the stage's up axis implies (render.frame_bounds),
+looking down at 35 degrees from the front the stage's up axis implies (frame_bounds),
 the same camera for every frame; a named UsdGeom.Camera is evaluated at each frame. Pillow
 (a dependency) encodes the images; the file is written under a temporary name in its
 folder and renamed when complete.
@@ -30,6 +30,7 @@ from motiongraph.core.atomic import atomic_file
 from motiongraph.core.errors import ParameterError
 from motiongraph.usd.scene_geometry import SceneGeometry
 from motiongraph.viz import render
+from motiongraph.viz.camera import camera_from_prim, frame_bounds, key_light
 from motiongraph.viz.pillow import pillow_image
 
 FORMATS = {".png": "PNG", ".gif": "GIF"}
@@ -86,16 +87,11 @@ def preview(
     """Render frames of `output` (a compose output, or a shot over one: `prim` is where a
     shot references it) into `file` (.png or .gif).
 
-    frames: a time code, several, or None for the output's first. camera: the path of a
-    UsdGeom.Camera in the output stage, or None for the default view. guides: draw the
-    arrows and routes. scenery: draw the stage's other meshes (ground, regions). Returns a
-    JSON-ready summary: file, output, format ('png', 'gif'),
-    kind ('frame', 'contactSheet', 'animation'), frames, size (per frame), imageSize, grid
-    (columns, rows), upAxis, cameraPrim, instances and triangles (most in one frame),
-    arrowLength (stage units per unit of force), seconds (read, render, write, total),
-    secondsPerFrame (read and render), and 'cameras' (one per frame; 'camera', the first)
-    as render.Camera.to_dict() descriptions, which render.project takes to find where a
-    world point lands in the image.
+    frames: a time code, several, or None for the output's first. camera: a UsdGeom.Camera
+    in the output stage, or None for the default view. guides: draw the arrows and routes.
+    scenery: draw the stage's other meshes (ground, regions). Returns a JSON-ready summary
+    of what was drawn, how, and in how many seconds; its 'cameras' (one per frame) are
+    Camera.to_dict() descriptions, which project takes to find where a world point lands.
     """
     clock = time.perf_counter()
     image_module = pillow_image("preview")
@@ -108,23 +104,13 @@ def preview(
     if extension == ".png":
         _check_sheet(len(times), size)
     rendered = _render(geometry, times, camera, size, guides, progress)
-    images, cameras, counts = rendered["images"], rendered["cameras"], rendered["counts"]
-    arrow_length, seconds = rendered["arrowLength"], rendered["seconds"]
+    cameras, counts, seconds = rendered["cameras"], rendered["counts"], rendered["seconds"]
     seconds["read"] += time.perf_counter() - clock - rendered["elapsed"]
-
     start = time.perf_counter()
-    if extension == ".gif":
-        kind, image_size = "animation", size
-        _write_animation(file, image_module, images, times, geometry.time_codes_per_second)
-    else:
-        kind = "frame" if len(images) == 1 else "contactSheet"
-        picture = image_module.fromarray(
-            images[0] if len(images) == 1 else _label(render.contact_sheet(images), times, size)
-        )
-        image_size = picture.size
-        _write(file, picture, "PNG")
+    kind, image_size = _write_images(
+        file, extension, image_module, rendered["images"], times, size, geometry
+    )
     seconds["write"] = time.perf_counter() - start
-    total = time.perf_counter() - clock
     return {
         "file": file,
         "output": geometry.file,
@@ -140,10 +126,32 @@ def preview(
         "cameras": cameras,
         "instances": max(c[0] for c in counts),
         "triangles": max(c[1] for c in counts),
-        "arrowLength": arrow_length,
-        "seconds": {**seconds, "total": total},
+        "arrowLength": rendered["arrowLength"],
+        "seconds": {**seconds, "total": time.perf_counter() - clock},
         "secondsPerFrame": (seconds["read"] + seconds["render"]) / len(times),
     }
+
+
+def _write_images(
+    file: str,
+    extension: str,
+    image_module,
+    images: list[np.ndarray],
+    times: list[float],
+    size: tuple[int, int],
+    geometry: SceneGeometry,
+) -> tuple[str, tuple[int, int]]:
+    """Write the rendered frames as one picture, a labelled contact sheet or a GIF; the
+    kind of image and its size."""
+    if extension == ".gif":
+        _write_animation(file, image_module, images, times, geometry.time_codes_per_second)
+        return "animation", size
+    kind = "frame" if len(images) == 1 else "contactSheet"
+    picture = image_module.fromarray(
+        images[0] if len(images) == 1 else _label(render.contact_sheet(images), times, size)
+    )
+    _write(file, picture, "PNG")
+    return kind, picture.size
 
 
 def _check_file(file: str) -> str:
@@ -196,7 +204,7 @@ def render_frames(
 ) -> tuple[list[np.ndarray], dict]:
     """Render frames of `output` (a compose output) as preview does, without writing a file:
     the (H, W, 3) uint8 images, one per frame, and a summary: frames, size, upAxis,
-    cameras (render.Camera.to_dict() each), instances and triangles (most in one frame)."""
+    cameras (Camera.to_dict() each), instances and triangles (most in one frame)."""
     size = _check_size(size)
     geometry = SceneGeometry(output)
     times = _check_times(frames, geometry)
@@ -233,8 +241,8 @@ def _render(
     lo, hi = bounds
     arrow_length = ARROW_SHARE * max(float(np.linalg.norm(hi - lo)), 1e-6)
     if camera is None:
-        fixed = render.frame_bounds(lo, hi, geometry.up_axis, size)
-    light = render.key_light(geometry.up_axis)
+        fixed = frame_bounds(lo, hi, geometry.up_axis, size)
+    light = key_light(geometry.up_axis)
     seconds = {"read": time.perf_counter() - clock, "render": 0.0}
 
     images, cameras, counts = [], [], []
@@ -244,7 +252,7 @@ def _render(
         segments, segment_colours = (
             geometry.guide_lines(t, arrow_length) if guides else (None, None)
         )
-        view = fixed or render.camera_from_prim(geometry.camera(camera, t), size)
+        view = fixed or camera_from_prim(geometry.camera(camera, t), size)
         middle = time.perf_counter()
         images.append(render.render(view, triangles, colours, segments, segment_colours, light))
         seconds["read"] += middle - start

@@ -34,6 +34,7 @@ from motiongraph.measure.figures import FIGURES
 from motiongraph.usd.run_folder import earlier_run
 from motiongraph.usd.scene_geometry import fan_triangles
 from motiongraph.viz import render
+from motiongraph.viz.camera import frame_bounds, key_light
 from motiongraph.viz.pillow import pillow_image
 from motiongraph.viz.preview import render_frames
 
@@ -266,8 +267,8 @@ def _groups_image(template, labels: np.ndarray, up_axis: str) -> np.ndarray | No
     triangles = points[indices]
     palette = np.array([_linear(_colour(g)) for g in range(int(labels.max()) + 1)])
     colours = palette[np.asarray(labels)[indices[:, 0]]]
-    camera = render.frame_bounds(points.min(axis=0), points.max(axis=0), up_axis, GROUPS_SIZE)
-    light = render.key_light(up_axis)
+    camera = frame_bounds(points.min(axis=0), points.max(axis=0), up_axis, GROUPS_SIZE)
+    light = key_light(up_axis)
     return render.render(camera, triangles, colours, light=light, background=(255, 255, 255))
 
 
