@@ -43,7 +43,7 @@ ROOT = Path(__file__).resolve().parent.parent
 REAL = ROOT.parent / "shared" / "realclips"
 
 
-def lone_walks(group, template, members, settings: Settings, dearer: float) -> np.ndarray:
+def lone_walks(group, template, members, settings: Settings, transition_scale: float) -> np.ndarray:
     """(N, L) each instance's best walk on the group's graph alone, with transitions as dear
     as the plans had them."""
     constraint = np.stack([inst.constraint for inst in members])
@@ -53,7 +53,7 @@ def lone_walks(group, template, members, settings: Settings, dearer: float) -> n
     edges = group_edges(group, settings)
     starts = np.zeros((len(members), template.frame_count))
     starts[:, ~edges.playable] = BLOCKED
-    jump_costs = (edges.costs[None] + settings.transition_weight) * dearer
+    jump_costs = (edges.costs[None] + settings.transition_weight) * transition_scale
     walks, _ = best_walks(costs, edges, starts, jump_costs)
     return walks
 
@@ -138,7 +138,7 @@ def stage_rows(file: Path, seed: int | None, only: str | None, params: Synthesis
         planned = plan_template(layers[path], template, members, settings)
         for g, group in enumerate(layers[path].groups):
             walks = np.stack([plans[g].frames for plans in planned])
-            lone = lone_walks(group, template, members, settings, planned[0][g].dearer)
+            lone = lone_walks(group, template, members, settings, planned[0][g].transition_scale)
             closed = gap_closed(walks, template.features, members, offsets)
             ceiling = gap_closed(lone, template.features, members, offsets)
             stretch = int(REPEAT_SECONDS * fps)

@@ -167,13 +167,13 @@ def test_transitions_are_rationed_to_the_rate_where_cheap_ones_would_follow_ever
     assert max(_rate(plan_template(layer, tpl, insts, free), fps, length)) > 50
     plans = plan_template(layer, tpl, insts, Settings(1.0, 0.01, 0, fps))
     assert max(_rate(plans, fps, length)) <= SynthesisParams().max_rate
-    assert min(plan.dearer for p in plans for plan in p) > 1
+    assert min(plan.transition_scale for p in plans for plan in p) > 1
     changed = np.zeros(length, bool)
     changed[100:140] = True
-    kept = [[dataclasses.replace(plan, dearer=3.5) for plan in p] for p in plans]
+    kept = [[dataclasses.replace(plan, transition_scale=3.5) for plan in p] for p in plans]
     earlier = [Earlier(p, changed if n == 0 else ~changed & changed) for n, p in enumerate(kept)]
     edited = plan_template(layer, tpl, insts, Settings(1.0, 0.01, 0, fps), earlier)
-    assert {plan.dearer for p in edited for plan in p} == {3.5}
+    assert {plan.transition_scale for p in edited for plan in p} == {3.5}
 
 
 def test_a_group_over_the_rate_plans_again_only_its_instances_over_the_aim():
@@ -191,8 +191,8 @@ def test_a_group_over_the_rate_plans_again_only_its_instances_over_the_aim():
     task = synthesize.group_task(shared, 0, [], [None] * len(insts), everywhere)
     calls = []
 
-    def recorded(task, dearer, active):
-        calls.append((task, active, *synthesize.solve_group(task, dearer, active)))
+    def recorded(task, transition_scale, active):
+        calls.append((task, active, *synthesize.solve_group(task, transition_scale, active)))
         return calls[-1][2:]
 
     headroom = params.max_rate - params.rate_headroom
@@ -209,7 +209,7 @@ def test_a_group_over_the_rate_plans_again_only_its_instances_over_the_aim():
     assert (frames.any(axis=1) == near).all() and (near & ~over).any()
     for plan, earlier, anew, moves in zip(plans, first, over, near, strict=True):
         if anew:
-            assert plan.dearer > earlier.dearer
+            assert plan.transition_scale > earlier.transition_scale
         elif not moves:
             np.testing.assert_array_equal(plan.frames, earlier.frames)
     assert rate.rate(plans, settings) <= params.max_rate
@@ -237,16 +237,17 @@ def test_keeping_to_the_rate_steps_dearer_by_secant_and_bisects_back_from_well_u
     curve = {10: 20, 5: 28, 7: 25}
     tried = []
 
-    def plans_making(total: int, dearer: float) -> list:
+    def plans_making(total: int, transition_scale: float) -> list:
         split = np.array_split(np.arange(total), count)
         return [
-            GroupPlan(np.zeros(length, int), part + 1, np.ones(part.size), dearer) for part in split
+            GroupPlan(np.zeros(length, int), part + 1, np.ones(part.size), transition_scale)
+            for part in split
         ]
 
-    def solve(dearer, active):
-        step = int(round(8 * np.log2(dearer)))
+    def solve(transition_scale, active):
+        step = int(round(8 * np.log2(transition_scale)))
         tried.append(step)
-        return plans_making(curve[step], dearer), active
+        return plans_making(curve[step], transition_scale), active
 
     active = np.ones((count, length), bool)
     settings = Settings(1.0, 0.01, 0, fps)
@@ -287,7 +288,7 @@ def test_an_edit_that_runs_over_the_rate_re_solves_its_frames_with_dearer_transi
     again = plan_template(layer, tpl, edited, settings, earlier)
     assert max(_rate(plans, fps, length)) <= params.max_rate
     assert max(_rate(again, fps, length)) <= params.max_rate
-    assert min(p[0].dearer for p in again) > max(p[0].dearer for p in plans)
+    assert min(p[0].transition_scale for p in again) > max(p[0].transition_scale for p in plans)
     kept = start - int(params.margin_seconds * fps) * params.widening**params.widenings
     for new, old in zip(again, plans, strict=True):
         np.testing.assert_array_equal(new[0].frames[:kept], old[0].frames[:kept])
@@ -576,11 +577,11 @@ def test_frames_whose_every_way_on_is_cut_by_a_hold_are_not_playable():
 def test_a_group_pays_for_replaying_what_it_played_outside_the_window():
     length, frames = 40, 50
     walk = np.arange(length)[None] % frames
-    penalty = plays_outside(walk, 30, 40, frames, far=0)
+    penalty = plays_outside(walk, 30, 40, frames, margin=0)
     # Every frame played outside counts, for itself and the frames within 2 of it.
     assert penalty.shape == (1, 1, frames) and penalty[0, 0, 5] == 5 and penalty[0, 0, 31] == 1
     assert penalty[0, 0, 33] == 0 and penalty[0, 0, 40] == 0
-    far = plays_outside(walk, 30, 40, frames, far=10)  # 20..29 are too near to count
+    far = plays_outside(walk, 30, 40, frames, margin=10)  # 20..29 are too near to count
     assert far[0, 0, 17] == 5 and far[0, 0, 21] == 1 and far[0, 0, 22] == 0
 
 
@@ -836,11 +837,11 @@ def test_a_clip_too_short_for_the_rate_still_moves():
     dear as they may, and no dearer: a jump that cost more than BLOCKED would leave no
     walk at all, and the search's trace would hold frame 0 throughout."""
     from motiongraph.core import metrics
-    from motiongraph.synthesis.rate import MAX_DEARER
+    from motiongraph.synthesis.rate import MAX_TRANSITION_SCALE
 
     tpl, layer = sheet_layer(frames=30)
     insts = instances(4, 100, np.tile(_features(30)[5], (100, 1)))
     plans = plan_template(layer, tpl, insts, Settings(1.0, 0.5, 0, 24.0))
     for groups in plans:
         assert metrics.longest_still(np.stack([p.frames for p in groups], axis=1)) == 1
-        assert all(p.dearer <= MAX_DEARER for p in groups)
+        assert all(p.transition_scale <= MAX_TRANSITION_SCALE for p in groups)

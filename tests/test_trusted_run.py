@@ -86,7 +86,7 @@ def costless_plans(path):
         arrays = {key: data[key] for key in data.files}
     header = json.loads(str(arrays.pop("header")))
     for record in header["records"].values():
-        record["plans"][0]["dearer"] = -1.0
+        record["plans"][0]["transition_scale"] = -1.0
     np.savez(path, header=np.array(json.dumps(header)), **arrays)
 
 

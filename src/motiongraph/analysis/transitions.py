@@ -188,10 +188,10 @@ def blend_lengths(
 
     # Largest mismatch of position and of velocity at each offset u, over the vertices.
     offsets = np.arange(-longest, longest + 1, dtype=np.int64)
-    far, fast = table or mismatch_table(points)
+    position_table, velocity_table = table or mismatch_table(points)
     a = np.clip(old[:, None] + offsets, 0, frames - 2)
     b = np.clip(targets[:, None] + offsets, 0, frames - 2)
-    position, velocity = far[a, b], fast[a, b]
+    position, velocity = position_table[a, b], velocity_table[a, b]
 
     half = np.full(sources.size, -1)
     smooth = np.zeros(sources.size, dtype=bool)

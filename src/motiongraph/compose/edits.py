@@ -199,4 +199,4 @@ def _fit(plan: GroupPlan, length: int) -> GroupPlan:
     if frames.size < length:
         frames = np.r_[frames, np.full(length - frames.size, UNSOLVED, dtype=frames.dtype)]
     keep = plan.jumps < length
-    return GroupPlan(frames, plan.jumps[keep], plan.blends[keep], plan.dearer)
+    return GroupPlan(frames, plan.jumps[keep], plan.blends[keep], plan.transition_scale)

@@ -94,7 +94,7 @@ def check_state(state: RunState) -> None:
             for plan in record.plans
         ):
             raise Untrusted(f"{STATE_NAME}: instance {name} has plans of the wrong shapes")
-        if not all(_positive(plan.dearer) for plan in record.plans):
+        if not all(_positive(plan.transition_scale) for plan in record.plans):
             raise Untrusted(f"{STATE_NAME}: instance {name} has plans of no transition cost")
 
 

@@ -143,18 +143,18 @@ def frame_mismatches(
     velocity = np.zeros((size, size))
     for a in prange(size):
         for b in range(a + 1, size):
-            far, fast = 0.0, 0.0
+            largest_move, largest_step = 0.0, 0.0
             for v in range(vertices):
                 dx = points[b, v, 0] - points[a, v, 0]
                 dy = points[b, v, 1] - points[a, v, 1]
                 dz = points[b, v, 2] - points[a, v, 2]
-                far = max(far, dx * dx + dy * dy + dz * dz)
+                largest_move = max(largest_move, dx * dx + dy * dy + dz * dz)
                 dx = steps[b, v, 0] - steps[a, v, 0]
                 dy = steps[b, v, 1] - steps[a, v, 1]
                 dz = steps[b, v, 2] - steps[a, v, 2]
-                fast = max(fast, dx * dx + dy * dy + dz * dz)
-            position[a, b] = position[b, a] = np.sqrt(far)
-            velocity[a, b] = velocity[b, a] = np.sqrt(fast)
+                largest_step = max(largest_step, dx * dx + dy * dy + dz * dz)
+            position[a, b] = position[b, a] = np.sqrt(largest_move)
+            velocity[a, b] = velocity[b, a] = np.sqrt(largest_step)
     return position, velocity
 
 

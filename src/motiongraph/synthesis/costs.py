@@ -160,13 +160,13 @@ def _played_on_run(walk: np.ndarray, stretch: int) -> tuple[np.ndarray, np.ndarr
     return np.where(short, walk, first), np.where(short, walk, last)
 
 
-def plays_outside(walks: np.ndarray, a: int, b: int, frames: int, far: int) -> np.ndarray:
+def plays_outside(walks: np.ndarray, a: int, b: int, frames: int, margin: int) -> np.ndarray:
     """How often playing frame f inside [a, b) replays, within NEAR_FRAMES, what the walk
-    plays at least `far` output frames outside it (where it stays as it is): (C, 1, F),
+    plays at least `margin` output frames outside it (where it stays as it is): (C, 1, F),
     the same for every frame inside."""
     count, length = walks.shape
     outside = np.ones(length, dtype=bool)
-    outside[max(0, a - far) : b + far] = False
+    outside[max(0, a - margin) : b + margin] = False
     out = np.flatnonzero(outside)
     rows = np.repeat(np.arange(count), out.size)
     played = walks[:, out].ravel()

@@ -25,7 +25,9 @@ class SynthesisParams:
     repeat_breaking: float = 3.0  # how much dearer a repeat is in the pass that breaks them up
     breaking_rounds: int = 3  # ...which runs again on what still replays, at most this often,
     run_rounds: int = 1  # then this often against every frame of a long run it replays
-    repair_dearer: float = 1.0  # an instance's replays its groups' borders keep are re-solved
+    repair_transition_scale: float = (
+        1.0  # an instance's replays its groups' borders keep are re-solved
+    )
     # with transitions this much dearer (4 cost dev_flags 3-9 points of its gap and bought
     # under a point of repetition, now that every group pays for its own replays)
     repeat_seconds: float = 2.0  # a replayed stretch this long is visible

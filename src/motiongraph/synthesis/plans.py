@@ -33,7 +33,7 @@ class GroupPlan:
     frames: np.ndarray  # (L,) template frame index played at each output frame
     jumps: np.ndarray  # (K,) output frames at which a transition's target is played
     blends: np.ndarray  # (K,) frames crossfaded from each jump on (odd)
-    dearer: float = 1.0  # how much dearer its group's transitions were made (max_rate)
+    transition_scale: float = 1.0  # how much dearer its group's transitions were made (max_rate)
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,7 @@ from motiongraph.synthesis.search import BLOCKED, Edges, best_walks
 RATE_SAMPLE = 8  # instances whose best walks set how dear a group's transitions are
 STEPS_PER_OCTAVE = 8  # a group's transitions cost 2^(k/8) times what they would
 MAX_RATE_STEPS = 80  # at most 2^10 times
-MAX_DEARER = 2.0 ** (MAX_RATE_STEPS / STEPS_PER_OCTAVE)
+MAX_TRANSITION_SCALE = 2.0 ** (MAX_RATE_STEPS / STEPS_PER_OCTAVE)
 BISECTIONS = 2  # tries back toward a step that ran over, where one landed well under
 RATE_REPLANS = 8  # plans again at most this often to keep to the rate (a few instances
 # make a coarse, uneven rate: four took up to 7 solves)
@@ -40,8 +40,8 @@ def rate_step(costs: FrameCosts, edges: Edges, settings: Settings, target: float
     jump_costs = edges.costs[None] + settings.transition_weight
 
     def fits(step: int) -> bool:
-        dearer = 2.0 ** (step / STEPS_PER_OCTAVE)
-        _, jumps = best_walks(frame_costs, edges, starts, jump_costs * dearer)
+        transition_scale = 2.0 ** (step / STEPS_PER_OCTAVE)
+        _, jumps = best_walks(frame_costs, edges, starts, jump_costs * transition_scale)
         return sum(j.size for j in jumps) <= cap
 
     if fits(0):
@@ -56,7 +56,11 @@ def rate_step(costs: FrameCosts, edges: Edges, settings: Settings, target: float
 
 
 def keep_to_rate(
-    plans: list[GroupPlan], solve: Solver, dearer: float, active: np.ndarray, settings: Settings
+    plans: list[GroupPlan],
+    solve: Solver,
+    transition_scale: float,
+    active: np.ndarray,
+    settings: Settings,
 ) -> tuple[list[GroupPlan], np.ndarray]:
     """The plans, or where they take the group over max_rate, the active frames (N, L)
     solved again by `solve` with dearer transitions; with them, the active frames as the
@@ -75,13 +79,15 @@ def keep_to_rate(
 
     def solve_at(step: int) -> tuple[list[GroupPlan], int]:
         nonlocal active
-        again, active = solve(dearer * 2.0 ** (step / STEPS_PER_OCTAVE), active)
-        return again, sum(plan.jumps.size for plan in again)
+        solved, active = solve(transition_scale * 2.0 ** (step / STEPS_PER_OCTAVE), active)
+        return solved, sum(plan.jumps.size for plan in solved)
 
     step, slope, last, over = 0, 0.5, None, None
     # Transitions get at most MAX_RATE_STEPS steps dearer than the scene's, as rate_step
     # has them: far dearer, a jump would cost more than BLOCKED and no walk could move.
-    highest = max(0, int(np.floor(STEPS_PER_OCTAVE * np.log2(MAX_DEARER / dearer))))
+    highest = max(
+        0, int(np.floor(STEPS_PER_OCTAVE * np.log2(MAX_TRANSITION_SCALE / transition_scale)))
+    )
     total = sum(plan.jumps.size for plan in plans)
     for _ in range(RATE_REPLANS):
         moving = sum(int(active[n, plan.jumps].sum()) for n, plan in enumerate(plans))

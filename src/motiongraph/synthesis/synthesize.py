@@ -191,23 +191,29 @@ def _repair_replays(
         group_repeated(np.stack([plan.frames for plan in groups], axis=1), stretch)[:, paying].any(
             axis=1
         )
-        & anew
-        for groups, anew in zip(plans, moved, strict=True)
+        & replanned
+        for groups, replanned in zip(plans, moved, strict=True)
     ]
     if not any(mask.any() for mask in replayed):
         return plans
-    factor = settings.params.repair_dearer
+    factor = settings.params.repair_transition_scale
     repair = [
-        Earlier([dataclasses.replace(p, dearer=p.dearer * factor) for p in groups], mask)
+        Earlier(
+            [dataclasses.replace(p, transition_scale=p.transition_scale * factor) for p in groups],
+            mask,
+        )
         for groups, mask in zip(plans, replayed, strict=True)
     ]
     progress(f"{planning.template.path}: repairing replays")
     repaired = _plan_groups(planning, repair, progress, began)
     repaired = [  # an edit later re-solves with the costs the rate asked for
-        [dataclasses.replace(p, dearer=old.dearer) for p, old in zip(new, groups, strict=True)]
-        if not (_moved(new, groups) & ~anew).any()
+        [
+            dataclasses.replace(p, transition_scale=old.transition_scale)
+            for p, old in zip(new, groups, strict=True)
+        ]
+        if not (_moved(new, groups) & ~replanned).any()
         else groups
-        for new, groups, anew in zip(repaired, plans, moved, strict=True)
+        for new, groups, replanned in zip(repaired, plans, moved, strict=True)
     ]
     return _within_rate(plans, repaired, settings)
 
@@ -319,19 +325,19 @@ def plan_group(
     start with, where a step is given), solved by `solve` (solve_group) over the active
     frames (N, L); with them, the active frames as an edit widened them."""
     solve = solve or solve_group
-    planned_with = {plan.dearer for plan in task.earlier if plan is not None}
+    planned_with = {plan.transition_scale for plan in task.earlier if plan is not None}
     settings = task.settings
     if planned_with:  # an edit: from the costs the earlier run planned with (the dearest,
         # where an earlier edit made some dearer); each try starts from the frames the
         # tries before it opened
-        dearer = max(planned_with)
-        plans, active = solve(task, dearer, active)
-        return keep_to_rate(plans, partial(solve, task), dearer, active, settings)
+        transition_scale = max(planned_with)
+        plans, active = solve(task, transition_scale, active)
+        return keep_to_rate(plans, partial(solve, task), transition_scale, active, settings)
     params = settings.params
     if step is None:
         step = rate_step(task.costs, task.edges, settings, params.max_rate - params.rate_headroom)
-    dearer = 2.0 ** (step / STEPS_PER_OCTAVE)
-    plans, active = solve(task, dearer, active)
+    transition_scale = 2.0 ** (step / STEPS_PER_OCTAVE)
+    plans, active = solve(task, transition_scale, active)
     if rate(plans, settings) <= params.max_rate:
         return plans, active
     # Repeats and neighbours broken up in the global pass add transitions the single walks
@@ -343,18 +349,18 @@ def plan_group(
     aim = (params.max_rate - params.rate_headroom / 2) * minutes(length, settings)
     over = np.array([plan.jumps.size > aim for plan in plans])
     near = over | over[task.neighbours].any(axis=1)
-    again = dataclasses.replace(
+    retry = dataclasses.replace(
         task,
         earlier=[None if o else plan for o, plan in zip(over, plans, strict=True)],
         changed=np.repeat(over[:, None], length, axis=1),
     )
     near_frames = np.repeat(near[:, None], length, axis=1)
-    plans, _ = keep_to_rate(plans, partial(solve, again), dearer, near_frames, settings)
+    plans, _ = keep_to_rate(plans, partial(solve, retry), transition_scale, near_frames, settings)
     return plans, active  # (no walk of a fresh plan is an edit's: none widened its frames)
 
 
 def solve_group(
-    task: GroupTask, dearer: float, active: np.ndarray
+    task: GroupTask, transition_scale: float, active: np.ndarray
 ) -> tuple[list[GroupPlan], np.ndarray]:
     """The plans with every transition `dearer` times its cost, changing the active frames
     (N, L) alone: a first pass for the new walks, re-solving the edited ones, the global
@@ -362,7 +368,9 @@ def solve_group(
     remain; with them, the active frames as an edit widened them."""
     edges, costs, neighbours, settings = task.edges, task.costs, task.neighbours, task.settings
     earlier, changed = task.earlier, task.changed
-    jump_costs = (edges.costs[None] * task.draws.spread + settings.transition_weight) * dearer
+    jump_costs = (
+        edges.costs[None] * task.draws.spread + settings.transition_weight
+    ) * transition_scale
     unsolved = np.array([plan is None for plan in earlier])
     edited = ~unsolved & changed.any(axis=1)
     walks = Walks.of(earlier, changed.shape[1])
@@ -384,7 +392,7 @@ def solve_group(
     walks, active = resolve_edits(walks, problem, changed, active, best, edited)
     problem = dataclasses.replace(problem, free=free_frames(active, edges.blend))
     walks = global_pass(walks, problem)
-    return _plans(walks, edges, earlier, problem.free, dearer), active
+    return _plans(walks, edges, earlier, problem.free, transition_scale), active
 
 
 def group_edges(group: GroupGraph, settings: Settings) -> Edges:
@@ -404,7 +412,7 @@ def group_edges(group: GroupGraph, settings: Settings) -> Edges:
     )
 
 
-def _plans(walks: Walks, edges: Edges, earlier, free, dearer: float) -> list[GroupPlan]:
+def _plans(walks: Walks, edges: Edges, earlier, free, transition_scale: float) -> list[GroupPlan]:
     """The walks as plans (an earlier plan none of whose frames was free, as it was)."""
     blend_of = {
         (int(a), int(b)): int(c)
@@ -420,7 +428,7 @@ def _plans(walks: Walks, edges: Edges, earlier, free, dearer: float) -> list[Gro
                 [blend_of[int(frames[u - 1]), int(frames[u])] for u in walks.jumps[n]],
                 dtype=np.int64,
             ),
-            dearer,
+            transition_scale,
         )
         for n, (plan, frames) in enumerate(zip(earlier, walks.frames, strict=True))
     ]
