@@ -176,7 +176,7 @@ def _repair_replays(
 ) -> list[list[GroupPlan]]:
     """Where a group's border holds it to the groups planned before it too tightly to break
     the replays of its own frames, those frames are re-solved as an edit of every group,
-    with transitions repair_dearer times dearer, since the rate has little room for the
+    with transitions repair_transition_scale times dearer, since the rate has little room for the
     ones breaking a replay takes. In an edit, only replays in the frames it planned anew
     are repaired, and only by changing those frames."""
     settings = planning.settings

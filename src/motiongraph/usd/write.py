@@ -1,44 +1,7 @@
-"""The output of `motiongraph compose IN -o OUT.usda`: a root layer (write_root.py) over
-binary chunk layers, which this module writes.
-
-File layout, for OUT = shot/crowd.usda::
-
-    shot/crowd.usda                                    the root layer (text, small)
-    shot/crowd.usda.motiongraph/run-1a2b3c4d5e6f/chunk_0000.usdc
-    shot/crowd.usda.motiongraph/run-1a2b3c4d5e6f/chunk_0001.usdc   one binary layer per chunk
-
-The root layer's subLayers are the chunks, then IN, all by relative paths
-("./crowd.usda.motiongraph/run-1a2b3c4d5e6f/chunk_0000.usdc", "./scene.usda"), so the output
-opens, moves with its folder and layers into a shot like any other layer. The data folder is
-named after the root's whole file name, extension included, so two outputs in one folder
-(crowd.usda, crowd.usdc) never share one; everything in it belongs to that root.
-
-Prims: each instance is `def Mesh "<root_prim>/Instances/<instance.name>"` (root_prim is
-/MotionGraph unless the caller says otherwise; instance names are unique in an output, so the
-path is readable and deterministic). Every chunk layer defines the parent Scopes
-/MotionGraph and /MotionGraph/Instances again; that is fine in USD, the specs of all
-sublayers compose into one prim. An instance prim
-
-- prepends an internal reference to its template prim, so topology, UVs, materials and any
-  other constant data come along, and deletes MotionGraphTemplateAPI from its apiSchemas (it
-  is a result, not a template: reading OUT as an input must not take its instances for
-  templates);
-- authors `visibility = "inherited"`, since the root layer hides the templates and the
-  reference would carry that opinion;
-- authors xformOp:translate (double3), xformOp:rotateY or xformOp:rotateZ (about the stage's
-  up axis, float degrees, not wrapped, so that interpolation between frames turns the short
-  way the synthesis meant) and xformOp:scale (float3, uniform), in that order: a template
-  point p lands at translate + R_up(yaw) (scale p). Translate and rotate are time-sampled at
-  every output frame when they change over the output and a default value otherwise; the
-  scale is always a default;
-- authors points, extent, every animated per-point attribute of the template (same type name
-  and interpolation) and motionGraph:sourceFrames (custom int[]) at every output time code.
-
-Each chunk layer authors timeCodesPerSecond too: USD rescales the time samples of a sublayer
-whose rate differs from the root's, and an unauthored rate counts as 24.
-
-Atomicity: every layer is written under a temporary name in its folder and renamed when
-complete (files.atomic_layer); a run as a whole is made atomic by usd/run_folder.py.
+"""The chunk layers of `motiongraph compose IN -o OUT.usda`: each instance's prim, points,
+per-point attributes, source frames and transform at every output time code, in one binary
+layer per chunk under the root's data folder. The root layer is write_root.py's. The file
+layout and prim conventions are in docs/ARCHITECTURE.md ("The output on disk").
 """
 
 from __future__ import annotations
