@@ -28,7 +28,7 @@ from motiongraph.compose.run_state import Record, RunState
 from motiongraph.core.stage_data import Template
 from motiongraph.scene.instance import Instance
 from motiongraph.synthesis.params import PlaybackParams
-from motiongraph.synthesis.plans import UNSOLVED, Earlier, GroupPlan
+from motiongraph.synthesis.plans import UNSOLVED, Earlier, GroupPlan, Settings
 from motiongraph.synthesis.playback import reach, timelines
 
 # What counts as changed: far below what playback can show, far above float rounding
@@ -42,9 +42,7 @@ GLOBAL_SETTINGS = (
     "version",
     "method",
     "playback",
-    "seed",
-    "constraintWeight",
-    "transitionWeight",
+    *Settings.RECORD_KEYS,
     "timeCodesPerSecond",
     "start",
     "upAxis",

@@ -98,12 +98,7 @@ def settle(ctx: RunContext) -> Settled:
         seed,
         data.time_codes_per_second,
     )
-    used = {
-        "seed": seed,
-        "frames": length,
-        "constraintWeight": settings.constraint_weight,
-        "transitionWeight": settings.transition_weight,
-    }
+    used = {"frames": length, **settings.record()}
     state = {
         **used,
         "version": __version__,

@@ -54,7 +54,7 @@ from motiongraph.usd.tokens import INSTANCES_SCOPE
 
 VARIANTS = ("method", "loop", "oneGroup")
 BASELINES = {"loop": "the loop from a random offset", "oneGroup": "the one-group motion graph"}
-RECORDED = ("seed", "frames", "constraintWeight", "transitionWeight")
+RECORDED = ("frames", *Settings.RECORD_KEYS)
 
 
 @dataclass(frozen=True)
@@ -78,14 +78,9 @@ def read_output(output: str | os.PathLike, prim: str | None = None) -> ComposeOu
     reader = OutputStage(output, RECORDED, prim)
     file, recorded, input_file = reader.file, reader.recorded, reader.input_file
     data = read_stage(input_file)
-    frames = int(recorded["motiongraph:frames"])
-    seed = int(recorded["motiongraph:seed"])
-    settings = Settings(
-        float(recorded["motiongraph:constraintWeight"]),
-        float(recorded["motiongraph:transitionWeight"]),
-        seed,
-        data.time_codes_per_second,
-    )
+    used = {key: recorded[f"motiongraph:{key}"] for key in RECORDED}
+    frames = int(used["frames"])
+    settings = Settings.from_record(used, data.time_codes_per_second)
     instances, _ = design_scene(data, frames, data.start_time_code)
     names = {inst.name for inst in instances}
     written = set(reader.instance_names)
@@ -96,7 +91,6 @@ def read_output(output: str | os.PathLike, prim: str | None = None) -> ComposeOu
             + (f" ({sorted(written - names)[0]} is not one of them)" if written - names else "")
             + "; the input changed since compose: compose it again"
         )
-    used = {key: recorded[f"motiongraph:{key}"] for key in RECORDED}
     changed = recorded.get("motiongraph:inputsHash") != inputs_hash(reader.input_files, used)
     times = data.start_time_code + np.arange(frames, dtype=np.float64)
     return ComposeOutput(

@@ -3,7 +3,9 @@ are planned with, and the check no plan may fail (a moving group never freezes).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -24,6 +26,27 @@ class Settings:
     seed: int
     time_codes_per_second: float  # the output frame rate: plans count frames, rates count seconds
     params: SynthesisParams = field(default_factory=SynthesisParams)  # the method's
+
+    # The keys an output records these settings under (its rate is its own timeCodesPerSecond).
+    RECORD_KEYS: ClassVar[tuple[str, ...]] = ("seed", "constraintWeight", "transitionWeight")
+
+    def record(self) -> dict[str, int | float]:
+        """The settings as an output records them, under RECORD_KEYS."""
+        return {
+            "seed": self.seed,
+            "constraintWeight": self.constraint_weight,
+            "transitionWeight": self.transition_weight,
+        }
+
+    @classmethod
+    def from_record(cls, record: Mapping[str, Any], time_codes_per_second: float) -> Settings:
+        """The settings an output recorded (record() read back), at the output's rate."""
+        return cls(
+            float(record["constraintWeight"]),
+            float(record["transitionWeight"]),
+            int(record["seed"]),
+            time_codes_per_second,
+        )
 
 
 @dataclass(frozen=True)
