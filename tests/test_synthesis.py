@@ -845,3 +845,49 @@ def test_a_clip_too_short_for_the_rate_still_moves():
     for groups in plans:
         assert metrics.longest_still(np.stack([p.frames for p in groups], axis=1)) == 1
         assert all(p.transition_scale <= MAX_TRANSITION_SCALE for p in groups)
+
+
+def test_the_rate_sample_is_evenly_spaced_and_its_own_neighbours():
+    """Under SAMPLED_FROM instances every solve is of them all; from there, SOLVED_SAMPLE
+    of them, evenly spaced in name order, each with neighbours among the sample alone."""
+    calm = np.zeros((100, 3))
+    assert rate.rate_sample(instances(rate.SAMPLED_FROM - 1, 100, calm), 4) is None
+    sample = rate.rate_sample(instances(30, 100, calm), 4)
+    assert sample is not None
+    np.testing.assert_array_equal(sample.rows, np.linspace(0, 29, 8).round().astype(int))
+    assert sample.neighbours.shape == (8, 4)
+    assert sample.neighbours.max() < 8
+    assert all(n not in row for n, row in enumerate(sample.neighbours))
+
+
+def test_the_sample_sets_the_step_from_its_full_solves():
+    """rate_step's single walks said step 0, but the sample's solves make 60 transitions
+    there (max_rate allows 53.3 over 10 s): the step is the least at which they keep to it."""
+    count, length, fps = 8, 240, 24.0
+
+    def curve(step):
+        return round(60 * 2.0 ** (-step / 8))
+
+    def solve(transition_scale, active):
+        step = int(round(8 * np.log2(transition_scale)))
+        split = np.array_split(np.arange(curve(step)), count)
+        plans = [
+            GroupPlan(np.zeros(length, int), part + 1, np.ones(part.size), transition_scale)
+            for part in split
+        ]
+        return plans, active
+
+    settings = Settings(1.0, 0.01, 0, fps)
+    step = rate.sample_step(solve, 0, np.ones((count, length), bool), settings)
+    cap = SynthesisParams().max_rate * count * length / fps / 60
+    assert curve(step) <= cap < curve(step - 1)
+
+
+def test_a_template_of_many_instances_keeps_to_the_rate_from_its_samples_step():
+    """With a sample (SAMPLED_FROM instances), every instance keeps to the rate."""
+    tpl, layer = sheet_layer()
+    length, fps = 240, 24.0
+    calm = _held(np.random.default_rng(3), length, 24)
+    many = instances(rate.SAMPLED_FROM, length, calm)
+    plans = plan_template(layer, tpl, many, Settings(1.0, 0.01, 0, fps))
+    assert max(_rate(plans, fps, length)) <= SynthesisParams().max_rate

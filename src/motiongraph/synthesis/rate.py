@@ -4,14 +4,19 @@ made, first from a few single walks, then by solving again with dearer ones."""
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
+from motiongraph.scene.instance import Instance
 from motiongraph.synthesis.costs import FrameCosts
+from motiongraph.synthesis.neighbours import nearest
 from motiongraph.synthesis.plans import GroupPlan, Settings
 from motiongraph.synthesis.search import BLOCKED, Edges, best_walks
 
-RATE_SAMPLE = 8  # instances whose best walks set how dear a group's transitions are
+RATE_SAMPLE = 8  # instances whose best walks set how dear a group's transitions are...
+SOLVED_SAMPLE = 8  # ...and whose full solves then set it, where a template has at least
+SAMPLED_FROM = 3 * SOLVED_SAMPLE  # this many: a try costs a share of a solve of them all
 STEPS_PER_OCTAVE = 8  # a group's transitions cost 2^(k/8) times what they would
 MAX_RATE_STEPS = 80  # at most 2^10 times
 MAX_TRANSITION_SCALE = 2.0 ** (MAX_RATE_STEPS / STEPS_PER_OCTAVE)
@@ -22,6 +27,34 @@ RATE_REPLANS = 8  # plans again at most this often to keep to the rate (a few in
 # A group's plans with its transitions this much dearer, changing these frames (N, L) alone;
 # with them, those frames as an edit widened them.
 Solver = Callable[[float, np.ndarray], tuple[list[GroupPlan], np.ndarray]]
+
+
+@dataclass(frozen=True)
+class RateSample:
+    """Instances (rows, in name order) solved on their own to find a group's rate, each
+    other's nearest duplicates (neighbours: (S, K) indices into rows)."""
+
+    rows: np.ndarray
+    neighbours: np.ndarray
+
+
+def rate_sample(instances: list[Instance], neighbours: int) -> RateSample | None:
+    """SOLVED_SAMPLE instances evenly spaced in name order, where there are SAMPLED_FROM."""
+    if len(instances) < SAMPLED_FROM:
+        return None
+    rows = np.unique(np.linspace(0, len(instances) - 1, SOLVED_SAMPLE).round().astype(int))
+    return RateSample(rows, nearest([instances[n] for n in rows], neighbours))
+
+
+def sample_step(solve: Solver, step: int, active: np.ndarray, settings: Settings) -> int:
+    """The step at which a sample's plans keep to the rate, solved in full (`solve`, over
+    the sample's active frames) from rate_step's `step`: the global pass breaks replays
+    and overlaps with transitions that rate_step's single walks do not make, so that a
+    group solved at that step ran over the rate and was solved again 1-4 times."""
+    scale = 2.0 ** (step / STEPS_PER_OCTAVE)
+    plans, active = solve(scale, active)
+    plans, _ = keep_to_rate(plans, solve, scale, active, settings)
+    return int(round(STEPS_PER_OCTAVE * np.log2(plans[0].transition_scale)))
 
 
 def rate_step(costs: FrameCosts, edges: Edges, settings: Settings, target: float) -> int:
@@ -126,6 +159,11 @@ def rate(plans: list[GroupPlan], settings: Settings) -> float:
     """The plans' transitions a minute, on average."""
     length = plans[0].frames.size
     return float(np.mean([plan.jumps.size for plan in plans])) / minutes(length, settings)
+
+
+def well_under(settings: Settings) -> float:
+    """Transitions a minute under which a group leaves the rate well unspent."""
+    return settings.params.max_rate - settings.params.rate_headroom
 
 
 def minutes(length: int, settings: Settings) -> float:

@@ -68,7 +68,17 @@ from motiongraph.synthesis.plans import (
     Settings,
     check_plans,
 )
-from motiongraph.synthesis.rate import STEPS_PER_OCTAVE, keep_to_rate, minutes, rate, rate_step
+from motiongraph.synthesis.rate import (
+    STEPS_PER_OCTAVE,
+    RateSample,
+    keep_to_rate,
+    minutes,
+    rate,
+    rate_sample,
+    rate_step,
+    sample_step,
+    well_under,
+)
 from motiongraph.synthesis.search import Edges, make_edges
 
 
@@ -126,6 +136,7 @@ class Planning:
     borders: dict[tuple[int, int], tuple[np.ndarray, int]]  # border_costs
     unit: float  # constraint_unit
     repeat_weights: np.ndarray  # (G,) each group's share of replaying a frame (costs.py)
+    sample: RateSample | None  # the instances whose full solves set each group's rate
 
 
 def planning(layer, template, instances: list[Instance], settings: Settings) -> Planning:
@@ -153,6 +164,7 @@ def planning(layer, template, instances: list[Instance], settings: Settings) -> 
         borders,
         unit,
         repeat_weights(template, layer),
+        rate_sample(instances, params.neighbours),
     )
 
 
@@ -289,6 +301,7 @@ def group_task(planning: Planning, g: int, walks: list[np.ndarray], earlier, cha
         earlier,
         changed,
         settings.params.repeat_penalty * float(planning.repeat_weights[g]),
+        planning.sample,
     )
 
 
@@ -305,6 +318,25 @@ class GroupTask:
     earlier: list[GroupPlan | None]  # an edit's plans (None: an instance planned anew)
     changed: np.ndarray  # (N, L) bool: the frames whose constraint an edit changed
     repeat: float  # the cost of replaying a frame, per output frame
+    sample: RateSample | None = None
+
+    def subset(self, sample: RateSample) -> GroupTask:
+        """This task for the sample's instances alone, each other's neighbours."""
+        rows, costs, draws = sample.rows, self.costs, self.draws
+        return GroupTask(
+            self.edges,
+            Draws(draws.spread[rows], draws.starts[rows], draws.open_starts[rows]),
+            dataclasses.replace(
+                costs,
+                constraint=costs.constraint[rows],
+                borders=[(matrix, played[rows]) for matrix, played in costs.borders],
+            ),
+            sample.neighbours,
+            self.settings,
+            [self.earlier[n] for n in rows],
+            self.changed[rows],
+            self.repeat,
+        )
 
     @cached_property
     def best(self) -> np.ndarray:
@@ -336,8 +368,18 @@ def plan_group(
     params = settings.params
     if step is None:
         step = rate_step(task.costs, task.edges, settings, params.max_rate - params.rate_headroom)
+        if task.sample is not None:
+            part = task.subset(task.sample)
+            step = sample_step(
+                partial(solve, part), step, np.ones(part.changed.shape, bool), settings
+            )
     transition_scale = 2.0 ** (step / STEPS_PER_OCTAVE)
     plans, active = solve(task, transition_scale, active)
+    if task.sample is not None and step > 0 and rate(plans, settings) < well_under(settings):
+        # The sample's step left the group well under the rate, whose unspent transitions
+        # are constraint it does not follow: one step cheaper, where that keeps to it.
+        cheaper, _ = solve(task, 2.0 ** ((step - 1) / STEPS_PER_OCTAVE), active)
+        plans = cheaper if rate(cheaper, settings) <= params.max_rate else plans
     if rate(plans, settings) <= params.max_rate:
         return plans, active
     # Repeats and neighbours broken up in the global pass add transitions the single walks
