@@ -891,3 +891,28 @@ def test_a_template_of_many_instances_keeps_to_the_rate_from_its_samples_step():
     many = instances(rate.SAMPLED_FROM, length, calm)
     plans = plan_template(layer, tpl, many, Settings(1.0, 0.01, 0, fps))
     assert max(_rate(plans, fps, length)) <= SynthesisParams().max_rate
+
+
+def test_the_replays_planning_leaves_are_repaired_at_the_repair_penalty(sample_stage):
+    """Planned cheaply (repeat_penalty), the flag field's second flag leaves replays that the
+    repair then breaks: at a dearer repair_penalty it replays fewer vertex-frames than with
+    the repair at the planning's own charge."""
+    from motiongraph.core import metrics
+
+    layer, tpl, insts, settings = sample_template(sample_stage, "flag_field", 1)
+    stretch = int(SynthesisParams().repeat_seconds * settings.time_codes_per_second)
+    weights = metrics.group_weights(tpl.points, layer.labels, layer.group_count)
+
+    def replayed(repair_penalty):
+        params = SynthesisParams(repeat_penalty=0.15, repair_penalty=repair_penalty)
+        planned = plan_template(layer, tpl, insts, dataclasses.replace(settings, params=params))
+        return np.mean(
+            [
+                metrics.vertex_repeat_share(
+                    np.stack([p.frames for p in plans], axis=1), weights, stretch
+                )
+                for plans in planned
+            ]
+        )
+
+    assert replayed(0.4) < replayed(0.15)

@@ -20,8 +20,11 @@ class SynthesisParams:
     cost_spread: float = 0.3  # log-normal spread of each instance's transition costs
     neighbours: int = 4  # nearest duplicates of the same template compared
     neighbour_penalty: float = 0.6  # per output frame and neighbour playing the same frame
-    repeat_penalty: float = 0.4  # per output frame a group plays in step with a replay
-    # (times its moving vertices over the largest group's)
+    repeat_penalty: float = 0.15  # per output frame a group plays in step with a replay, as
+    # it is planned (times its moving vertices over the largest group's)...
+    repair_penalty: float = 0.4  # ...and as the replays left are re-planned: planned dear,
+    # a walk gave up constraint to avoid replays the repair breaks anyway (Pennant's gap
+    # 48% at 0.4, 51% at 0.15 with the repair at 0.4, its replays 1.9% and 1.0%)
     repeat_breaking: float = 3.0  # how much dearer a repeat is in the pass that breaks them up
     breaking_rounds: int = 3  # ...which runs again on what still replays, at most this often,
     run_rounds: int = 1  # then this often against every frame of a long run it replays

@@ -177,20 +177,18 @@ def _plan_by_name(layer, template, instances, settings, earlier, progress) -> li
     """plan_template, for instances in name order."""
     shared = planning(layer, template, instances, settings)
     began = time.perf_counter()
-    plans = _plan_groups(shared, earlier, progress, began)
-    if layer.group_count < 2:
-        return plans
+    plans = _plan_groups(shared, earlier, settings.params.repeat_penalty, progress, began)
     return _repair_replays(shared, earlier, plans, progress, began)
 
 
 def _repair_replays(
     planning: Planning, earlier, plans, progress, began: float
 ) -> list[list[GroupPlan]]:
-    """Where a group's border holds it to the groups planned before it too tightly to break
-    the replays of its own frames, those frames are re-solved as an edit of every group,
-    with transitions repair_transition_scale times dearer, since the rate has little room for the
-    ones breaking a replay takes. In an edit, only replays in the frames it planned anew
-    are repaired, and only by changing those frames."""
+    """The replays left in the plans (planned at repeat_penalty, or held by a border to the
+    groups planned before it) re-solved as an edit of every group at repair_penalty, with
+    transitions repair_transition_scale times dearer, since the rate has little room for
+    the ones breaking a replay takes. In an edit, only replays in the frames it planned
+    anew are repaired, and only by changing those frames."""
     settings = planning.settings
     stretch = int(settings.params.repeat_seconds * settings.time_codes_per_second)
     earlier = earlier or [None] * len(plans)
@@ -217,7 +215,7 @@ def _repair_replays(
         for groups, mask in zip(plans, replayed, strict=True)
     ]
     progress(f"{planning.template.path}: repairing replays")
-    repaired = _plan_groups(planning, repair, progress, began)
+    repaired = _plan_groups(planning, repair, settings.params.repair_penalty, progress, began)
     repaired = [  # an edit later re-solves with the costs the rate asked for
         [
             dataclasses.replace(p, transition_scale=old.transition_scale)
@@ -252,10 +250,15 @@ def _moved(plans: list[GroupPlan], others: list[GroupPlan]) -> np.ndarray:
 
 
 def _plan_groups(
-    planning: Planning, earlier, progress=lambda message: None, began: float = 0.0
+    planning: Planning,
+    earlier,
+    repeat_penalty: float,
+    progress=lambda message: None,
+    began: float = 0.0,
 ) -> list[list[GroupPlan]]:
     """Every group's plans, in group order (each later group follows its borders with the
-    ones before it); progress is told each one done."""
+    ones before it), replaying a frame costing repeat_penalty; progress is told each one
+    done."""
     count, length = planning.constraint.shape[:2]
     earlier = earlier or [None] * count
     changed = np.stack(
@@ -268,7 +271,7 @@ def _plan_groups(
     per_group = []
     for g in range(planning.layer.group_count):
         plans_before = [None if e is None else e.plans[g] for e in earlier]
-        task = group_task(planning, g, walks, plans_before, changed)
+        task = group_task(planning, g, walks, plans_before, changed, repeat_penalty)
         plans, active = plan_group(task, active)
         walks.append(np.stack([plan.frames for plan in plans]))
         per_group.append(plans)
@@ -280,8 +283,16 @@ def _plan_groups(
     return [list(groups) for groups in zip(*per_group, strict=True)]
 
 
-def group_task(planning: Planning, g: int, walks: list[np.ndarray], earlier, changed) -> GroupTask:
-    """Group g's task, against the walks (N, L) of the groups planned before it."""
+def group_task(
+    planning: Planning,
+    g: int,
+    walks: list[np.ndarray],
+    earlier,
+    changed,
+    repeat_penalty: float | None = None,
+) -> GroupTask:
+    """Group g's task, against the walks (N, L) of the groups planned before it, replaying
+    a frame costing repeat_penalty (by default the planning's) times the group's weight."""
     settings, borders = planning.settings, planning.borders
     group = planning.layer.groups[g]
     costs = FrameCosts(
@@ -300,7 +311,8 @@ def group_task(planning: Planning, g: int, walks: list[np.ndarray], earlier, cha
         settings,
         earlier,
         changed,
-        settings.params.repeat_penalty * float(planning.repeat_weights[g]),
+        (settings.params.repeat_penalty if repeat_penalty is None else repeat_penalty)
+        * float(planning.repeat_weights[g]),
         planning.sample,
     )
 
