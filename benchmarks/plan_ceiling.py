@@ -80,7 +80,7 @@ def gap_closed(walks, features, members, offsets) -> float | None:
 
 
 def _percent(value: float | None) -> str:
-    return "-" if value is None else f"{value:.0%}"
+    return "-" if value is None else f"{value:.1%}"
 
 
 def template_row(name, template, layer, planned, members, offsets, fps) -> str:
