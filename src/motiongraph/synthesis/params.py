@@ -24,7 +24,7 @@ class SynthesisParams:
     # it is planned (times its moving vertices over the largest group's)...
     repair_penalty: float = 0.4  # ...and as the replays left are re-planned: planned dear,
     # a walk gave up constraint to avoid replays the repair breaks anyway (Pennant's gap
-    # 48% at 0.4, 51% at 0.15 with the repair at 0.4, its replays 1.9% and 1.0%)
+    # 48% at 0.4, 51% at 0.15 with the repair at 0.4, its replays 1.9% and 2.2%)
     repeat_breaking: float = 3.0  # how much dearer a repeat is in the pass that breaks them up
     breaking_rounds: int = 3  # ...which runs again on what still replays, at most this often,
     run_rounds: int = 1  # then this often against every frame of a long run it replays
