@@ -42,9 +42,11 @@ from motiongraph.compose.analyze_stage import analyze_templates
 from motiongraph.compose.validate import output_length
 from motiongraph.core import metrics
 from motiongraph.scene import design_scene
+from motiongraph.synthesis.corrections import project_edges
 from motiongraph.synthesis.params import PlaybackParams
 from motiongraph.synthesis.plans import Settings
-from motiongraph.synthesis.playback import play, project_edges, rig, timelines
+from motiongraph.synthesis.playback import play, timelines
+from motiongraph.synthesis.rig import rig
 from motiongraph.synthesis.synthesize import plan_template
 from motiongraph.usd.read import open_stage, read_stage
 

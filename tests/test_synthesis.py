@@ -14,7 +14,8 @@ from motiongraph.synthesis.costs import aligned_plays, constraint_unit, plays_ou
 from motiongraph.synthesis.params import SynthesisParams
 from motiongraph.synthesis.passes import search_end
 from motiongraph.synthesis.plans import Earlier, GroupPlan, Settings
-from motiongraph.synthesis.playback import play, rig, timelines
+from motiongraph.synthesis.playback import play, timelines
+from motiongraph.synthesis.rig import rig
 from motiongraph.synthesis.search import BLOCKED, best_walks, make_edges
 from motiongraph.synthesis.synthesize import plan_template
 
@@ -347,8 +348,9 @@ def test_timelines_crossfade_from_a_jump_on():
 
 def test_edge_projection_brings_every_edge_into_its_clip_range():
     from motiongraph.core.mesh_edges import mesh_edges
+    from motiongraph.synthesis.corrections import project_edges
     from motiongraph.synthesis.params import PlaybackParams
-    from motiongraph.synthesis.playback import edge_colours, project_edges
+    from motiongraph.synthesis.rig import edge_colours
 
     tolerance = PlaybackParams().projection_tolerance
 
@@ -389,8 +391,8 @@ def test_the_loose_projection_stops_well_inside_a_crack():
     stretched poses it stops at 4.9%."""
     from motiongraph.core.mesh_edges import mesh_edges
     from motiongraph.core.metrics import CRACK_SLACK, crack_share
+    from motiongraph.synthesis.corrections import project_edges
     from motiongraph.synthesis.params import PlaybackParams
-    from motiongraph.synthesis.playback import project_edges
 
     tpl, layer = sheet_layer()
     params, edges = PlaybackParams(), mesh_edges(tpl)
@@ -420,7 +422,7 @@ def test_cached_poses_play_the_same_points(groups, monkeypatch):
     """Projected mixed poses are kept and shared by every instance that plays the same mix,
     as many as the cap allows: playing from a full cache, a small one or none gives the
     points that projecting every mixed frame anew gives, to the bit."""
-    from motiongraph.synthesis import playback
+    from motiongraph.synthesis import corrections, playback
     from motiongraph.synthesis.params import PlaybackParams
 
     tpl, _ = sheet_layer()
@@ -443,7 +445,7 @@ def test_cached_poses_play_the_same_points(groups, monkeypatch):
         ]
 
     def anew(points, frames, lines, rig):  # the reference: every mixed frame projected anew
-        points[frames] = playback.project_edges(points[frames], rig)
+        points[frames] = corrections.project_edges(points[frames], rig)
 
     with monkeypatch.context() as patched:
         patched.setattr(playback, "_project_mixes", anew)
@@ -463,19 +465,63 @@ def test_cached_poses_play_the_same_points(groups, monkeypatch):
     assert not any(np.array_equal(a, b) for a, b in played)
 
 
-@pytest.mark.parametrize("blocks", [0, 40])
-def test_a_span_plays_what_the_whole_output_plays(blocks):
-    """An edit replays only spans of an instance; with the pop guard working hard (a lower
-    limit than the default), every span still equals the whole playback there, whether
-    the output is played whole or in blocks (spans across their seams too)."""
+def test_settling_rounds_go_on_until_the_last_corrections_are_small(monkeypatch):
+    """Where projection's last corrections still jump by more than correction_settled x
+    the clip's largest acceleration (there, the pop guard would have to smooth them), the
+    settling rounds go on around those frames until none does; without them, some do."""
+    from motiongraph.synthesis import corrections
     from motiongraph.synthesis.params import PlaybackParams
 
-    tpl, layer = sheet_layer()
+    tpl, _ = sheet_layer()
+    layer = analyze(type(tpl)(**{**tpl.__dict__, "vertex_groups": 2}))
+    length = 300
+    target = _features(160)[(np.abs(np.arange(length) * 3 % 240 - 120) + 20).astype(int)]
+    insts = instances(4, length, target)
+    plans = plan_template(layer, tpl, insts, Settings(1.0, 0.05, 1, 24.0))
+    project = corrections.project_edges
+
+    def last_corrections(params):  # per instance: each round's projection's largest move
+        shared, moves = rig(tpl, layer, params), []
+
+        def recorded(points, rig, loose=False):
+            out = project(points, rig, loose)
+            if not loose:
+                moves[-1].append(float(np.abs(out - points).max(initial=0.0)))
+            return out
+
+        monkeypatch.setattr(corrections, "project_edges", recorded)
+        for inst, plan in zip(insts, plans, strict=True):
+            moves.append([])
+            play(inst.name, tpl, layer, plan, shared)
+        monkeypatch.setattr(corrections, "project_edges", project)
+        return [np.array(m) / shared.largest_acceleration for m in moves]
+
+    settled = 0.05
+    without = last_corrections(PlaybackParams(settling_rounds=0, correction_settled=settled))
+    within = last_corrections(PlaybackParams(settling_rounds=20, correction_settled=settled))
+    rounds = PlaybackParams().correction_rounds
+    assert all(len(m) == rounds for m in without)
+    assert any(m[-1] > settled for m in without)
+    assert any(len(m) > rounds for m in within)
+    assert all(m[-1] <= settled for m in within)
+
+
+@pytest.mark.parametrize("blocks", [0, 40])
+def test_a_span_plays_what_the_whole_output_plays(blocks):
+    """An edit replays only spans of an instance; with the pop guard and the settling
+    rounds working hard (lower limits than the defaults, two groups), every span still
+    equals the whole playback there, whether the output is played whole or in blocks
+    (spans across their seams too)."""
+    from motiongraph.synthesis.params import PlaybackParams
+
+    tpl, _ = sheet_layer()
+    layer = analyze(type(tpl)(**{**tpl.__dict__, "vertex_groups": 2}))
     length = 300
     target = _features(160)[(np.abs(np.arange(length) * 3 % 240 - 120) + 20).astype(int)]
     insts = instances(2, length, target)
     plans = plan_template(layer, tpl, insts, Settings(1.0, 0.05, 1, 24.0))
-    shared = rig(tpl, layer, PlaybackParams(pop_guard=1.2, block_frames=blocks))
+    params = PlaybackParams(pop_guard=1.2, correction_settled=0.05, block_frames=blocks)
+    shared = rig(tpl, layer, params)
     for inst, plan in zip(insts, plans, strict=True):
         whole = play(inst.name, tpl, layer, plan, shared).points
         for lo in range(0, length - 10, 11):

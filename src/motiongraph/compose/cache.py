@@ -16,7 +16,7 @@ import numpy as np
 from motiongraph.analysis import MotionGraphLayer
 from motiongraph.core.stage_data import Template
 from motiongraph.synthesis.params import PlaybackParams
-from motiongraph.synthesis.playback import Rig, rig
+from motiongraph.synthesis.rig import Rig, rig
 
 
 @dataclass(frozen=True)

@@ -46,7 +46,8 @@ from motiongraph.measure.figures import (
 )
 from motiongraph.scene import Instance, design_scene
 from motiongraph.synthesis.plans import Settings
-from motiongraph.synthesis.playback import play, rig
+from motiongraph.synthesis.playback import play
+from motiongraph.synthesis.rig import rig
 from motiongraph.synthesis.synthesize import plan_template
 from motiongraph.usd.output import OutputStage
 from motiongraph.usd.read import read_stage

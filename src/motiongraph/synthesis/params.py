@@ -63,7 +63,10 @@ class PlaybackParams:
     pop_guard: float = 1.4  # smooth where a vertex accelerates past 1.4x the clip's largest
     pop_passes: int = 1  # smoothing passes per guard round...
     correction_passes: int = 5  # temporal smoothing of edge projection's corrections...
-    correction_rounds: int = 4  # ...in this many rounds
+    correction_rounds: int = 4  # ...in this many rounds over every mixed frame...
+    settling_rounds: int = 4  # ...then up to this many more around the frames whose last
+    correction_settled: float = 0.5  # correction jumps past this x the clip's largest acceleration,
+    settling_passes: int = 2  # each smoothing this many passes
     guard_rounds: int = 14  # ...in rounds of projection and pop smoothing, each on what still pops
     cached_poses_mb: float = 32.0  # projected mixed poses a rig keeps for its duplicates
     block_frames: int = 0  # 0: the output is played whole; else in blocks of this many
@@ -93,5 +96,6 @@ class PlaybackParams:
         return (
             2 * self.pop_passes * (self.guard_rounds + 1)
             + 2 * self.correction_passes * (self.correction_rounds + 1)
+            + 2 * self.settling_passes * self.settling_rounds
             + 2
         )
