@@ -19,7 +19,9 @@ class SynthesisParams:
     blend_cost: float = 0.02  # per frame crossfaded: a blend softens the source's detail
     cost_spread: float = 0.3  # log-normal spread of each instance's transition costs
     neighbours: int = 4  # nearest duplicates of the same template compared
-    neighbour_penalty: float = 0.6  # per output frame and neighbour playing the same frame
+    neighbour_penalty: float = 0.45  # per output frame and neighbour playing the same frame
+    # (at 0.6, overlap was 0.00-0.40% against its 2% bar, bought with constraint: dev_flags'
+    # Veering closed 49.6% of its gap at seed 0, and 52% at 0.45 with overlap under 0.25%)
     repeat_penalty: float = 0.15  # per output frame a group plays in step with a replay, as
     # it is planned (times its moving vertices over the largest group's)...
     repair_penalty: float = 0.4  # ...and as the replays left are re-planned: planned dear,
