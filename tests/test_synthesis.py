@@ -178,8 +178,8 @@ def test_transitions_are_rationed_to_the_rate_where_cheap_ones_would_follow_ever
 
 
 def test_a_group_over_the_rate_plans_again_only_its_instances_over_the_aim():
-    """Where a group's first plans run over max_rate (here: its transitions at half the
-    cost its single walks ask, a gust every few frames), only the instances over the aim
+    """Where a group's first plans run over max_rate (here: its transitions at 0.6 of the
+    cost its single walks ask, 6 steps of 2^(1/8), a gust every few frames), only the instances over the aim
     (39 a minute) are planned again from scratch, with dearer transitions; those that list
     one of them as a neighbour may move in the global pass, the rest keep their walks; the
     group ends within the rate."""
@@ -197,7 +197,7 @@ def test_a_group_over_the_rate_plans_again_only_its_instances_over_the_aim():
         return calls[-1][2:]
 
     headroom = params.max_rate - params.rate_headroom
-    step = rate.rate_step(task.costs, task.edges, settings, headroom) - 8
+    step = rate.rate_step(task.costs, task.edges, settings, headroom) - 6
     plans, active = synthesize.plan_group(task, everywhere, recorded, step)
     assert active is everywhere  # no edit widened it
     aim = (params.max_rate - params.rate_headroom / 2) * length / fps / 60
