@@ -179,10 +179,10 @@ def test_transitions_are_rationed_to_the_rate_where_cheap_ones_would_follow_ever
 
 def test_a_group_over_the_rate_plans_again_only_its_instances_over_the_aim():
     """Where a group's first plans run over max_rate (here: its transitions at 0.6 of the
-    cost its single walks ask, 6 steps of 2^(1/8), a gust every few frames), only the instances over the aim
-    (39 a minute) are planned again from scratch, with dearer transitions; those that list
-    one of them as a neighbour may move in the global pass, the rest keep their walks; the
-    group ends within the rate."""
+    cost its single walks ask, 6 steps of 2^(1/8), a gust every few frames), only the
+    instances over the aim (39 a minute) are planned again from scratch, with dearer
+    transitions; those that list one of them as a neighbour may move in the global pass,
+    the rest keep their walks; the group ends within the rate."""
     tpl, layer = sheet_layer()
     length, fps, params = 240, 24.0, SynthesisParams()
     settings = Settings(1.0, 0.01, 0, fps)
@@ -465,6 +465,16 @@ def test_cached_poses_play_the_same_points(groups, monkeypatch):
     assert not any(np.array_equal(a, b) for a, b in played)
 
 
+def two_group_plans(count: int, length: int = 300):
+    """The sheet in two groups, and plans of `count` instances over `length` frames of a
+    target that sweeps back and forth: mixed frames along the border and in crossfades."""
+    tpl, _ = sheet_layer()
+    layer = analyze(type(tpl)(**{**tpl.__dict__, "vertex_groups": 2}))
+    target = _features(160)[(np.abs(np.arange(length) * 3 % 240 - 120) + 20).astype(int)]
+    insts = instances(count, length, target)
+    return tpl, layer, insts, plan_template(layer, tpl, insts, Settings(1.0, 0.05, 1, 24.0))
+
+
 def test_settling_rounds_go_on_until_the_last_corrections_are_small(monkeypatch):
     """Where projection's last corrections still jump by more than correction_settled x
     the clip's largest acceleration (there, the pop guard would have to smooth them), the
@@ -472,12 +482,7 @@ def test_settling_rounds_go_on_until_the_last_corrections_are_small(monkeypatch)
     from motiongraph.synthesis import corrections
     from motiongraph.synthesis.params import PlaybackParams
 
-    tpl, _ = sheet_layer()
-    layer = analyze(type(tpl)(**{**tpl.__dict__, "vertex_groups": 2}))
-    length = 300
-    target = _features(160)[(np.abs(np.arange(length) * 3 % 240 - 120) + 20).astype(int)]
-    insts = instances(4, length, target)
-    plans = plan_template(layer, tpl, insts, Settings(1.0, 0.05, 1, 24.0))
+    tpl, layer, insts, plans = two_group_plans(4)
     project = corrections.project_edges
 
     def last_corrections(params):  # per instance: each round's projection's largest move
@@ -514,12 +519,8 @@ def test_a_span_plays_what_the_whole_output_plays(blocks):
     (spans across their seams too)."""
     from motiongraph.synthesis.params import PlaybackParams
 
-    tpl, _ = sheet_layer()
-    layer = analyze(type(tpl)(**{**tpl.__dict__, "vertex_groups": 2}))
-    length = 300
-    target = _features(160)[(np.abs(np.arange(length) * 3 % 240 - 120) + 20).astype(int)]
-    insts = instances(2, length, target)
-    plans = plan_template(layer, tpl, insts, Settings(1.0, 0.05, 1, 24.0))
+    tpl, layer, insts, plans = two_group_plans(2)
+    length = plans[0][0].frames.size
     params = PlaybackParams(pop_guard=1.2, correction_settled=0.05, block_frames=blocks)
     shared = rig(tpl, layer, params)
     for inst, plan in zip(insts, plans, strict=True):
