@@ -189,7 +189,9 @@ def test_a_group_over_the_rate_plans_again_only_its_instances_over_the_aim():
     insts = instances(8, length, _held(np.random.default_rng(5), length, 6))
     shared = synthesize.planning(layer, tpl, insts, settings)
     everywhere = np.ones((len(insts), length), bool)
-    task = synthesize.group_task(shared, 0, [], [None] * len(insts), everywhere)
+    task = synthesize.group_task(
+        shared, 0, [], [None] * len(insts), everywhere, SynthesisParams().repeat_penalty
+    )
     calls = []
 
     def recorded(task, transition_scale, active):
@@ -223,7 +225,9 @@ def test_a_try_at_a_rate_depends_on_its_inputs_alone():
     insts = instances(4, 120, _held(np.random.default_rng(3), 120, 12))
     shared = synthesize.planning(layer, tpl, insts, Settings(1.0, 0.05, 0, 24.0))
     everywhere = np.ones((len(insts), 120), bool)
-    task = synthesize.group_task(shared, 0, [], [None] * len(insts), everywhere)
+    task = synthesize.group_task(
+        shared, 0, [], [None] * len(insts), everywhere, SynthesisParams().repeat_penalty
+    )
     first, again = (synthesize.solve_group(task, 2.0, everywhere)[0] for _ in range(2))
     for a, b in zip(first, again, strict=True):
         np.testing.assert_array_equal(a.frames, b.frames)

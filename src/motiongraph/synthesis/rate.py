@@ -108,7 +108,7 @@ def keep_to_rate(
     params = settings.params
     scale = minutes(active.shape[1], settings) * active.shape[0]
     cap, aim = params.max_rate * scale, (params.max_rate - params.rate_headroom / 2) * scale
-    under = (params.max_rate - params.rate_headroom) * scale
+    under = well_under(settings) * scale
 
     def solve_at(step: int) -> tuple[list[GroupPlan], int]:
         nonlocal active

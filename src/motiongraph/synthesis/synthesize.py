@@ -284,15 +284,10 @@ def _plan_groups(
 
 
 def group_task(
-    planning: Planning,
-    g: int,
-    walks: list[np.ndarray],
-    earlier,
-    changed,
-    repeat_penalty: float | None = None,
+    planning: Planning, g: int, walks: list[np.ndarray], earlier, changed, repeat_penalty: float
 ) -> GroupTask:
     """Group g's task, against the walks (N, L) of the groups planned before it, replaying
-    a frame costing repeat_penalty (by default the planning's) times the group's weight."""
+    a frame costing repeat_penalty times the group's weight."""
     settings, borders = planning.settings, planning.borders
     group = planning.layer.groups[g]
     costs = FrameCosts(
@@ -311,8 +306,7 @@ def group_task(
         settings,
         earlier,
         changed,
-        (settings.params.repeat_penalty if repeat_penalty is None else repeat_penalty)
-        * float(planning.repeat_weights[g]),
+        repeat_penalty * float(planning.repeat_weights[g]),
         planning.sample,
     )
 
@@ -379,7 +373,7 @@ def plan_group(
         return keep_to_rate(plans, partial(solve, task), transition_scale, active, settings)
     params = settings.params
     if step is None:
-        step = rate_step(task.costs, task.edges, settings, params.max_rate - params.rate_headroom)
+        step = rate_step(task.costs, task.edges, settings, well_under(settings))
         if task.sample is not None:
             part = task.subset(task.sample)
             step = sample_step(
