@@ -6,7 +6,8 @@
 Composes each STAGE (by default every sample stage and, where they are, the stages of
 ../shared/realclips) at each seed (by default the stage's own) into a temporary folder, runs
 `motiongraph evaluate` on it (the library reads the result back from USD) and prints one
-row per template and seed: its vertex groups, pop and crack (edge strain) frames, the share
+row per template and seed: its vertex groups, pop and crack (edge strain) frames, the
+largest edge strain and its 99th percentile over the frames (the worst instance's), the share
 of the gap between a loop from a random offset and the best frame-by-frame choice that the
 method closes, self-repetition (moving vertex-frames in a replay of their own group's
 earlier 2-second stretch) and whole-instance replays (every group at once), neighbour
@@ -34,6 +35,7 @@ REAL = ROOT.parent / "shared" / "realclips"
 BARS = {  # figure: (bar, "max" or "min")
     "pops": (0.0005, "max"),
     "cracks": (0.0, "max"),
+    "strain": (0.10, "max"),
     "gap": (0.5, "min"),
     "repetition": (0.10, "max"),  # (the aim is 2%)
     "overlap": (0.02, "max"),
@@ -87,6 +89,8 @@ COLUMNS = (
     ("groups", "groups", "{}"),
     ("pops", "pops", "{:.2%}"),
     ("cracks", "cracks", "{:.2%}"),
+    ("strain", "strain", "{:.1%}"),
+    ("strain99", "strain p99", "{:.1%}"),
     ("gap", "gap closed", "{:.0%}"),
     ("gap1", "1-group gap", "{:.0%}"),
     ("repetition", "self-rep", "{:.1%}"),

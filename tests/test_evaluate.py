@@ -72,6 +72,9 @@ def test_untouched_output_has_every_figure_for_the_method_and_both_baselines(out
         assert set(figures) == {
             "pops",
             "cracks",
+            "strain",
+            "strain99",
+            "strain50",
             "constraintError",
             "transitionsPerMinute",
             "coverage",
@@ -86,6 +89,9 @@ def test_untouched_output_has_every_figure_for_the_method_and_both_baselines(out
         assert figures["constraintError"] >= entry["bestConstraintError"] - 1e-9
     # the loop plays source frames only: nothing to crack, nothing but the source shown
     assert entry["loop"]["cracks"] == 0 and entry["loop"]["asSource"] == 1
+    assert entry["loop"]["strain"] == 0
+    method = entry["method"]
+    assert 0 <= method["strain50"] <= method["strain99"] <= method["strain"]
     assert entry["method"]["asSource"] < 1  # its transitions blend
     text = format_table(report)
     assert TEMPLATE in text and "overall: 4 instances" in text and "one group" in text
@@ -116,6 +122,12 @@ def test_a_crack_made_on_purpose_is_counted(out):
     assert instance_entry(report, name)["method"]["cracks"] > before
     assert instance_entry(report, name)["method"]["cracks"] >= 1 / FRAMES
     assert template_entry(report)["method"]["cracks"] > 0
+    # the pulled vertex's edges are strained past the crack's 5%, and the template's
+    # largest strain is its worst instance's
+    pulled = instance_entry(report, name)["method"]["strain"]
+    assert pulled > 0.05
+    rows = template_entry(report)["perInstance"]
+    assert template_entry(report)["method"]["strain"] == max(r["method"]["strain"] for r in rows)
 
 
 def test_two_identical_neighbours_raise_the_overlap(out):

@@ -38,16 +38,25 @@ def pop_share(points: np.ndarray, source: np.ndarray) -> float:
     return float(np.mean(accel > POP_FACTOR * largest_acceleration(source)))
 
 
+def edge_strain(points: np.ndarray, source: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """(L,) per output frame, the largest strain of an edge beyond the range of lengths it
+    has in the source clip: (length - longest) / longest when longer, (shortest - length) /
+    shortest when shorter, 0 inside it (and where there are no edges)."""
+    if edges.size == 0:
+        return np.zeros(len(points))
+    a, b = edges[:, 0], edges[:, 1]
+    clip = lengths(source[:, a].astype(np.float64) - source[:, b])
+    low, high = clip.min(axis=0), clip.max(axis=0)
+    out = lengths(points[:, a].astype(np.float64) - points[:, b])
+    with np.errstate(divide="ignore", invalid="ignore"):  # an edge of length 0 in the clip
+        strain = np.fmax((out - high) / high, (low - out) / low)
+    return np.fmax(strain, 0.0).max(axis=1)
+
+
 def crack_share(points: np.ndarray, source: np.ndarray, edges: np.ndarray) -> float:
     """Share of output frames where some edge is more than CRACK_SLACK outside the range of
     lengths that edge has in the source clip."""
-    if edges.size == 0:
-        return 0.0
-    a, b = edges[:, 0], edges[:, 1]
-    clip = lengths(source[:, a].astype(np.float64) - source[:, b])
-    low, high = clip.min(axis=0) * (1 - CRACK_SLACK), clip.max(axis=0) * (1 + CRACK_SLACK)
-    out = lengths(points[:, a].astype(np.float64) - points[:, b])
-    return float(np.mean(((out < low) | (out > high)).any(axis=1)))
+    return float(np.mean(edge_strain(points, source, edges) > CRACK_SLACK))
 
 
 def source_share(points: np.ndarray, source: np.ndarray, frames: np.ndarray) -> float:

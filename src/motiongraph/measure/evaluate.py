@@ -16,8 +16,9 @@ Baselines on the same placements and constraints:
 - oneGroup: a traditional motion graph, one vertex group: the template analysed with
   vertex_groups = 1, planned with the output's settings and played back as compose does.
 
-Better is lower for every figure but coverage (higher) and transitionsPerMinute (no
-direction: it says how often the motion changes course). The report's notes name every
+Better is lower for every figure but coverage (higher), transitionsPerMinute (no
+direction: it says how often the motion changes course) and the edge strains (no direction:
+the loop never strains; their bar is absolute). The report's notes name every
 figure on which the method does not beat a baseline; a tie at the ideal value (no pops on
 either side, full coverage on both) is not a case.
 """
@@ -219,13 +220,14 @@ def _played(
     frames: np.ndarray, points: np.ndarray, template: Template, weights: np.ndarray
 ) -> Played:
     """weights: each group's share of the moving vertices (made once per template)."""
-    edges = mesh_edges(template)
+    strain = metrics.edge_strain(points, template.points, mesh_edges(template))
     return Played(
         weights=weights,
         frames=frames,
         pops=metrics.pop_share(points, template.points),
-        cracks=metrics.crack_share(points, template.points, edges),
+        cracks=float(np.mean(strain > metrics.CRACK_SLACK)),
         as_source=metrics.source_share(points, template.points, frames),
+        strain=strain,
     )
 
 
@@ -341,7 +343,8 @@ def format_table(report: dict) -> str:
             lines.append(_gap_line(entry))
     lines.append("")
     lines.append(
-        "lower is better, except for coverage (higher); transitions per minute has no better side"
+        "lower is better, except for coverage (higher); transitions per minute and edge strain "
+        "have no better side"
     )
     lines += [f"note: {note}" for note in report["notes"]]
     return "\n".join(lines)

@@ -6,6 +6,10 @@ Figures, per template and overall (the mean over instances, unless said otherwis
   largest acceleration (metrics.pop_share);
 - cracks: share of frames where some edge is more than 5% outside the range of lengths it
   has in the clip (metrics.crack_share);
+- strain, strain99, strain50: per instance, the largest, 99th and 50th percentile over its
+  frames of a frame's largest edge strain beyond the edge's range of lengths in the clip
+  (metrics.edge_strain); the worst instance's. No direction: the loop plays source frames
+  and never strains, so what counts is the bar (the largest at most 10%);
 - constraintError: mean distance between the features of the frames played and the
   constraint, over the output frames and the vertex groups (every group pays for its own
   frame, as synthesis does), each group weighted by its moving vertices;
@@ -51,6 +55,9 @@ NEIGHBOURS = 4
 FIGURES = (
     ("pops", "pop frames", "lower", "{:.2%}"),
     ("cracks", "crack frames", "lower", "{:.2%}"),
+    ("strain", "largest edge strain", None, "{:.2%}"),
+    ("strain99", "edge strain, 99th percentile", None, "{:.2%}"),
+    ("strain50", "edge strain, median", None, "{:.2%}"),
     ("constraintError", "constraint error", "lower", "{:.3f}"),
     ("transitionsPerMinute", "transitions per minute", None, "{:.1f}"),
     ("coverage", "coverage of the clip", "higher", "{:.1%}"),
@@ -70,20 +77,27 @@ PER_INSTANCE = (
     "wholeReplays",
     "asSource",
 )
-LARGEST = ("longestStill",)  # over the instances, the largest, not the mean
+LARGEST = (
+    "longestStill",
+    "strain",
+    "strain99",
+    "strain50",
+)  # over the instances, the largest, not the mean
 
 
 @dataclass
 class Played:
-    """What one variant plays for one instance: (L, G) 0-based template frames, and the
-    pop, crack and as-source shares of its points (measured as they are made, then
-    dropped), with each group's share of the moving vertices (which repetition weighs)."""
+    """What one variant plays for one instance: (L, G) 0-based template frames, the pop,
+    crack and as-source shares of its points and (L,) each frame's largest edge strain
+    (measured as they are made, then dropped), with each group's share of the moving
+    vertices (which repetition weighs)."""
 
     frames: np.ndarray
     weights: np.ndarray
     pops: float
     cracks: float
     as_source: float
+    strain: np.ndarray
 
 
 def transitions_per_minute(frames: np.ndarray, fps: float) -> float:
@@ -143,6 +157,9 @@ def variant_figures(
             {
                 "pops": run.pops,
                 "cracks": run.cracks,
+                "strain": float(run.strain.max()),
+                "strain99": float(np.percentile(run.strain, 99)),
+                "strain50": float(np.median(run.strain)),
                 "constraintError": group_constraint_error(
                     template.features, run.frames, inst.constraint, run.weights
                 ),

@@ -427,8 +427,8 @@ def _angle(vectors: np.ndarray, up_axis: str) -> np.ndarray:
 
 def _evaluation(result: dict) -> str:
     parts = [
-        "<p>Lower is better, except for coverage (higher); transitions per minute has no "
-        "better side.</p>"
+        "<p>Lower is better, except for coverage (higher); transitions per minute and edge "
+        "strain have no better side.</p>"
     ]
     for title, entry in sections(result):
         rows = [
