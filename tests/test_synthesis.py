@@ -190,7 +190,7 @@ def test_a_group_over_the_rate_plans_again_only_its_instances_over_the_aim():
     shared = synthesize.planning(layer, tpl, insts, settings)
     everywhere = np.ones((len(insts), length), bool)
     task = synthesize.group_task(
-        shared, 0, [], [None] * len(insts), everywhere, SynthesisParams().repeat_penalty
+        shared, 0, [], [None] * len(insts), everywhere, everywhere, SynthesisParams().repeat_penalty
     )
     calls = []
 
@@ -226,7 +226,7 @@ def test_a_try_at_a_rate_depends_on_its_inputs_alone():
     shared = synthesize.planning(layer, tpl, insts, Settings(1.0, 0.05, 0, 24.0))
     everywhere = np.ones((len(insts), 120), bool)
     task = synthesize.group_task(
-        shared, 0, [], [None] * len(insts), everywhere, SynthesisParams().repeat_penalty
+        shared, 0, [], [None] * len(insts), everywhere, everywhere, SynthesisParams().repeat_penalty
     )
     first, again = (synthesize.solve_group(task, 2.0, everywhere)[0] for _ in range(2))
     for a, b in zip(first, again, strict=True):
@@ -779,6 +779,30 @@ def test_an_edit_of_a_repaired_plan_keeps_every_frame_before_its_reach(sample_st
         for a, b in zip(p, q, strict=True)
     ]
     assert any(moved)
+
+
+def test_an_edit_bounded_to_some_frames_changes_no_other(sample_stage):
+    """However far its margin and widening would reach, an edit whose frames are bounded
+    (as the replay repair bounds an edit's to the frames it planned anew) changes those
+    frames alone, in every group."""
+    layer, tpl, insts, settings = bird(sample_stage)
+    fresh = plan_template(layer, tpl, insts, settings)
+    length, start = insts[0].constraint.shape[0], 240
+    edited = [
+        dataclasses.replace(
+            i, constraint=np.r_[i.constraint[:start], i.constraint[: length - start]]
+        )
+        for i in insts
+    ]
+    changed, within = np.arange(length) >= start, np.arange(length) >= start + 10
+    earlier = [Earlier(plans, changed, within) for plans in fresh]
+    plans = plan_template(layer, tpl, edited, settings, earlier)
+    moved = False
+    for new, old in zip(plans, fresh, strict=True):
+        for a, b in zip(new, old, strict=True):
+            np.testing.assert_array_equal(a.frames[~within], b.frames[~within])
+            moved |= bool((a.frames != b.frames).any())
+    assert moved
 
 
 def test_repairs_are_taken_while_every_group_keeps_to_the_rate():

@@ -147,13 +147,13 @@ def pin_where(costs: np.ndarray, pinned: np.ndarray, played: np.ndarray) -> None
 
 
 def resolve_edits(
-    walks: Walks, problem: Problem, changed, active, best, edited
+    walks: Walks, problem: Problem, changed, within, active, best, edited
 ) -> tuple[Walks, np.ndarray]:
     """Re-solve each edited walk over each stretch of its free frames. Where it cannot
     close half the gap from its earlier walk to the best frames for its changed constraint
-    (its graph needs a longer run-up to get there), the margin is widened: with the walks,
-    the active frames (N, L), widened there. (A later group follows its border with the
-    earlier ones more than the constraint.)"""
+    (its graph needs a longer run-up to get there), the margin is widened, never past the
+    frames `within` (N, L): with the walks, the active frames (N, L), widened there. (A
+    later group follows its border with the earlier ones more than the constraint.)"""
     costs, neighbours = problem.costs, problem.neighbours
     params = problem.settings.params
     before = costs.distance_played(walks.frames)
@@ -170,7 +170,7 @@ def resolve_edits(
         if widened == params.widenings or not retry.any():
             break
         margin *= params.widening
-        active = np.where(retry[:, None], dilate(changed, margin), active)
+        active = np.where(retry[:, None], dilate(changed, margin) & within, active)
         problem = dataclasses.replace(problem, free=free_frames(active, problem.edges.blend))
     return walks, active
 

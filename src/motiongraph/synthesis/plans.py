@@ -65,6 +65,8 @@ class Earlier:
 
     plans: list[GroupPlan]  # one per group, over the new output length
     changed: np.ndarray  # (L,) bool: output frames whose constraint the edit changed
+    within: np.ndarray | None = None  # (L,) bool: the frames it may change at all, however
+    # far a margin or its widening reaches (None: any)
 
 
 def check_plans(

@@ -211,8 +211,9 @@ def _repair_replays(
         Earlier(
             [dataclasses.replace(p, transition_scale=p.transition_scale * factor) for p in groups],
             mask,
+            replanned,
         )
-        for groups, mask in zip(plans, replayed, strict=True)
+        for groups, mask, replanned in zip(plans, replayed, moved, strict=True)
     ]
     progress(f"{planning.template.path}: repairing replays")
     repaired = _plan_groups(planning, repair, settings.params.repair_penalty, progress, began)
@@ -221,9 +222,7 @@ def _repair_replays(
             dataclasses.replace(p, transition_scale=old.transition_scale)
             for p, old in zip(new, groups, strict=True)
         ]
-        if not (_moved(new, groups) & ~replanned).any()
-        else groups
-        for new, groups, replanned in zip(repaired, plans, moved, strict=True)
+        for new, groups in zip(repaired, plans, strict=True)
     ]
     return _within_rate(plans, repaired, settings)
 
@@ -264,14 +263,17 @@ def _plan_groups(
     changed = np.stack(
         [np.ones(length, bool) if e is None else np.asarray(e.changed, bool) for e in earlier]
     )
+    within = np.stack(
+        [np.ones(length, bool) if e is None or e.within is None else e.within for e in earlier]
+    )
     # The frames that may change: an edit widens them where a group needs a longer run-up,
     # and the groups after it may change there too (to follow it at their borders).
-    active = dilate(changed, edit_margin(planning.settings))
+    active = dilate(changed, edit_margin(planning.settings)) & within
     walks: list[np.ndarray] = []
     per_group = []
     for g in range(planning.layer.group_count):
         plans_before = [None if e is None else e.plans[g] for e in earlier]
-        task = group_task(planning, g, walks, plans_before, changed, repeat_penalty)
+        task = group_task(planning, g, walks, plans_before, changed, within, repeat_penalty)
         plans, active = plan_group(task, active)
         walks.append(np.stack([plan.frames for plan in plans]))
         per_group.append(plans)
@@ -284,10 +286,17 @@ def _plan_groups(
 
 
 def group_task(
-    planning: Planning, g: int, walks: list[np.ndarray], earlier, changed, repeat_penalty: float
+    planning: Planning,
+    g: int,
+    walks: list[np.ndarray],
+    earlier,
+    changed,
+    within,
+    repeat_penalty: float,
 ) -> GroupTask:
     """Group g's task, against the walks (N, L) of the groups planned before it, replaying
-    a frame costing repeat_penalty times the group's weight."""
+    a frame costing repeat_penalty times the group's weight, changing frames `within`
+    (N, L) alone."""
     settings, borders = planning.settings, planning.borders
     group = planning.layer.groups[g]
     costs = FrameCosts(
@@ -306,6 +315,7 @@ def group_task(
         settings,
         earlier,
         changed,
+        within,
         repeat_penalty * float(planning.repeat_weights[g]),
         planning.sample,
     )
@@ -323,6 +333,7 @@ class GroupTask:
     settings: Settings
     earlier: list[GroupPlan | None]  # an edit's plans (None: an instance planned anew)
     changed: np.ndarray  # (N, L) bool: the frames whose constraint an edit changed
+    within: np.ndarray  # (N, L) bool: the frames it may change at all
     repeat: float  # the cost of replaying a frame, per output frame
     sample: RateSample | None = None
 
@@ -341,6 +352,7 @@ class GroupTask:
             self.settings,
             [self.earlier[n] for n in rows],
             self.changed[rows],
+            self.within[rows],
             self.repeat,
         )
 
@@ -437,7 +449,7 @@ def solve_group(
     for members in colour_classes(neighbours, np.flatnonzero(unsolved)):
         walks = first_pass(walks, members, problem, task.draws.starts)
     best = task.best if edited.any() else np.zeros(changed.shape)
-    walks, active = resolve_edits(walks, problem, changed, active, best, edited)
+    walks, active = resolve_edits(walks, problem, changed, task.within, active, best, edited)
     problem = dataclasses.replace(problem, free=free_frames(active, edges.blend))
     walks = global_pass(walks, problem)
     return _plans(walks, edges, earlier, problem.free, transition_scale), active
