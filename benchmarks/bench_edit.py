@@ -74,19 +74,26 @@ CASES = {
 }
 
 
+def edit_layer(folder: Path, case: str) -> Path:
+    """The edit of CASES[case] as `motiongraph arrow set` writes it, in folder/edit.usda."""
+    stage, arrow, keys = CASES[case]
+    layer = folder / "edit.usda"
+    for k, (time_code, force) in enumerate(keys):
+        where = ["-o", str(layer)] + (["--in-place"] if k else [])
+        source = layer if k else stage
+        args = ["arrow", "set", str(source), arrow, *where, "--time", str(time_code)]
+        assert motiongraph([*args, "--force", *map(str, force)]) == 0
+    return layer
+
+
 def real_case(rounds: int, case: str, blocks: int) -> None:
     """An edit of CASES, `rounds` times: incremental and fresh, each with a cold cache
     (played in blocks of `blocks` frames, or whole where 0)."""
-    stage, arrow, keys = CASES[case]
+    stage = CASES[case][0]
     params = PlaybackParams(block_frames=blocks)
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
-        layer = folder / "edit.usda"
-        for k, (time_code, force) in enumerate(keys):
-            where = ["-o", str(layer)] + (["--in-place"] if k else [])
-            source = layer if k else stage
-            args = ["arrow", "set", str(source), arrow, *where, "--time", str(time_code)]
-            assert motiongraph([*args, "--force", *map(str, force)]) == 0
+        layer = edit_layer(folder, case)
         out, fresh = folder / "out" / "edited.usda", folder / "fresh" / "edited.usda"
         ratios = []
         for _ in range(rounds):

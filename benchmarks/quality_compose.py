@@ -69,6 +69,7 @@ def rows_of(stage: Path, report: dict) -> list[dict]:
             "gap1": gap_closed(entry, "oneGroup"),
             "repetition1": single["repetition"],
             **{key: method[key] for key in BARS if key in method},
+            "strain99": method["strain99"],
             "wholeReplays": method["wholeReplays"],
             "asSource": method["asSource"],
         }
