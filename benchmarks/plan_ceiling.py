@@ -36,7 +36,8 @@ from motiongraph.synthesis.costs import constraint_unit, feature_distance
 from motiongraph.synthesis.params import SynthesisParams
 from motiongraph.synthesis.plans import Settings
 from motiongraph.synthesis.search import BLOCKED, best_walks
-from motiongraph.synthesis.synthesize import group_edges, plan_template
+from motiongraph.synthesis.synthesize import plan_template
+from motiongraph.synthesis.tasks import group_edges
 from motiongraph.usd.read import open_stage, read_stage
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -9,7 +9,7 @@ from stages import grid_faces, template, wave_points
 
 from motiongraph.analysis import analyze
 from motiongraph.scene.instance import Instance
-from motiongraph.synthesis import rate, synthesize
+from motiongraph.synthesis import rate, synthesize, tasks
 from motiongraph.synthesis.costs import aligned_plays, constraint_unit, plays_outside
 from motiongraph.synthesis.params import SynthesisParams
 from motiongraph.synthesis.passes import search_end
@@ -187,9 +187,9 @@ def test_a_group_over_the_rate_plans_again_only_its_instances_over_the_aim():
     length, fps, params = 240, 24.0, SynthesisParams()
     settings = Settings(1.0, 0.01, 0, fps)
     insts = instances(8, length, _held(np.random.default_rng(5), length, 6))
-    shared = synthesize.planning(layer, tpl, insts, settings)
+    shared = tasks.planning(layer, tpl, insts, settings)
     everywhere = np.ones((len(insts), length), bool)
-    task = synthesize.group_task(
+    task = tasks.group_task(
         shared, 0, [], [None] * len(insts), everywhere, everywhere, SynthesisParams().repeat_penalty
     )
     calls = []
@@ -223,9 +223,9 @@ def test_a_try_at_a_rate_depends_on_its_inputs_alone():
     are data drawn once, not streams each try would use up."""
     tpl, layer = sheet_layer()
     insts = instances(4, 120, _held(np.random.default_rng(3), 120, 12))
-    shared = synthesize.planning(layer, tpl, insts, Settings(1.0, 0.05, 0, 24.0))
+    shared = tasks.planning(layer, tpl, insts, Settings(1.0, 0.05, 0, 24.0))
     everywhere = np.ones((len(insts), 120), bool)
-    task = synthesize.group_task(
+    task = tasks.group_task(
         shared, 0, [], [None] * len(insts), everywhere, everywhere, SynthesisParams().repeat_penalty
     )
     first, again = (synthesize.solve_group(task, 2.0, everywhere)[0] for _ in range(2))

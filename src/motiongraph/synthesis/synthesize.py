@@ -34,26 +34,16 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
-from functools import cached_property, partial
+from functools import partial
 
 import numpy as np
 
-from motiongraph.analysis import GroupGraph, MotionGraphLayer
+from motiongraph.analysis import MotionGraphLayer
 from motiongraph.core.metrics import group_repeated
 from motiongraph.core.stage_data import Template
 from motiongraph.scene.instance import Instance
-from motiongraph.synthesis.costs import (
-    FrameCosts,
-    border_costs,
-    constraint_unit,
-    coupled,
-    feature_distance,
-    repeat_weights,
-)
-from motiongraph.synthesis.draws import Draws, draw, group_streams
 from motiongraph.synthesis.masks import dilate, free_frames
-from motiongraph.synthesis.neighbours import colour_classes, nearest
+from motiongraph.synthesis.neighbours import colour_classes
 from motiongraph.synthesis.passes import (
     Problem,
     Walks,
@@ -70,16 +60,15 @@ from motiongraph.synthesis.plans import (
 )
 from motiongraph.synthesis.rate import (
     STEPS_PER_OCTAVE,
-    RateSample,
     keep_to_rate,
     minutes,
     rate,
-    rate_sample,
     rate_step,
     sample_step,
     well_under,
 )
-from motiongraph.synthesis.search import Edges, make_edges
+from motiongraph.synthesis.search import Edges
+from motiongraph.synthesis.tasks import GroupTask, Planning, group_task, planning
 
 
 def plan_template(
@@ -119,58 +108,6 @@ def plan_template(
         plans[n] = plan
     check_plans(layer, template, instances, plans)
     return plans
-
-
-@dataclass(frozen=True)
-class Planning:
-    """What planning one template's instances shares, whatever an edit keeps."""
-
-    layer: MotionGraphLayer
-    template: Template
-    instances: list[Instance]  # in name order
-    settings: Settings
-    edges: list[Edges]  # each group's graph as the search walks it
-    draws: list[Draws]  # each group's random numbers
-    constraint: np.ndarray  # (N, L, 3)
-    neighbours: np.ndarray  # (N, K)
-    borders: dict[tuple[int, int], tuple[np.ndarray, int]]  # border_costs
-    unit: float  # constraint_unit
-    repeat_weights: np.ndarray  # (G,) each group's share of replaying a frame (costs.py)
-    sample: RateSample | None  # the instances whose full solves set each group's rate
-
-
-def planning(layer, template, instances: list[Instance], settings: Settings) -> Planning:
-    """What planning these instances (in name order) shares."""
-    constraint = np.stack([inst.constraint for inst in instances])
-    params = settings.params
-    edges = [group_edges(group, settings) for group in layer.groups]
-    borders = border_costs(template, layer, params.coupling_weight)
-    unit = constraint_unit(template.features, constraint)
-    first = feature_distance(constraint[:, :1], template.features)[:, 0]  # (N, F)
-    streams = group_streams(settings.seed, [inst.name for inst in instances], len(edges))
-    draws = [
-        draw(streams[g], edges[g], first, params.start_tolerance * unit, pays, params)
-        for g, pays in enumerate(_coupled(borders, len(edges)))
-    ]
-    return Planning(
-        layer,
-        template,
-        instances,
-        settings,
-        edges,
-        draws,
-        constraint,
-        nearest(instances, params.neighbours),
-        borders,
-        unit,
-        repeat_weights(template, layer),
-        rate_sample(instances, params.neighbours),
-    )
-
-
-def _coupled(borders, groups: int) -> list[bool]:
-    """Whether each group pays for its border with a group planned before it."""
-    return [coupled(borders[g, h][0] for h in range(g) if (g, h) in borders) for g in range(groups)]
 
 
 def _plan_by_name(layer, template, instances, settings, earlier, progress) -> list[list[GroupPlan]]:
@@ -285,88 +222,6 @@ def _plan_groups(
     return [list(groups) for groups in zip(*per_group, strict=True)]
 
 
-def group_task(
-    planning: Planning,
-    g: int,
-    walks: list[np.ndarray],
-    earlier,
-    changed,
-    within,
-    repeat_penalty: float,
-) -> GroupTask:
-    """Group g's task, against the walks (N, L) of the groups planned before it, replaying
-    a frame costing repeat_penalty times the group's weight, changing frames `within`
-    (N, L) alone."""
-    settings, borders = planning.settings, planning.borders
-    group = planning.layer.groups[g]
-    costs = FrameCosts(
-        planning.constraint,
-        planning.template.features,
-        group.kept,
-        settings.constraint_weight / planning.unit,
-        planning.unit,
-        [(borders[g, h][0], walks[h]) for h in range(g) if (g, h) in borders],
-    )
-    return GroupTask(
-        planning.edges[g],
-        planning.draws[g],
-        costs,
-        planning.neighbours,
-        settings,
-        earlier,
-        changed,
-        within,
-        repeat_penalty * float(planning.repeat_weights[g]),
-        planning.sample,
-    )
-
-
-@dataclass(frozen=True)
-class GroupTask:
-    """What planning one group needs for all a template's instances, whatever its
-    transitions cost."""
-
-    edges: Edges
-    draws: Draws
-    costs: FrameCosts
-    neighbours: np.ndarray  # (N, K)
-    settings: Settings
-    earlier: list[GroupPlan | None]  # an edit's plans (None: an instance planned anew)
-    changed: np.ndarray  # (N, L) bool: the frames whose constraint an edit changed
-    within: np.ndarray  # (N, L) bool: the frames it may change at all
-    repeat: float  # the cost of replaying a frame, per output frame
-    sample: RateSample | None = None
-
-    def subset(self, sample: RateSample) -> GroupTask:
-        """This task for the sample's instances alone, each other's neighbours."""
-        rows, costs, draws = sample.rows, self.costs, self.draws
-        return GroupTask(
-            self.edges,
-            Draws(draws.spread[rows], draws.starts[rows], draws.open_starts[rows]),
-            dataclasses.replace(
-                costs,
-                constraint=costs.constraint[rows],
-                borders=[(matrix, played[rows]) for matrix, played in costs.borders],
-            ),
-            sample.neighbours,
-            self.settings,
-            [self.earlier[n] for n in rows],
-            self.changed[rows],
-            self.within[rows],
-            self.repeat,
-        )
-
-    @cached_property
-    def best(self) -> np.ndarray:
-        """(N, L) the least feature distance at the frames whose constraint an edit changed
-        (0 elsewhere), which its re-solves are judged against: made once, for every rate
-        step."""
-        best = np.zeros(self.changed.shape)
-        frames = np.flatnonzero(self.changed.any(axis=0))
-        best[:, frames] = self.costs.best_distance(frames)
-        return best
-
-
 def plan_group(
     task: GroupTask, active: np.ndarray, solve=None, step: int | None = None
 ) -> tuple[list[GroupPlan], np.ndarray]:
@@ -455,23 +310,6 @@ def solve_group(
     return _plans(walks, edges, earlier, problem.free, transition_scale), active
 
 
-def group_edges(group: GroupGraph, settings: Settings) -> Edges:
-    """The group's graph as the search walks it. Transition costs are relative to the
-    group's threshold, whatever the template's own scale of frame-to-frame change: at most
-    1 (+ beta) for a jump between like poses. A jump the analysis accepted for a long,
-    smooth blend shows as that blend: it costs per frame."""
-    relative = np.minimum(group.costs / max(group.threshold, 1e-9), 1.0)
-    relative += settings.params.blend_cost * group.blends
-    return make_edges(
-        group.kept,
-        group.sources,
-        group.targets,
-        relative,
-        group.blends,
-        _min_hold(settings, group.kept.size),
-    )
-
-
 def _plans(walks: Walks, edges: Edges, earlier, free, transition_scale: float) -> list[GroupPlan]:
     """The walks as plans (an earlier plan none of whose frames was free, as it was)."""
     blend_of = {
@@ -494,13 +332,4 @@ def _plans(walks: Walks, edges: Edges, earlier, free, transition_scale: float) -
     ]
 
 
-def _min_hold(settings: Settings, frames: int) -> int:
-    """Output frames a walk plays on after each transition, at the least (at most a quarter
-    of a short clip, whose graph would otherwise have too few ways on)."""
-    return max(
-        1,
-        min(int(round(settings.params.play_seconds * settings.time_codes_per_second)), frames // 4),
-    )
-
-
-__all__ = ["group_edges", "plan_template"]
+__all__ = ["plan_template"]
