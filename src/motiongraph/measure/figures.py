@@ -77,12 +77,8 @@ PER_INSTANCE = (
     "wholeReplays",
     "asSource",
 )
-LARGEST = (
-    "longestStill",
-    "strain",
-    "strain99",
-    "strain50",
-)  # over the instances, the largest, not the mean
+# Over the instances, the largest, not the mean.
+LARGEST = ("longestStill", "strain", "strain99", "strain50")
 
 
 @dataclass
