@@ -118,19 +118,8 @@ def stitch_play(template, plans, weights, stitcher: Stitcher) -> tuple[np.ndarra
     return stitcher.solve(vectors, mix).astype(np.float32), mixed
 
 
-def strain(points: np.ndarray, source: np.ndarray, edges: np.ndarray) -> np.ndarray:
-    """(L, E) how far each edge is outside its clip range, as a share of the nearer end."""
-    a, b = edges[:, 0], edges[:, 1]
-    clip = metrics.lengths(source[:, a].astype(np.float64) - source[:, b])
-    low, high = clip.min(axis=0), clip.max(axis=0)
-    out = metrics.lengths(points[:, a].astype(np.float64) - points[:, b])
-    over = np.maximum(out / np.maximum(high, 1e-12) - 1, 0)
-    under = np.maximum(1 - out / np.maximum(low, 1e-12), 0)
-    return np.maximum(over, under)
-
-
 def figures(points, template, edges, mixed) -> dict:
-    s = strain(points, template.points, edges)
+    s = metrics.edge_strains(points, template.points, edges)  # (L, E)
     part = s[mixed] if mixed.any() else s[:1] * 0
     return {
         "pops": metrics.pop_share(points, template.points),

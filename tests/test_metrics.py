@@ -76,6 +76,18 @@ def test_pops_and_cracks_against_the_clip():
     assert metrics.crack_share(stretched, clip, edges) == 1 / 50
 
 
+def test_edge_strain_is_how_far_an_edge_is_past_its_range_in_the_clip():
+    # One edge, its length 1 to 2 over the clip (the second vertex moves out and back).
+    clip = np.zeros((21, 2, 3))
+    clip[:, 1, 0] = 1 + np.abs(np.linspace(-1, 1, 21))
+    edges = np.array([[0, 1]])
+    out = clip[:4].copy()
+    out[1, 1, 0] = 2.2  # 10% longer than its longest
+    out[2, 1, 0] = 0.8  # 20% shorter than its shortest
+    np.testing.assert_allclose(metrics.edge_strain(out, clip, edges), [0, 0.1, 0.2, 0])
+    assert metrics.edge_strain(out, clip, np.zeros((0, 2), np.int64)).tolist() == [0] * 4
+
+
 def test_constraint_errors_of_loop_and_best():
     features = np.stack([np.linspace(0, 1, 10), np.zeros(10), np.zeros(10)], axis=1)
     constraint = np.tile([0.5, 0, 0], (20, 1))

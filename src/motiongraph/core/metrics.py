@@ -38,19 +38,24 @@ def pop_share(points: np.ndarray, source: np.ndarray) -> float:
     return float(np.mean(accel > POP_FACTOR * largest_acceleration(source)))
 
 
-def edge_strain(points: np.ndarray, source: np.ndarray, edges: np.ndarray) -> np.ndarray:
-    """(L,) per output frame, the largest strain of an edge beyond the range of lengths it
-    has in the source clip: (length - longest) / longest when longer, (shortest - length) /
-    shortest when shorter, 0 inside it (and where there are no edges)."""
-    if edges.size == 0:
-        return np.zeros(len(points))
+def edge_strains(points: np.ndarray, source: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """(L, E) how far each edge's length is beyond the range of lengths it has in the
+    source clip: (length - longest) / longest when longer, (shortest - length) / shortest
+    when shorter, 0 inside it."""
     a, b = edges[:, 0], edges[:, 1]
     clip = lengths(source[:, a].astype(np.float64) - source[:, b])
     low, high = clip.min(axis=0), clip.max(axis=0)
     out = lengths(points[:, a].astype(np.float64) - points[:, b])
     with np.errstate(divide="ignore", invalid="ignore"):  # an edge of length 0 in the clip
         strain = np.fmax((out - high) / high, (low - out) / low)
-    return np.fmax(strain, 0.0).max(axis=1)
+    return np.fmax(strain, 0.0)
+
+
+def edge_strain(points: np.ndarray, source: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """(L,) per output frame, the largest of edge_strains (0 where there are no edges)."""
+    if edges.size == 0:
+        return np.zeros(len(points))
+    return edge_strains(points, source, edges).max(axis=1)
 
 
 def crack_share(points: np.ndarray, source: np.ndarray, edges: np.ndarray) -> float:
