@@ -41,7 +41,10 @@ def wait_for(lines: queue.Queue, pattern: re.Pattern | str) -> re.Match:
     """The first line (from either stream) that matches, echoed as it comes."""
     deadline = time.monotonic() + TIMEOUT
     while True:
-        line = lines.get(timeout=max(1.0, deadline - time.monotonic()))
+        try:
+            line = lines.get(timeout=max(1.0, deadline - time.monotonic()))
+        except queue.Empty:
+            sys.exit(f"no line from the watch matched {pattern!r} in {TIMEOUT:g} s")
         if line is None:
             sys.exit("the watch ended before its line came")
         print(f"  | {line}", flush=True)
