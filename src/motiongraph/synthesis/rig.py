@@ -13,7 +13,7 @@ from scipy import sparse
 
 from motiongraph.analysis import MotionGraphLayer
 from motiongraph.core.mesh_edges import mesh_edges, vertex_adjacency
-from motiongraph.core.metrics import largest_acceleration, lengths
+from motiongraph.core.metrics import largest_acceleration, lengths, moving_vertices
 from motiongraph.core.stage_data import Template
 from motiongraph.synthesis.params import PlaybackParams
 
@@ -82,7 +82,7 @@ def rig(template: Template, layer: MotionGraphLayer, params: PlaybackParams | No
     points = template.points
     a, b = edges[:, 0], edges[:, 1]
     clip = lengths(points[:, a] - points[:, b])
-    movable = (np.ptp(points, axis=0).max(axis=1) > 0).astype(np.float32)
+    movable = moving_vertices(points).astype(np.float32)  # (rounding noise stays pinned)
     movers = movable[a] + movable[b]
     return Rig(
         weights=group_weights(template, layer, params.border_rings),
